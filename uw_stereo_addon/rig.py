@@ -173,6 +173,19 @@ class StereoRig:
         return Path(path)
 
 
+def describe_camera(name: str, cam: RefractiveCamera) -> str:
+    """One line for a user: image size, focal lengths and principal point (px), port (mm, deg)."""
+    p = cam.pinhole
+    text = (f"{name}: {p.image_size[0]}x{p.image_size[1]} px, fx={p.fx:.1f} fy={p.fy:.1f} "
+            f"cx={p.cx:.1f} cy={p.cy:.1f} px")
+    if cam.port is None:
+        return text + ", in air (no housing)"
+    port = cam.port
+    return (text + f"; flat port d={port.interface_distance_m * 1e3:.1f} mm, "
+            f"t={port.glass_thickness_m * 1e3:.1f} mm, tilt={port.tilt_deg:.2f} deg, "
+            f"n_glass={port.n_glass:.4f}, n_water={port.n_water:.4f}")
+
+
 # ---------------------------------------------------------------------- (de)serialisation helpers
 def _reject_constant(name):
     raise RigFileError(f"the file contains {name}; every number in a rig file must be finite")

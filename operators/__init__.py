@@ -1,0 +1,19 @@
+"""The bpy layer: scene settings, operators and the bridge between Blender data and the core."""
+
+import bpy
+
+from . import properties, rig_ops
+
+classes = properties.classes + rig_ops.classes
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    properties.register_scene_settings()
+
+
+def unregister():
+    properties.unregister_scene_settings()
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,122 @@
+"""Operators on the scene's stereo rig: load from a file, export, and the refraction report."""
+
+import bpy
+
+from ..uw_stereo_addon import UWStereoError
+from ..uw_stereo_addon.refraction_table import format_table, refraction_table
+from ..uw_stereo_addon.rig import StereoRig, describe_camera
+from .rig_store import load_stored_rig, store_rig, stored_rig_text
+
+
+def _parse_distances(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        raise UWStereoError(f"distances: '{text}' is not a list of numbers in metres") from None
+    if not values or min(values) <= 0:
+        raise UWStereoError(f"distances: give one or more positive distances in metres, got '{text}'")
+    return values
+
+
+class UWSTEREO_OT_load_rig(bpy.types.Operator):
+    """Load a stereo rig (calibration JSON) into this scene"""
+
+    bl_idname = "uw_stereo.load_rig"
+    bl_label = "Load Rig"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH')
+    filter_glob: bpy.props.StringProperty(default="*.json", options={'HIDDEN'})
+    replace_existing: bpy.props.BoolProperty(
+        name="Replace Existing", description="Replace the rig already stored in this scene", default=False)
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        scene = context.scene
+        if stored_rig_text(scene) is not None and not self.replace_existing:
+            self.report({'ERROR'}, f"This scene already holds a rig (text '{scene.uw_stereo.rig_text}'); "
+                                   f"enable 'Replace Existing' to replace it")
+            return {'CANCELLED'}
+        try:
+            rig = StereoRig.load_json(bpy.path.abspath(self.filepath))
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        store_rig(scene, rig)
+        self.report({'INFO'}, f"Loaded rig, baseline {rig.baseline_m * 1e3:.1f} mm")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_export_rig(bpy.types.Operator):
+    """Export the scene's stereo rig as uw-stereo JSON or OpenCV YAML"""
+
+    bl_idname = "uw_stereo.export_rig"
+    bl_label = "Export Rig"
+
+    filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH')
+    file_format: bpy.props.EnumProperty(
+        name="Format",
+        items=[('JSON', "uw-stereo JSON", "The whole rig, housings included"),
+               ('YAML', "OpenCV YAML", "The pinhole parts (K1, D1, K2, D2, R, T) for cv2.FileStorage")],
+        default='JSON')
+    overwrite: bpy.props.BoolProperty(name="Overwrite", description="Replace an existing file", default=False)
+
+    @classmethod
+    def poll(cls, context):
+        return stored_rig_text(context.scene) is not None
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        try:
+            rig = load_stored_rig(context.scene)
+            path = bpy.path.abspath(self.filepath)
+            if self.file_format == 'JSON':
+                out = rig.save_json(path, overwrite=self.overwrite)
+            else:
+                out = rig.export_opencv_yaml(path, overwrite=self.overwrite)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Wrote {out}")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_refraction_report(bpy.types.Operator):
+    """Tabulate how far each housing's refraction moves image points, over distance"""
+
+    bl_idname = "uw_stereo.refraction_report"
+    bl_label = "Refraction Report"
+
+    report_text: bpy.props.StringProperty(name="Text", default="UW Stereo Refraction.md")
+
+    @classmethod
+    def poll(cls, context):
+        return stored_rig_text(context.scene) is not None
+
+    def execute(self, context):
+        settings = context.scene.uw_stereo
+        try:
+            rig = load_stored_rig(context.scene)
+            distances = _parse_distances(settings.table_distances)
+            ref = settings.reference_distance
+            parts = []
+            for name, cam in (("left", rig.left), ("right", rig.right)):
+                parts.append(describe_camera(name, cam))
+                if cam.port is not None:
+                    parts.append(format_table(refraction_table(cam, distances, reference_m=ref), reference_m=ref))
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        text = bpy.data.texts.get(self.report_text) or bpy.data.texts.new(self.report_text)
+        text.from_string("\n\n".join(parts) + "\n")
+        self.report({'INFO'}, f"Refraction report written to text '{text.name}'")
+        return {'FINISHED'}
+
+
+classes = (UWSTEREO_OT_load_rig, UWSTEREO_OT_export_rig, UWSTEREO_OT_refraction_report)

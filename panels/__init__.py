@@ -1,0 +1,17 @@
+"""UI drawing only: the "UW Stereo" tab of the 3D View sidebar."""
+
+import bpy
+
+from . import rig_panel
+
+classes = rig_panel.classes
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,41 @@
+"""Sidebar panel of the scene's stereo rig."""
+
+import bpy
+
+from ..operators.rig_store import load_stored_rig, stored_rig_text
+from ..uw_stereo_addon import UWStereoError
+from ..uw_stereo_addon.rig import describe_camera
+
+
+class UWSTEREO_PT_rig(bpy.types.Panel):
+    bl_label = "Rig"
+    bl_idname = "UWSTEREO_PT_rig"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "UW Stereo"
+
+    def draw(self, context):
+        layout = self.layout
+        settings = context.scene.uw_stereo
+        layout.operator("uw_stereo.load_rig", icon='FILE_FOLDER')
+        if stored_rig_text(context.scene) is None:
+            layout.label(text="No rig in this scene", icon='INFO')
+            return
+        try:
+            rig = load_stored_rig(context.scene)
+        except UWStereoError as e:
+            layout.label(text=str(e), icon='ERROR')
+            return
+        box = layout.box()
+        box.label(text=f"Baseline {rig.baseline_m * 1e3:.1f} mm")
+        for name, cam in (("left", rig.left), ("right", rig.right)):
+            for part in describe_camera(name, cam).split("; "):
+                box.label(text=part)
+        layout.operator("uw_stereo.export_rig", icon='EXPORT')
+        col = layout.column(align=True)
+        col.prop(settings, "table_distances")
+        col.prop(settings, "reference_distance")
+        col.operator("uw_stereo.refraction_report", icon='TEXT')
+
+
+classes = (UWSTEREO_PT_rig,)
