@@ -21,6 +21,7 @@ SYNOPSIS::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -172,37 +173,59 @@ class PinholeCamera:
             is False where the iteration did not converge (outside the region where the distortion
             polynomial is invertible); those entries are NaN.
         """
-        target = check_last_dim(xy_distorted, 2, "xy_distorted")
+        target_in = check_last_dim(xy_distorted, 2, "xy_distorted")
         if not self.has_distortion:
-            return target.copy(), np.all(np.isfinite(target), axis=-1)
+            return target_in.copy(), np.all(np.isfinite(target_in), axis=-1)
+        target = target_in.reshape(-1, 2)
         xy = target.copy()
-        active = np.all(np.isfinite(target), axis=-1)
-        ok = np.zeros(target.shape[:-1], dtype=bool)
+        ok = np.zeros(len(target), dtype=bool)
+        idx = np.flatnonzero(np.all(np.isfinite(target), axis=-1))
         for _ in range(max_iter):
-            if not active.any():
+            if idx.size == 0:
                 break
-            idx = np.nonzero(active)
             cur = xy[idx]
             f, J = self._distort_with_jacobian(cur, True)
             res = f - target[idx]
             det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
             with np.errstate(divide="ignore", invalid="ignore"):
-                dx = (J[:, 1, 1] * res[:, 0] - J[:, 0, 1] * res[:, 1]) / det
-                dy = (-J[:, 1, 0] * res[:, 0] + J[:, 0, 0] * res[:, 1]) / det
-            step = np.stack([dx, dy], axis=-1)
+                step = np.stack([J[:, 1, 1] * res[:, 0] - J[:, 0, 1] * res[:, 1],
+                                 J[:, 0, 0] * res[:, 1] - J[:, 1, 0] * res[:, 0]], axis=-1) / det[:, None]
             cur = cur - step
             xy[idx] = cur
             size = np.abs(step).max(axis=-1)
             done = size <= tol * (1.0 + np.abs(cur).max(axis=-1))
             bad = ~np.isfinite(size) | (det <= 0)
-            sel = tuple(i[done & ~bad] for i in idx)
-            ok[sel] = True
-            active[tuple(i[done | bad] for i in idx)] = False
-        # a converged Newton step does not prove we found the root: check the residual
-        f = self._distort_with_jacobian(np.where(ok[..., None], xy, 0.0), False)[0]
+            ok[idx[done & ~bad]] = True
+            idx = idx[~(done | bad)]
+        # a small Newton step does not prove we found the root: check the residual
+        f = self._distort_with_jacobian(np.where(ok[:, None], xy, 0.0), False)[0]
         ok &= np.all(np.abs(f - target) <= 1e-12 * (1.0 + np.abs(target)), axis=-1)
         xy[~ok] = np.nan
-        return xy, ok
+        return xy.reshape(target_in.shape), ok.reshape(target_in.shape[:-1])
+
+    @cached_property
+    def fov_radius(self) -> float:
+        """Largest undistorted normalised radius (tan of the angle off the optical axis) of any
+        pixel on the image border: directions farther out cannot be imaged, even where the
+        distortion polynomial folds them back into the image."""
+        w, h = self.image_size
+        u, v = np.arange(-0.5, w, 0.5), np.arange(-0.5, h, 0.5)
+        border = np.concatenate([np.stack([u, np.full_like(u, -0.5)], -1), np.stack([u, np.full_like(u, h - 0.5)], -1),
+                                 np.stack([np.full_like(v, -0.5), v], -1), np.stack([np.full_like(v, w - 0.5), v], -1)])
+        xy, ok = self.undistort_normalized(self.pixels_to_normalized(border))
+        if not ok.all():
+            raise CameraModelError(
+                "dist: the distortion cannot be inverted at the image border; the coefficients do not "
+                "describe a lens for this image size (check them, or their order k1, k2, p1, p2, k3)")
+        return float(np.linalg.norm(xy, axis=-1).max())
+
+    def in_view(self, directions) -> np.ndarray:
+        """True where camera-frame directions (..., 3) lie in front of the camera and within
+        :attr:`fov_radius` (0.1 % margin): where the distortion model is valid."""
+        v = check_last_dim(directions, 3, "directions")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.linalg.norm(v[..., :2], axis=-1) / v[..., 2]
+        return (v[..., 2] > 0) & (r <= self.fov_radius * 1.001)
 
     # ------------------------------------------------------------------ camera-frame maps
     def project(self, points_cam) -> np.ndarray:

@@ -52,7 +52,8 @@ class Rays(NamedTuple):
 class Projection(NamedTuple):
     """``pixels`` (..., 2) and ``valid`` (...). Pixels are NaN where the point cannot be imaged at all
     (inside or behind the port, beyond the critical angle, behind the camera); they are finite but
-    ``valid`` is False where the point images outside the sensor."""
+    ``valid`` is False where the point lies outside the field of view (outside the sensor, or so far
+    off-axis that the distortion polynomial would fold it back onto the sensor)."""
 
     pixels: np.ndarray
     valid: np.ndarray
@@ -183,4 +184,5 @@ class RefractiveCamera:
         v = self.air_directions(points_cam)
         px = self.pinhole.project(v)
         finite = np.all(np.isfinite(px), axis=-1)
-        return Projection(px, finite & self.pinhole.in_image(np.where(finite[..., None], px, -1e9)))
+        inside = self.pinhole.in_image(np.where(finite[..., None], px, -1.0)) & self.pinhole.in_view(v)
+        return Projection(px, finite & inside)

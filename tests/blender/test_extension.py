@@ -1,0 +1,196 @@
+"""The extension in real Blender (bpy module): manifest, install from a zip, registration,
+operators headless, the panel's draw(), save/reload, and a clean unregister."""
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ADDON, REPO, addon_utils, bpy
+
+from uw_stereo_addon import StereoRig
+from uw_stereo_addon.refraction_table import format_table, refraction_table
+
+SAMPLE_RIG = REPO / "sample_projects" / "flat_port_pair" / "rig.json"
+OPERATORS = ("load_rig", "export_rig", "refraction_report")
+
+
+def blender_ext_cli():
+    """Blender's extension CLI, shipped inside the bpy module (bpy/<version>/scripts/...)."""
+    scripts = Path(bpy.__file__).resolve().parents[2]  # .../scripts/modules/bpy/__init__.py
+    return scripts / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
+
+
+def test_manifest_passes_blender_validate():
+    out = subprocess.run([sys.executable, str(blender_ext_cli()), "validate", str(REPO)],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_zip_installs_and_enables_in_a_fresh_blender(tmp_path):
+    """Build the zip with the project's build script, install it the way a user does (from a file,
+    into a local repository), enable it, run an operator, uninstall: in a separate Blender process."""
+    dist = tmp_path / "dist"
+    build = subprocess.run([sys.executable, str(REPO / "scripts" / "build_extension.py"), "--no-wheels",
+                            "--output-dir", str(dist)], capture_output=True, text=True)
+    assert build.returncode == 0, build.stdout + build.stderr
+    (zip_path,) = dist.glob("uw_stereo-*.zip")
+    script = textwrap.dedent(f"""
+        import os, sys
+        os.environ["BLENDER_USER_RESOURCES"] = {str(tmp_path / "user")!r}
+        import bpy, addon_utils
+        repo = bpy.context.preferences.extensions.repos.new(
+            name="local", module="local", custom_directory={str(tmp_path / "repo")!r}, source='USER')
+        bpy.ops.extensions.package_install_files(filepath={str(zip_path)!r}, repo="local",
+                                                 enable_on_install=True, overwrite=True)
+        assert "bl_ext.local.uw_stereo" in {{m.__name__ for m in addon_utils.modules()}}
+        assert addon_utils.check("bl_ext.local.uw_stereo")[1], "not enabled"
+        assert hasattr(bpy.types.Scene, "uw_stereo")
+        bpy.ops.uw_stereo.load_rig(filepath={str(SAMPLE_RIG)!r})
+        assert "UW Stereo Rig.json" in bpy.data.texts
+        addon_utils.disable("bl_ext.local.uw_stereo", default_set=True)
+        assert not hasattr(bpy.types.Scene, "uw_stereo")
+        print("INSTALLED-OK")
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path)
+    assert "INSTALLED-OK" in out.stdout, out.stdout[-3000:] + out.stderr[-3000:]
+
+
+def test_everything_registers(addon):
+    assert hasattr(bpy.types, "UWSTEREO_PT_rig")
+    assert hasattr(bpy.types.Scene, "uw_stereo")
+    for op in OPERATORS:
+        assert hasattr(bpy.ops.uw_stereo, op) and getattr(bpy.ops.uw_stereo, op).poll() in (True, False)
+    assert bpy.context.scene.uw_stereo.rig_text == "UW Stereo Rig.json"
+
+
+def test_disable_leaves_nothing_behind(extension_repo):
+    before = {name for name in dir(bpy.types) if name.startswith("UWSTEREO")}
+    assert not before
+    addon_utils.enable(ADDON, default_set=True)
+    assert {name for name in dir(bpy.types) if name.startswith("UWSTEREO")}
+    addon_utils.disable(ADDON, default_set=True)
+    assert not {name for name in dir(bpy.types) if name.startswith("UWSTEREO")}
+    assert not hasattr(bpy.types.Scene, "uw_stereo")
+    assert not any(hasattr(bpy.ops.uw_stereo, op) and getattr(bpy.ops.uw_stereo, op).idname_py() in
+                   dir(bpy.ops.uw_stereo) for op in OPERATORS)
+
+
+def test_load_rig_stores_it_exactly(addon):
+    assert bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG)) == {'FINISHED'}
+    text = bpy.data.texts["UW Stereo Rig.json"]
+    assert StereoRig.from_dict(json.loads(text.as_string())).equals(StereoRig.load_json(SAMPLE_RIG))
+
+
+def test_load_rig_refuses_to_replace_silently(addon):
+    bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
+    bpy.data.texts["UW Stereo Rig.json"].from_string(bpy.data.texts["UW Stereo Rig.json"].as_string() + " ")
+    kept = bpy.data.texts["UW Stereo Rig.json"].as_string()
+    with pytest.raises(RuntimeError, match="already holds a rig"):
+        bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
+    assert bpy.data.texts["UW Stereo Rig.json"].as_string() == kept
+    assert bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG), replace_existing=True) == {'FINISHED'}
+
+
+@pytest.mark.parametrize("content, match", [
+    ("{not json", "not valid JSON"),
+    (json.dumps({"schema_version": 1}), "left: missing field"),
+])
+def test_bad_rig_file_is_a_clear_error(addon, tmp_path, content, match):
+    path = tmp_path / "bad.json"
+    path.write_text(content)
+    with pytest.raises(RuntimeError, match=match):
+        bpy.ops.uw_stereo.load_rig(filepath=str(path))
+    assert "UW Stereo Rig.json" not in bpy.data.texts
+
+
+def test_refraction_report_equals_core(addon):
+    assert not bpy.ops.uw_stereo.refraction_report.poll()
+    bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
+    settings = bpy.context.scene.uw_stereo
+    settings.table_distances = "0.8 2 4"
+    settings.reference_distance = 2.0
+    assert bpy.ops.uw_stereo.refraction_report() == {'FINISHED'}
+    report = bpy.data.texts["UW Stereo Refraction.md"].as_string()
+    rig = StereoRig.load_json(SAMPLE_RIG)
+    for cam in (rig.left, rig.right):
+        assert format_table(refraction_table(cam, [0.8, 2.0, 4.0], reference_m=2.0), reference_m=2.0) in report
+    settings.table_distances = "0.8 far"
+    with pytest.raises(RuntimeError, match="distances"):
+        bpy.ops.uw_stereo.refraction_report()
+
+
+def test_export_rig(addon, tmp_path):
+    bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
+    out = tmp_path / "rig.json"
+    assert bpy.ops.uw_stereo.export_rig(filepath=str(out), file_format='JSON') == {'FINISHED'}
+    assert StereoRig.load_json(out).equals(StereoRig.load_json(SAMPLE_RIG))
+    with pytest.raises(RuntimeError, match="already exists"):
+        bpy.ops.uw_stereo.export_rig(filepath=str(out), file_format='JSON')
+    assert bpy.ops.uw_stereo.export_rig(filepath=str(tmp_path / "rig.yaml"), file_format='YAML') == {'FINISHED'}
+    import cv2
+
+    fs = cv2.FileStorage(str(tmp_path / "rig.yaml"), cv2.FILE_STORAGE_READ)
+    np.testing.assert_array_equal(fs.getNode("K1").mat(), StereoRig.load_json(SAMPLE_RIG).left.pinhole.K)
+    fs.release()
+
+
+def test_rig_survives_save_and_reload(addon, tmp_path):
+    bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
+    blend = tmp_path / "session.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert "UW Stereo Rig.json" not in bpy.data.texts
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    from importlib import import_module
+
+    store = import_module(f"{ADDON}.operators.rig_store")
+    assert store.load_stored_rig(bpy.context.scene).to_dict() == StereoRig.load_json(SAMPLE_RIG).to_dict()
+
+
+class _Layout:
+    """Records what a panel draws; checks that every prop() names a real property."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def _child(self, *args, **kwargs):
+        return _Layout(self.log)
+
+    box = column = row = _child
+
+    def label(self, *, text="", icon='NONE'):
+        self.log.append(("label", text, icon))
+
+    def operator(self, idname, **kwargs):
+        module, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, module), name), idname
+        self.log.append(("operator", idname))
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties, name
+        self.log.append(("prop", name))
+
+
+def _draw(panel_cls):
+    log = []
+    panel = type("P", (), {"layout": _Layout(log)})()
+    panel_cls.draw(panel, bpy.context)
+    return log
+
+
+def test_panel_draws_in_every_state(addon):
+    panel = bpy.types.UWSTEREO_PT_rig
+    empty = _draw(panel)
+    assert ("label", "No rig in this scene", 'INFO') in empty
+    bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
+    loaded = _draw(panel)
+    assert ("label", "Baseline 250.0 mm", 'NONE') in loaded
+    assert ("operator", "uw_stereo.refraction_report") in loaded
+    bpy.data.texts["UW Stereo Rig.json"].from_string("{broken")
+    broken = _draw(panel)
+    assert any(entry[0] == "label" and entry[2] == 'ERROR' for entry in broken)

@@ -1,0 +1,60 @@
+"""The command line: the main job on the sample project, the other commands, errors."""
+
+import subprocess
+import sys
+
+import cv2
+
+from conftest import REPO
+
+SAMPLE = REPO / "sample_projects" / "flat_port_pair"
+
+
+def cli(*args, cwd=REPO):
+    return subprocess.run([sys.executable, "-m", "uw_stereo_addon", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True)
+
+
+def test_main_job_on_sample_project():
+    out = cli("run", SAMPLE)
+    assert out.returncode == 0, out.stderr
+    assert "baseline 250.0 mm" in out.stdout
+    assert out.stdout.count("round trip") == 2
+    # the table: refraction moves points by ~100+ px; the pinhole fitted at 1.5 m is good only there
+    rows = [line for line in out.stdout.splitlines() if line.startswith("| 1.50 |")]
+    assert len(rows) == 2
+    rows_far = [line for line in out.stdout.splitlines() if line.startswith("| 10.00 |")]
+    mean_at_ref = float(rows[0].split("|")[3].split("/")[0])
+    mean_far = float(rows_far[0].split("|")[3].split("/")[0])
+    assert mean_far > 10 * mean_at_ref
+
+
+def test_round_trip_figures_are_tiny():
+    out = cli("run", SAMPLE)
+    figures = [float(line.rsplit("max", 1)[1].split()[0]) for line in out.stdout.splitlines() if "round trip" in line]
+    assert max(figures) < 1e-6
+
+
+def test_export_yaml_and_refusal(tmp_path):
+    out = cli("export-yaml", SAMPLE / "rig.json", tmp_path / "s.yaml")
+    assert out.returncode == 0, out.stderr
+    fs = cv2.FileStorage(str(tmp_path / "s.yaml"), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("K1").mat().shape == (3, 3)
+    fs.release()
+    again = cli("export-yaml", SAMPLE / "rig.json", tmp_path / "s.yaml")
+    assert again.returncode == 2 and "already exists" in again.stderr
+
+
+def test_water_index_command():
+    out = cli("water-index", "--temperature", "20", "--salinity", "0", "--wavelength", "589.3")
+    assert out.returncode == 0 and abs(float(out.stdout) - 1.3330) < 2e-4
+
+
+def test_errors_are_one_line(tmp_path):
+    out = cli("run", tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.strip().startswith("error:") and "no rig.json" in out.stderr
+    assert "Traceback" not in out.stderr
+    (tmp_path / "rig.json").write_text("{}")
+    out = cli("run", tmp_path)
+    assert out.returncode == 2 and "schema_version: missing field" in out.stderr
