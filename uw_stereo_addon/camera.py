@@ -248,6 +248,18 @@ class PinholeCamera:
         xy, _ = self.undistort_normalized(self.pixels_to_normalized(pixels))
         return self.normalized_to_pixels(xy)
 
+    def scaled(self, factor: float) -> "PinholeCamera":
+        """The same camera for an image resized by ``factor`` (e.g. 0.2 for 1600x1200 -> 320x240):
+        K scaled about the pixel-edge origin, so x' + 0.5 = factor (x + 0.5); distortion unchanged.
+        The new size must come out whole."""
+        w, h = self.image_size
+        size = (w * factor, h * factor)
+        if not all(abs(v - round(v)) < 1e-9 for v in size):
+            raise CameraModelError(f"scaled: {w}x{h} px times {factor} is not a whole number of pixels")
+        S = np.diag([factor, factor, 1.0])
+        S[:2, 2] = 0.5 * factor - 0.5
+        return PinholeCamera(K=S @ self.K, image_size=tuple(int(round(v)) for v in size), dist=self.dist)
+
     def pixel_grid(self, step: float = 1.0) -> np.ndarray:
         """Pixel centres (h', w', 2) covering the whole image every ``step`` px, edges included."""
         w, h = self.image_size

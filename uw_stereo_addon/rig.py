@@ -79,6 +79,13 @@ class StereoRig:
         """Points (..., 3) in the right camera frame -> the left camera frame (metres)."""
         return (np.asarray(points_right, dtype=float) - self.T) @ self.R
 
+    def scaled(self, factor: float) -> "StereoRig":
+        """The same rig for images resized by ``factor`` (see :meth:`PinholeCamera.scaled`)."""
+        return StereoRig(
+            left=RefractiveCamera(pinhole=self.left.pinhole.scaled(factor), port=self.left.port),
+            right=RefractiveCamera(pinhole=self.right.pinhole.scaled(factor), port=self.right.port),
+            R=self.R, T=self.T, metadata=dict(self.metadata))
+
     def equals(self, other: "StereoRig") -> bool:
         """Exact equality of every parameter (metadata included)."""
         return (

@@ -28,7 +28,7 @@ def make_rig() -> StereoRig:
                               image_size=(1600, 1200), dist=(-0.04, 0.015, 0.0, 0.0, 0.0)),
         port=FlatPort(normal=normal_from_tilt(2.0, 60.0), interface_distance_m=0.070, glass_thickness_m=0.025,
                       n_glass=1.517, n_water=n_water))
-    yaw = np.radians(-3.0)  # the right camera turned 3 degrees towards the left one
+    yaw = np.radians(3.0)  # the right camera turned 3 degrees towards the left one (converging)
     R = np.array([[np.cos(yaw), 0.0, np.sin(yaw)], [0.0, 1.0, 0.0], [-np.sin(yaw), 0.0, np.cos(yaw)]])
     return StereoRig(left=left, right=right, R=R, T=[-0.25, 0.0, 0.0],
                      metadata={"name": "flat_port_pair", "note": "synthetic sample rig, sea water 15 degC 35 psu"})
