@@ -21,6 +21,24 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
         description="Distance at which the refraction-absorbing pinhole of the report is fitted",
         default=1.5, min=0.05, soft_max=20.0, unit='LENGTH',
     )
+    # ---- synthetic scene and rendering
+    target_spec: bpy.props.StringProperty(
+        name="Target", description="Target spec, e.g. chessboard:9x6:40 (inner corners cols x rows, square mm)",
+        default="chessboard:9x6:40")
+    emissive_target: bpy.props.BoolProperty(
+        name="Emissive", description="Self-lit target (exact geometry, no lights); off: diffuse target and a sun",
+        default=True)
+    pose_count: bpy.props.IntProperty(name="Poses", description="Number of target poses", default=12, min=1, max=500)
+    depth_near: bpy.props.FloatProperty(name="Near (m)", default=1.0, min=0.05, unit='LENGTH')
+    depth_far: bpy.props.FloatProperty(name="Far (m)", default=2.5, min=0.05, unit='LENGTH')
+    max_tilt_deg: bpy.props.FloatProperty(name="Max Tilt (deg)", default=40.0, min=0.0, max=75.0)
+    seed: bpy.props.IntProperty(name="Seed", description="Seed of the poses and of Cycles", default=0, min=0)
+    samples: bpy.props.IntProperty(name="Samples", default=16, min=1, max=4096)
+    device: bpy.props.EnumProperty(
+        name="Device", items=[('CPU', "CPU", "Render on the CPU"), ('GPU', "GPU", "Render on the GPU"),
+                              ('AUTO', "Auto", "GPU when Cycles sees one, else CPU")], default='CPU')
+    output_dir: bpy.props.StringProperty(name="Output", description="Stereo-set folder to write (left/, right/)",
+                                         subtype='DIR_PATH', default="//stereo_set")
 
 
 classes = (UWSTEREO_PG_settings,)

@@ -20,6 +20,7 @@ import numpy as np
 from ..uw_stereo_addon import StereoRig, UWStereoError
 from ..uw_stereo_addon.files import OutputExistsError, atomic_write_text
 from ..uw_stereo_addon.synthetic import Pose, distortion_canvas
+from .node_trees import node_tree
 from .rig_builder import SIDES, apply_render_settings, blender_intrinsics
 from .scene_builder import place_target
 
@@ -45,7 +46,7 @@ def gpu_available() -> bool:
 
 def configure_cycles(scene, *, samples: int = 16, seed: int = 0, device: str = 'CPU') -> str:
     """Cycles settings for geometric ground truth: pure refraction paths, no denoising, box pixel
-    filter, Standard view transform, black world. ``device``: 'CPU', 'GPU' or 'AUTO' (GPU when
+    filter, Standard view transform, no dithering, black world. ``device``: 'CPU', 'GPU' or 'AUTO' (GPU when
     available). Returns the device used."""
     scene.render.engine = 'CYCLES'
     cyc = scene.cycles
@@ -69,10 +70,10 @@ def configure_cycles(scene, *, samples: int = 16, seed: int = 0, device: str = '
     scene.view_settings.look = 'None'
     scene.view_settings.exposure = 0.0
     scene.view_settings.gamma = 1.0
+    scene.render.dither_intensity = 0.0  # no noise added when quantising to 8 bits
     if scene.world is None:
         scene.world = bpy.data.worlds.new("UW World")
-    scene.world.use_nodes = True
-    background = scene.world.node_tree.nodes.get("Background")
+    background = node_tree(scene.world).nodes.get("Background")
     if background is not None:
         background.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
     image = scene.render.image_settings

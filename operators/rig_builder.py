@@ -32,6 +32,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon import FlatPort, PinholeCamera, RefractiveCamera, StereoRig, UWStereoError
+from .node_trees import node_tree
 
 COLLECTION = "UW Stereo Rig"
 ROOT = "UW Rig"
@@ -139,8 +140,8 @@ def port_half_sizes(cam: RefractiveCamera, margin: float = 1.25) -> tuple[float,
 
 def _refraction_material(name: str, ior: float) -> bpy.types.Material:
     mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    tree = node_tree(mat)
+    nodes, links = tree.nodes, tree.links
     nodes.clear()
     bsdf = nodes.new("ShaderNodeBsdfRefraction")
     bsdf.distribution = 'GGX'
@@ -272,8 +273,17 @@ def _close(a, b, scale=1.0) -> bool:
 def read_rig(root) -> tuple[StereoRig, list[str]]:
     """The StereoRig that the scene renders, and the differences from the exact stored rig (empty
     when the scene was not changed; the stored doubles are then returned exactly)."""
-    stored = StereoRig.from_dict(json.loads(root[RIG_PROPERTY])) if RIG_PROPERTY in root else None
-    scene = bpy.context.scene
+    scene_rig, diffs = read_rig_from_blender_data(root)
+    if RIG_PROPERTY not in root:
+        return scene_rig, diffs + ["no exact rig is stored on the rig object: values are Blender's float32 ones"]
+    stored = StereoRig.from_dict(json.loads(root[RIG_PROPERTY]))
+    diffs += _differences(stored.to_dict(), scene_rig.to_dict())
+    return (stored, diffs) if not diffs else (scene_rig, diffs)
+
+
+def read_rig_from_blender_data(root) -> tuple[StereoRig, list[str]]:
+    """The StereoRig rebuilt from Blender's own (float32) data: camera settings, object transforms
+    and glass IORs; with notes on edits that cannot be represented (a camera moved in its frame)."""
     objects = bpy.data.objects
     cams, frames = [], []
     diffs = []
@@ -309,11 +319,8 @@ def read_rig(root) -> tuple[StereoRig, list[str]]:
     left_from_right = np.linalg.inv(frames[0]) @ frames[1]
     R = _nearest_rotation(left_from_right[:3, :3]).T
     T = -R @ left_from_right[:3, 3]
-    scene_rig = StereoRig(left=cams[0], right=cams[1], R=R, T=T, metadata=stored.metadata if stored else {})
-    if stored is None:
-        return scene_rig, ["no exact rig is stored on the rig object: values are Blender's float32 ones"]
-    diffs += _differences(stored.to_dict(), scene_rig.to_dict())
-    return (stored, diffs) if not diffs else (scene_rig, diffs)
+    metadata = json.loads(root[RIG_PROPERTY]).get("metadata", {}) if RIG_PROPERTY in root else {}
+    return StereoRig(left=cams[0], right=cams[1], R=R, T=T, metadata=metadata), diffs
 
 
 def _nearest_rotation(M: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ from mathutils import Matrix
 
 from ..uw_stereo_addon.synthetic import Pose
 from ..uw_stereo_addon.targets import Chessboard
+from .node_trees import node_tree
 from .rig_builder import ROOT, RigBuildError
 
 COLLECTION = "UW Stereo Targets"
@@ -21,8 +22,8 @@ TARGET = "UW Target"
 
 def _material(name: str, colour: float, emissive: bool) -> bpy.types.Material:
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    tree = node_tree(mat)
+    nodes, links = tree.nodes, tree.links
     nodes.clear()
     out = nodes.new("ShaderNodeOutputMaterial")
     if emissive:

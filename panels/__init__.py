@@ -2,9 +2,9 @@
 
 import bpy
 
-from . import rig_panel
+from . import render_panel, rig_panel
 
-classes = rig_panel.classes
+classes = rig_panel.classes + render_panel.classes
 
 
 def register():

@@ -100,7 +100,7 @@ class RefractiveCamera:
         v = self.pinhole.backproject(pixels)
         valid = np.all(np.isfinite(v), axis=-1)
         if self.port is None:
-            return Rays(np.where(valid[..., None], 0.0, np.nan), v, valid)
+            return Rays(np.where(valid[..., None], np.zeros_like(v), np.nan), v, valid)
         port = self.port
         n = port.normal
         cos_a = v @ n

@@ -158,6 +158,7 @@ def test_in_air_camera():
     assert proj.valid.tolist() == [True, False]
     rays = cam.backproject([[10.0, 20.0]])
     np.testing.assert_allclose(rays.origins, 0.0)
+    assert cam.backproject([10.0, 20.0]).origins.shape == (3,)
 
 
 def test_broadcasting():

@@ -1,0 +1,222 @@
+"""Operators of the virtual rig and the synthetic scenes: build the rig, read it back, add a
+target, generate poses, render a stereo set (modal with progress and Esc; synchronous headless)."""
+
+import json
+
+import bpy
+import numpy as np
+
+from ..uw_stereo_addon import UWStereoError
+from ..uw_stereo_addon.synthetic import Pose, sample_poses
+from ..uw_stereo_addon.targets import parse_target
+from . import render, rig_builder, scene_builder
+from .rig_store import load_stored_rig, store_rig, stored_rig_text
+
+POSES_TEXT = "UW Stereo Poses.json"
+
+
+def _outline_points(target) -> np.ndarray:
+    x0, y0, x1, y1 = target.outline
+    return np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
+
+
+def stored_poses() -> tuple[str, list[Pose]]:
+    """(target spec, poses) of the scene's pose list; raises UWStereoError if there is none."""
+    text = bpy.data.texts.get(POSES_TEXT)
+    if text is None:
+        raise UWStereoError("no poses in this file: generate poses first")
+    data = json.loads(text.as_string())
+    return data["target"], [Pose(np.array(p["R"]), np.array(p["t_m"])) for p in data["poses"]]
+
+
+class UWSTEREO_OT_build_rig(bpy.types.Operator):
+    """Build the virtual housing rig (cameras, glass ports, water) of the scene's stereo rig"""
+
+    bl_idname = "uw_stereo.build_rig"
+    bl_label = "Build Virtual Rig"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    replace_existing: bpy.props.BoolProperty(name="Replace Existing", default=False,
+                                             description="Replace a virtual rig already in the file")
+
+    @classmethod
+    def poll(cls, context):
+        return stored_rig_text(context.scene) is not None
+
+    def execute(self, context):
+        try:
+            rig = load_stored_rig(context.scene)
+            rig_builder.build_rig(context.scene, rig, replace=self.replace_existing)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        if rig.left.pinhole.has_distortion or rig.right.pinhole.has_distortion:
+            self.report({'INFO'}, "Built the virtual rig; Blender cannot show lens distortion in the viewport, "
+                                  "renders apply it exactly after rendering")
+        else:
+            self.report({'INFO'}, "Built the virtual rig")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_rig_from_scene(bpy.types.Operator):
+    """Read the stereo rig back from the virtual rig in the scene (after moving cameras or ports)"""
+
+    bl_idname = "uw_stereo.rig_from_scene"
+    bl_label = "Rig From Scene"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return rig_builder.ROOT in bpy.data.objects
+
+    def execute(self, context):
+        try:
+            rig, diffs = rig_builder.read_rig(bpy.data.objects[rig_builder.ROOT])
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        store_rig(context.scene, rig)
+        if diffs:
+            self.report({'WARNING'}, f"Rig read from the scene, {len(diffs)} value(s) changed: " + "; ".join(diffs[:3]))
+        else:
+            self.report({'INFO'}, "The scene matches the stored rig exactly")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_add_target(bpy.types.Operator):
+    """Add the calibration target of the Target spec to the scene"""
+
+    bl_idname = "uw_stereo.add_target"
+    bl_label = "Add Target"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    replace_existing: bpy.props.BoolProperty(name="Replace Existing", default=False)
+
+    def execute(self, context):
+        settings = context.scene.uw_stereo
+        try:
+            target = parse_target(settings.target_spec)
+            scene_builder.build_chessboard(context.scene, target, emissive=settings.emissive_target,
+                                           replace=self.replace_existing)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Added {target.spec}")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_generate_poses(bpy.types.Operator):
+    """Generate target poses seen by both cameras over the image, and show the first"""
+
+    bl_idname = "uw_stereo.generate_poses"
+    bl_label = "Generate Poses"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return rig_builder.ROOT in bpy.data.objects and scene_builder.TARGET in bpy.data.objects
+
+    def execute(self, context):
+        s = context.scene.uw_stereo
+        try:
+            rig, _ = rig_builder.read_rig(bpy.data.objects[rig_builder.ROOT])
+            target = parse_target(bpy.data.objects[scene_builder.TARGET]["uw_target"])
+            poses = sample_poses(rig, _outline_points(target), s.pose_count, depth_range_m=(s.depth_near, s.depth_far),
+                                 max_tilt_deg=s.max_tilt_deg, seed=s.seed)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        text = bpy.data.texts.get(POSES_TEXT) or bpy.data.texts.new(POSES_TEXT)
+        text.from_string(json.dumps({"target": target.spec, "seed": s.seed, "poses": [p.to_dict() for p in poses]},
+                                    indent=1) + "\n")
+        scene_builder.place_target(bpy.data.objects[scene_builder.TARGET], poses[0])
+        self.report({'INFO'}, f"{len(poses)} poses at {s.depth_near:g}-{s.depth_far:g} m")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_render_set(bpy.types.Operator):
+    """Render left/right images of every pose with Cycles, with ground_truth.json (Esc cancels)"""
+
+    bl_idname = "uw_stereo.render_set"
+    bl_label = "Render Stereo Set"
+
+    overwrite: bpy.props.BoolProperty(name="Overwrite", default=False,
+                                      description="Replace images already in the output folder")
+
+    _timer = None
+    _jobs = None
+
+    @classmethod
+    def poll(cls, context):
+        return (rig_builder.ROOT in bpy.data.objects and scene_builder.TARGET in bpy.data.objects
+                and POSES_TEXT in bpy.data.texts)
+
+    def _start(self, context):
+        scene = context.scene
+        s = scene.uw_stereo
+        rig, diffs = rig_builder.read_rig(bpy.data.objects[rig_builder.ROOT])
+        spec, poses = stored_poses()
+        target_obj = bpy.data.objects[scene_builder.TARGET]
+        if target_obj["uw_target"] != spec:
+            raise UWStereoError(f"the poses were generated for {spec}, the scene's target is "
+                                f"{target_obj['uw_target']}: generate poses again")
+        device = render.configure_cycles(scene, samples=s.samples, seed=s.seed, device=s.device)
+        info = {"engine": "CYCLES", "device": device, "samples": s.samples, "seed": s.seed,
+                "blender": bpy.app.version_string, "rig_changed_in_scene": diffs}
+        return render.iter_render_set(scene, rig, target_obj, parse_target(spec), poses,
+                                      bpy.path.abspath(s.output_dir), overwrite=self.overwrite, render_info=info)
+
+    def execute(self, context):
+        try:
+            self._jobs = self._start(context)
+            if bpy.app.background:
+                for done, total, name in self._jobs:
+                    print(f"uw_stereo.render_set: {done}/{total} {name}", flush=True)
+                self.report({'INFO'}, f"Rendered the stereo set into {context.scene.uw_stereo.output_dir}")
+                return {'FINISHED'}
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.05, window=context.window)
+        wm.modal_handler_add(self)
+        wm.progress_begin(0, 1)
+        return {'RUNNING_MODAL'}
+
+    def modal(self, context, event):
+        if event.type == 'ESC':
+            self._jobs.close()
+            self._finish(context)
+            self.report({'WARNING'}, "Rendering cancelled; the images already written are complete")
+            return {'CANCELLED'}
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        try:
+            done, total, name = next(self._jobs)
+        except StopIteration:
+            self._finish(context)
+            self.report({'INFO'}, "Rendered the stereo set")
+            return {'FINISHED'}
+        except UWStereoError as e:
+            self._finish(context)
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        context.window_manager.progress_update(done / total)
+        if context.area:
+            context.area.header_text_set(f"UW Stereo: rendered {done}/{total} ({name}), Esc to cancel")
+        return {'RUNNING_MODAL'}
+
+    def _finish(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        if context.area:
+            context.area.header_text_set(None)
+
+    def cancel(self, context):
+        self._jobs.close()
+        self._finish(context)
+
+
+classes = (UWSTEREO_OT_build_rig, UWSTEREO_OT_rig_from_scene, UWSTEREO_OT_add_target, UWSTEREO_OT_generate_poses,
+           UWSTEREO_OT_render_set)
