@@ -1,8 +1,8 @@
 """Bridge: synthetic targets in the Blender scene (collection "UW Stereo Targets").
 
-A target is exact geometry (see uw_stereo_addon.targets): its feature points are mesh vertices, so
-the ground truth needs no texture sampling assumptions. Emissive targets (default) need no lights;
-lit targets get a diffuse material and a sun.
+A target is exact geometry (see uw_stereo_addon.targets): its feature points are defined by the
+mesh itself, so the ground truth needs no assumptions about texture sampling. Emissive targets
+(default) need no lights; lit targets get diffuse materials and a sun.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon.synthetic import Pose
-from ..uw_stereo_addon.targets import Chessboard
+from ..uw_stereo_addon.targets import BLACK, GREY, TEXTURED, WHITE
 from .node_trees import node_tree
 from .rig_builder import ROOT, RigBuildError
 
@@ -20,7 +20,8 @@ COLLECTION = "UW Stereo Targets"
 TARGET = "UW Target"
 
 
-def _material(name: str, colour: float, emissive: bool) -> bpy.types.Material:
+def _material(name: str, kind: int, emissive: bool) -> bpy.types.Material:
+    """One of the target materials (uw_stereo_addon.targets WHITE, BLACK, GREY, TEXTURED)."""
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     tree = node_tree(mat)
     nodes, links = tree.nodes, tree.links
@@ -28,13 +29,28 @@ def _material(name: str, colour: float, emissive: bool) -> bpy.types.Material:
     out = nodes.new("ShaderNodeOutputMaterial")
     if emissive:
         shader = nodes.new("ShaderNodeEmission")
-        shader.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
-        shader.inputs["Strength"].default_value = colour
-        links.new(shader.outputs["Emission"], out.inputs["Surface"])
+        colour, strength = shader.inputs["Color"], shader.inputs["Strength"]
+        strength.default_value = 1.0
     else:
         shader = nodes.new("ShaderNodeBsdfDiffuse")
-        shader.inputs["Color"].default_value = (colour, colour, colour, 1.0)
-        links.new(shader.outputs["BSDF"], out.inputs["Surface"])
+        colour = shader.inputs["Color"]
+    links.new(shader.outputs[0], out.inputs["Surface"])
+    if kind == TEXTURED:
+        # non-repeating, high-contrast texture fixed to the object (moves with it, same in both views)
+        coords = nodes.new("ShaderNodeTexCoord")
+        noise = nodes.new("ShaderNodeTexNoise")
+        noise.inputs["Scale"].default_value = 40.0
+        noise.inputs["Detail"].default_value = 6.0
+        ramp = nodes.new("ShaderNodeValToRGB")
+        ramp.color_ramp.elements[0].position, ramp.color_ramp.elements[1].position = 0.35, 0.65
+        links.new(coords.outputs["Object"], noise.inputs["Vector"])
+        links.new(noise.outputs["Fac"], ramp.inputs["Fac"])
+        links.new(ramp.outputs["Color"], colour)
+    else:
+        value = {WHITE: 1.0, BLACK: 0.0, GREY: 0.35}[kind]
+        if not emissive:
+            value = max(value * 0.9, 0.03)  # paper-like albedos
+        colour.default_value = (value, value, value, 1.0)
     return mat
 
 
@@ -46,26 +62,26 @@ def _collection(scene) -> bpy.types.Collection:
     return coll
 
 
-def build_chessboard(scene, board: Chessboard, *, emissive: bool = True, replace: bool = False) -> bpy.types.Object:
-    """The board as a mesh object "UW Target" (white and black faces, two materials)."""
+def build_target(scene, target, *, emissive: bool = True, replace: bool = False) -> bpy.types.Object:
+    """The target (any of uw_stereo_addon.targets) as the mesh object "UW Target"."""
     if TARGET in bpy.data.objects:
         if not replace:
             raise RigBuildError(f"the file already has an object '{TARGET}'; build with 'Replace Existing'")
         old = bpy.data.objects[TARGET]
         mesh = old.data
         bpy.data.objects.remove(old)
-        if mesh.users == 0:
+        if mesh is not None and mesh.users == 0:
             bpy.data.meshes.remove(mesh)
-    vertices, quads, dark = board.mesh()
+    geometry = target.mesh()
     mesh = bpy.data.meshes.new(TARGET)
-    mesh.from_pydata(vertices, [], quads)
-    mesh.materials.append(_material("UW Target White", 1.0, emissive))
-    mesh.materials.append(_material("UW Target Black", 0.0 if emissive else 0.03, emissive))
-    mesh.polygons.foreach_set("material_index", dark.astype(np.int32))
+    mesh.from_pydata(geometry.vertices, [], [list(f) for f in geometry.faces])
+    for kind, name in ((WHITE, "White"), (BLACK, "Black"), (GREY, "Grey"), (TEXTURED, "Textured")):
+        mesh.materials.append(_material(f"UW Target {name}{'' if emissive else ' Lit'}", kind, emissive))
+    mesh.polygons.foreach_set("material_index", geometry.materials.astype(np.int32))
     mesh.update()
     obj = bpy.data.objects.new(TARGET, mesh)
     _collection(scene).objects.link(obj)
-    obj["uw_target"] = board.spec
+    obj["uw_target"] = target.spec
     if not emissive and "UW Sun" not in bpy.data.objects:
         sun = bpy.data.objects.new("UW Sun", bpy.data.lights.new("UW Sun", 'SUN'))
         sun.data.energy = 3.0

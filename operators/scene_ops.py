@@ -15,11 +15,6 @@ from .rig_store import load_stored_rig, store_rig, stored_rig_text
 POSES_TEXT = "UW Stereo Poses.json"
 
 
-def _outline_points(target) -> np.ndarray:
-    x0, y0, x1, y1 = target.outline
-    return np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
-
-
 def stored_poses() -> tuple[str, list[Pose]]:
     """(target spec, poses) of the scene's pose list; raises UWStereoError if there is none."""
     text = bpy.data.texts.get(POSES_TEXT)
@@ -84,7 +79,7 @@ class UWSTEREO_OT_rig_from_scene(bpy.types.Operator):
 
 
 class UWSTEREO_OT_add_target(bpy.types.Operator):
-    """Add the calibration target of the Target spec to the scene"""
+    """Add the target of the Target spec (chessboard, ChArUco, circles, scale bar, specimens, surface)"""
 
     bl_idname = "uw_stereo.add_target"
     bl_label = "Add Target"
@@ -96,7 +91,7 @@ class UWSTEREO_OT_add_target(bpy.types.Operator):
         settings = context.scene.uw_stereo
         try:
             target = parse_target(settings.target_spec)
-            scene_builder.build_chessboard(context.scene, target, emissive=settings.emissive_target,
+            scene_builder.build_target(context.scene, target, emissive=settings.emissive_target,
                                            replace=self.replace_existing)
         except UWStereoError as e:
             self.report({'ERROR'}, str(e))
@@ -121,7 +116,7 @@ class UWSTEREO_OT_generate_poses(bpy.types.Operator):
         try:
             rig, _ = rig_builder.read_rig(bpy.data.objects[rig_builder.ROOT])
             target = parse_target(bpy.data.objects[scene_builder.TARGET]["uw_target"])
-            poses = sample_poses(rig, _outline_points(target), s.pose_count, depth_range_m=(s.depth_near, s.depth_far),
+            poses = sample_poses(rig, target.outline, s.pose_count, depth_range_m=(s.depth_near, s.depth_far),
                                  max_tilt_deg=s.max_tilt_deg, seed=s.seed)
         except UWStereoError as e:
             self.report({'ERROR'}, str(e))
