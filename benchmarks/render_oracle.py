@@ -81,7 +81,7 @@ def main():
         rows.append({"housing": housing, "rms_px": float(np.sqrt(np.mean(e**2))), "max_px": float(e.max()),
                      "corners": int(e.size), "seconds_per_pair": per_pair})
     air = rows[0]["seconds_per_pair"]
-    w, h = rig.image_size
+    w, h = rig.left.image_size
     lines = [f"| housing | corners | RMS (px) | max (px) | render time per pair (s) | vs in air |",
              "|---|---:|---:|---:|---:|---:|"]
     for r in rows:

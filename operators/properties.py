@@ -37,6 +37,17 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     device: bpy.props.EnumProperty(
         name="Device", items=[('CPU', "CPU", "Render on the CPU"), ('GPU', "GPU", "Render on the GPU"),
                               ('AUTO', "Auto", "GPU when Cycles sees one, else CPU")], default='CPU')
+    water_medium: bpy.props.BoolProperty(
+        name="Water Medium", description="Absorption and scattering in the water (realistic images; off for "
+        "geometry tests)", default=False)
+    absorption_per_m: bpy.props.FloatVectorProperty(
+        name="Absorption (1/m)", description="Absorption coefficients of the water, red green blue, per metre",
+        size=3, default=(0.45, 0.07, 0.04), min=0.0, soft_max=5.0)
+    scattering_per_m: bpy.props.FloatProperty(name="Scattering (1/m)", default=0.1, min=0.0, soft_max=5.0)
+    anisotropy: bpy.props.FloatProperty(name="Anisotropy", description="Forward scattering of the particles",
+                                        default=0.9, min=-0.99, max=0.99)
+    particles: bpy.props.IntProperty(name="Marine Snow", description="Number of floating specks",
+                                     default=0, min=0, max=200000)
     output_dir: bpy.props.StringProperty(name="Output", description="Stereo-set folder to write (left/, right/)",
                                          subtype='DIR_PATH', default="//stereo_set")
 

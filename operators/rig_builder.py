@@ -10,7 +10,8 @@ Layout of what :func:`build_rig` creates (all in the collection "UW Stereo Rig")
 - "UW Left Port Inner/Outer", ...: the two glass surfaces of each flat port (children of the frame),
   planes whose normals face the camera, with pure Refraction BSDFs of relative IOR n_glass / n_air
   (inner) and n_water / n_glass (outer): Cycles has no nested dielectrics;
-- "UW Water": the water region in front of the ports (a volume only when a medium is asked for).
+- "UW Water": the water region in front of the ports, a box (shown as a wire frame, rendered only
+  when water.set_water_medium gives it absorption and scattering).
 
 Blender stores transforms and camera settings in float32. The exact rig (doubles) is kept as JSON
 in the custom property ``uw_stereo_rig`` of "UW Rig"; :func:`read_rig` rebuilds the rig from what
@@ -160,6 +161,34 @@ def _unit_plane_mesh(name: str) -> bpy.types.Mesh:
     return mesh
 
 
+WATER_HALF_WIDTH_M = 20.0
+WATER_FAR_M = 40.0
+
+
+def _water_near_z(rig: StereoRig, half_sizes) -> float:
+    """Rig-frame depth just beyond every point of both outer port surfaces (m)."""
+    near = 0.0
+    left_from_right = _homogeneous(rig.R.T, -rig.R.T @ rig.T)
+    for cam, pose, halves in zip((rig.left, rig.right), (np.eye(4), left_from_right), half_sizes):
+        if cam.port is None:
+            near = max(near, pose[2, 3])
+            continue
+        corners = np.array([[sx, sy, 0.0, 1.0] for sx in (-1, 1) for sy in (-1, 1)])
+        M = pose @ _port_plane_matrix(cam.port.normal, cam.port.outer_distance_m, halves[1])
+        near = max(near, float((corners @ M.T)[:, 2].max()))
+    return near + 0.002
+
+
+def _box_mesh(name: str, near_z: float) -> bpy.types.Mesh:
+    """The water region: a box in the rig frame from ``near_z`` to WATER_FAR_M, faces outwards."""
+    h, z0, z1 = WATER_HALF_WIDTH_M, near_z, WATER_FAR_M
+    verts = [(x, y, z) for z in (z0, z1) for y in (-h, h) for x in (-h, h)]
+    faces = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(verts, [], faces)
+    return mesh
+
+
 def existing_rig_objects() -> list[str]:
     """Names of objects or the collection that :func:`build_rig` would create, already in the file."""
     names = [ROOT, *[f"UW {s} {part}" for s in SIDES for part in ("Frame", "Camera", "Port Inner", "Port Outer")],
@@ -244,10 +273,9 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
             obj["uw_normal"] = p.normal.tolist()
             obj["uw_index_m"] = [p.n_air, p.n_glass, p.n_water]
         max_reach = max(max_reach, p.outer_distance_m)
-    water = new_object("UW Water", None, root, _homogeneous(np.eye(3), [0.0, 0.0, 0.0]))
-    water.empty_display_type = 'CUBE'
-    water.hide_render = True
-    water["uw_starts_at_m"] = max_reach
+    water = new_object("UW Water", _box_mesh("UW Water", _water_near_z(rig, half_sizes)), root, np.eye(4))
+    water.display_type = 'WIRE'
+    water.hide_render = True  # a medium is switched on by water.set_water_medium
     scene.camera = bpy.data.objects["UW Left Camera"]
     apply_render_settings(scene, blender_intrinsics(rig.left.pinhole))
     return root

@@ -83,9 +83,12 @@ def build_target(scene, target, *, emissive: bool = True, replace: bool = False)
     _collection(scene).objects.link(obj)
     obj["uw_target"] = target.spec
     if not emissive and "UW Sun" not in bpy.data.objects:
+        # light from behind the cameras (along the rig's +z, 20 deg oblique), moving with the rig
         sun = bpy.data.objects.new("UW Sun", bpy.data.lights.new("UW Sun", 'SUN'))
-        sun.data.energy = 3.0
+        sun.data.energy = 4.0
         _collection(scene).objects.link(sun)
+        sun.parent = bpy.data.objects.get(ROOT)
+        sun.rotation_euler = (np.pi + np.radians(20.0), np.radians(10.0), 0.0)
     return obj
 
 

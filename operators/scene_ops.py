@@ -9,7 +9,7 @@ import numpy as np
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.synthetic import Pose, sample_poses
 from ..uw_stereo_addon.targets import parse_target
-from . import render, rig_builder, scene_builder
+from . import render, rig_builder, scene_builder, water
 from .rig_store import load_stored_rig, store_rig, stored_rig_text
 
 POSES_TEXT = "UW Stereo Poses.json"
@@ -75,6 +75,30 @@ class UWSTEREO_OT_rig_from_scene(bpy.types.Operator):
             self.report({'WARNING'}, f"Rig read from the scene, {len(diffs)} value(s) changed: " + "; ".join(diffs[:3]))
         else:
             self.report({'INFO'}, "The scene matches the stored rig exactly")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_set_water(bpy.types.Operator):
+    """Apply the water medium settings (absorption, scattering, marine snow) to the virtual rig"""
+
+    bl_idname = "uw_stereo.set_water"
+    bl_label = "Apply Water"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return "UW Water" in bpy.data.objects
+
+    def execute(self, context):
+        s = context.scene.uw_stereo
+        try:
+            water.set_water_medium(context.scene, enabled=s.water_medium, absorption_per_m=tuple(s.absorption_per_m),
+                                   scattering_per_m=s.scattering_per_m, anisotropy=s.anisotropy,
+                                   particles=s.particles, seed=s.seed)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        self.report({'INFO'}, "Water medium " + ("on" if s.water_medium else "off"))
         return {'FINISHED'}
 
 
@@ -213,5 +237,5 @@ class UWSTEREO_OT_render_set(bpy.types.Operator):
         self._finish(context)
 
 
-classes = (UWSTEREO_OT_build_rig, UWSTEREO_OT_rig_from_scene, UWSTEREO_OT_add_target, UWSTEREO_OT_generate_poses,
-           UWSTEREO_OT_render_set)
+classes = (UWSTEREO_OT_build_rig, UWSTEREO_OT_rig_from_scene, UWSTEREO_OT_set_water, UWSTEREO_OT_add_target,
+           UWSTEREO_OT_generate_poses, UWSTEREO_OT_render_set)

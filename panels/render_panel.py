@@ -23,6 +23,14 @@ class UWSTEREO_PT_render(bpy.types.Panel):
             return
         layout.operator("uw_stereo.rig_from_scene", icon='IMPORT')
         col = layout.column(align=True)
+        col.prop(s, "water_medium")
+        if s.water_medium:
+            col.prop(s, "absorption_per_m")
+            col.prop(s, "scattering_per_m")
+            col.prop(s, "anisotropy")
+            col.prop(s, "particles")
+        col.operator("uw_stereo.set_water", icon='MOD_FLUIDSIM')
+        col = layout.column(align=True)
         col.prop(s, "target_spec")
         col.prop(s, "emissive_target")
         col.operator("uw_stereo.add_target", icon='MESH_GRID')

@@ -1,0 +1,61 @@
+"""Feature detection on target images with OpenCV, returning points in OpenCV pixels ((0, 0) is the
+centre of the top-left pixel) in the order of the target's ``points``.
+
+- chessboards: ``cv2.findChessboardCornersSB`` (accuracy mode); the board's 180 deg ambiguity is
+  left to the caller (an asymmetric board fixes it);
+- ChArUco: ``cv2.aruco.CharucoDetector`` for the ids, then ``cv2.cornerSubPix`` on every corner:
+  OpenCV up to 4.12 returns ChArUco corners shifted by +0.5 px (opencv/opencv#25539, fixed in
+  #28380); refining from them converges to the saddle point whatever the version, so the result is
+  right with both;
+- circle grids: ``cv2.findCirclesGrid`` (symmetric); the centres of the imaged blobs, which are not
+  the images of the circle centres (perspective and refraction bias, a fraction of a pixel).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .targets import Charuco, Chessboard, CircleGrid
+
+_SUBPIX_CRITERIA = (3, 100, 1e-4)  # cv2.TERM_CRITERIA_EPS | COUNT, 100 iterations, 1e-4 px
+
+
+class Detection(NamedTuple):
+    """``pixels`` (N, 2) of the detected feature points and ``ids`` (N,) their indices into the
+    target's ``points``; empty arrays when nothing was found."""
+
+    pixels: np.ndarray
+    ids: np.ndarray
+
+    @property
+    def found(self) -> bool:
+        return len(self.ids) > 0
+
+
+def _none() -> Detection:
+    return Detection(np.zeros((0, 2)), np.zeros(0, dtype=int))
+
+
+def detect(image: np.ndarray, target) -> Detection:
+    """Detect ``target``'s feature points in a grey image (H, W) uint8."""
+    import cv2
+
+    if isinstance(target, Chessboard):
+        ok, corners = cv2.findChessboardCornersSB(image, (target.cols, target.rows), flags=cv2.CALIB_CB_ACCURACY)
+        if not ok:
+            return _none()
+        return Detection(corners.reshape(-1, 2).astype(float), np.arange(target.cols * target.rows))
+    if isinstance(target, Charuco):
+        corners, ids, _, _ = cv2.aruco.CharucoDetector(target.cv2_board()).detectBoard(image)
+        if ids is None or len(ids) == 0:
+            return _none()
+        refined = cv2.cornerSubPix(image, corners.astype(np.float32), (5, 5), (-1, -1), _SUBPIX_CRITERIA)
+        return Detection(refined.reshape(-1, 2).astype(float), ids.ravel().astype(int))
+    if isinstance(target, CircleGrid):
+        ok, centres = cv2.findCirclesGrid(image, (target.cols, target.rows), flags=cv2.CALIB_CB_SYMMETRIC_GRID)
+        if not ok:
+            return _none()
+        return Detection(centres.reshape(-1, 2).astype(float), np.arange(target.cols * target.rows))
+    raise TypeError(f"no detector for {type(target).__name__} targets")
