@@ -7,6 +7,7 @@ centre of the top-left pixel) in the order of the target's ``points``.
   OpenCV up to 4.12 returns ChArUco corners shifted by +0.5 px (opencv/opencv#25539, fixed in
   #28380); refining from them converges to the saddle point whatever the version, so the result is
   right with both;
+- two-plane targets: board A, then board B with A's area painted white (so B is never found in A);
 - circle grids: ``cv2.findCirclesGrid`` (symmetric); the centres of the imaged blobs, which are not
   the images of the circle centres (perspective and refraction bias, a fraction of a pixel).
 """
@@ -17,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .targets import Charuco, Chessboard, CircleGrid
+from .targets import Charuco, Chessboard, CircleGrid, TwoPlane
 
 _SUBPIX_CRITERIA = (3, 100, 1e-4)  # cv2.TERM_CRITERIA_EPS | COUNT, 100 iterations, 1e-4 px
 
@@ -53,6 +54,20 @@ def detect(image: np.ndarray, target) -> Detection:
             return _none()
         refined = cv2.cornerSubPix(image, corners.astype(np.float32), (5, 5), (-1, -1), _SUBPIX_CRITERIA)
         return Detection(refined.reshape(-1, 2).astype(float), ids.ravel().astype(int))
+    if isinstance(target, TwoPlane):
+        board_a, board_b = target.boards
+        a = detect(image, board_a)
+        if not a.found:
+            return _none()
+        masked = image.copy()
+        centre = a.pixels.mean(axis=0)
+        grow = max((board_a.cols + 1) / (board_a.cols - 1), (board_a.rows + 1) / (board_a.rows - 1))
+        hull = cv2.convexHull((centre + (a.pixels - centre) * grow).astype(np.int32))
+        cv2.fillConvexPoly(masked, hull, 255)
+        b = detect(masked, board_b)
+        if not b.found:
+            return a
+        return Detection(np.concatenate([a.pixels, b.pixels]), np.concatenate([a.ids, b.ids + len(a.ids)]))
     if isinstance(target, CircleGrid):
         ok, centres = cv2.findCirclesGrid(image, (target.cols, target.rows), flags=cv2.CALIB_CB_SYMMETRIC_GRID)
         if not ok:

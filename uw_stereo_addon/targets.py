@@ -14,6 +14,11 @@ Spec strings (the command line, the UI and ground_truth.json use them):
                                 0.75 square) in the white squares, as cv2.aruco.CharucoBoard;
                                 points: the inner corners in OpenCV's CharucoBoard frame
                                 (origin at the board's outer top-left corner)
+``twoplane:COLSxROWS:SQ_MM``    a right-angle 3-D target: chessboard COLSxROWS and a second one of
+                                (COLS-2)x(ROWS-2) on two planes meeting at 90 deg along a
+                                vertical spine (the y axis), each at 45 deg to the z axis, the
+                                concave corner facing the camera; points: the first board's
+                                corners, then the second's (each in OpenCV order)
 ``circles:COLSxROWS:SP_MM``     COLS x ROWS dark circles (diameter half the spacing SP_MM) on
                                 white; points: the circle centres, row-major
 ``scalebar:LENGTH_MM``          two 2x2-checker targets (60 mm) LENGTH_MM apart on a grey bar;
@@ -128,6 +133,69 @@ class Chessboard:
     def to_dict(self) -> dict:
         return {"type": "chessboard", "spec": self.spec, "cols": self.cols, "rows": self.rows,
                 "square_m": self.square_m, "margin_squares": self.margin_squares}
+
+
+def _transform(mesh: TargetMesh, M: np.ndarray) -> TargetMesh:
+    return TargetMesh(mesh.vertices @ M[:3, :3].T + M[:3, 3], mesh.faces, mesh.materials)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TwoPlane:
+    """Two chessboards on planes at right angles (seed 000's right-angle target): board A
+    (cols x rows) and board B ((cols - 2) x (rows - 2), so a detector tells them apart), each at
+    45 deg to the z axis, meeting along the y axis (the spine), printed sides facing the camera."""
+
+    cols: int
+    rows: int
+    square_m: float
+
+    def __post_init__(self):
+        _check_grid("twoplane", self.cols, self.rows, self.square_m, minimum=5)
+        if self.cols == self.rows:
+            raise TargetSpecError("twoplane: cols and rows must differ, or the boards' orientation is ambiguous")
+
+    @property
+    def spec(self) -> str:
+        return f"twoplane:{self.cols}x{self.rows}:{self.square_m * 1e3:g}"
+
+    @property
+    def boards(self) -> tuple[Chessboard, Chessboard]:
+        return (Chessboard(cols=self.cols, rows=self.rows, square_m=self.square_m),
+                Chessboard(cols=self.cols - 2, rows=self.rows - 2, square_m=self.square_m))
+
+    def board_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """4x4 target_from_board of each board: A left of the spine (x < 0), B right of it (x > 0);
+        the spine is the farthest line (z = 0), the free edges come towards the camera (z < 0);
+        rows centred on y = 0."""
+        c = s = np.sqrt(0.5)
+        out = []
+        for board, x_axis, edge in ((self.boards[0], np.array([c, 0.0, s]), "max"),
+                                    (self.boards[1], np.array([c, 0.0, -s]), "min")):
+            y_axis = np.array([0.0, 1.0, 0.0])
+            M = np.eye(4)
+            M[:3, :3] = np.stack([x_axis, y_axis, np.cross(x_axis, y_axis)], axis=1)
+            x0, y0, _ = board.outline.min(axis=0)
+            x1, y1, _ = board.outline.max(axis=0)
+            hinge_x = x1 if edge == "max" else x0
+            M[:3, 3] = -M[:3, :3] @ np.array([hinge_x, (y0 + y1) / 2, 0.0])
+            out.append(M)
+        return tuple(out)
+
+    @property
+    def points(self) -> np.ndarray:
+        return np.concatenate([b.points @ M[:3, :3].T + M[:3, 3] for b, M in zip(self.boards, self.board_matrices())])
+
+    @property
+    def outline(self) -> np.ndarray:
+        return np.concatenate([b.outline @ M[:3, :3].T + M[:3, 3] for b, M in zip(self.boards, self.board_matrices())])
+
+    def mesh(self) -> TargetMesh:
+        return TargetMesh.join([_transform(b.mesh(), M) for b, M in zip(self.boards, self.board_matrices())])
+
+    def to_dict(self) -> dict:
+        a, b = self.boards
+        return {"type": "twoplane", "spec": self.spec, "boards": [a.to_dict(), b.to_dict()],
+                "target_from_board": [M.tolist() for M in self.board_matrices()]}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -386,8 +454,9 @@ def _corners(x0, y0, x1, y1) -> np.ndarray:
 
 
 _GRID_KINDS = {"chessboard": (Chessboard, "square_m"), "charuco": (Charuco, "square_m"),
+               "twoplane": (TwoPlane, "square_m"),
                "circles": (CircleGrid, "spacing_m")}
-SPEC_HELP = ("expected chessboard:9x6:40, charuco:11x8:40, circles:7x5:40 (cols x rows, size in mm), "
+SPEC_HELP = ("expected chessboard:9x6:40, charuco:11x8:40, twoplane:9x6:40, circles:7x5:40 (cols x rows, size in mm), "
              "scalebar:500, specimens or surface:400")
 
 

@@ -51,6 +51,22 @@ def test_charuco_detection_matches_projection(addon, tmp_path):
     assert np.sqrt(np.mean(errors**2)) <= 0.1 and errors.max() <= 0.3, errors
 
 
+def test_two_plane_target(addon, tmp_path):
+    out, gt = render(tmp_path, "tilted", "twoplane:9x6:40", depth=(1.1, 1.4), tilt=10.0)
+    target = parse_target("twoplane:9x6:40")
+    errors = []
+    for side in ("left", "right"):
+        found = detect(cv2.imread(str(out / side / "0000.png"), cv2.IMREAD_GRAYSCALE), target)
+        assert len(found.ids) == 54 + 28, side  # both boards
+        truth = np.array(gt["images"][0][f"pixels_{side}"])
+        for board in (slice(0, 54), slice(54, 82)):
+            f, t = found.pixels[board], truth[board]
+            e, e_rev = np.linalg.norm(f - t, axis=1), np.linalg.norm(f[::-1] - t, axis=1)
+            errors.append(e if e.mean() < e_rev.mean() else e_rev)
+    errors = np.concatenate(errors)
+    assert np.sqrt(np.mean(errors**2)) <= 0.1 and errors.max() <= 0.3, errors
+
+
 def test_circle_grid_centres(addon, tmp_path):
     """Circle centres are biased by perspective and refraction (the image of a circle's centre is not
     the centre of its image): a fraction of a pixel at this size, which the test bounds."""

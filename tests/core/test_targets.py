@@ -9,7 +9,7 @@ from uw_stereo_addon.synthetic import distortion_canvas, sample_poses, visible_i
 from uw_stereo_addon.targets import (BLACK, Charuco, Chessboard, CircleGrid, ScaleBar, Specimens, Surface,
                                      TargetSpecError, parse_target)
 
-SPECS = ["chessboard:9x6:40", "charuco:11x8:40", "circles:7x5:40", "scalebar:500", "specimens", "surface:400"]
+SPECS = ["chessboard:9x6:40", "charuco:11x8:40", "twoplane:9x6:40", "circles:7x5:40", "scalebar:500", "specimens", "surface:400"]
 
 
 @pytest.mark.parametrize("spec", SPECS)
@@ -21,7 +21,7 @@ def test_spec_round_trip_and_mesh_faces_the_camera(spec):
     v = mesh.vertices
     normals = np.array([np.cross(v[f[1]] - v[f[0]], v[f[2]] - v[f[0]]) for f in mesh.faces])
     assert (normals[:, 2] <= 1e-12).all()  # printed side towards -z (the camera), or sideways
-    assert np.isfinite(target.points).all() and target.outline.shape == (4, 3)
+    assert np.isfinite(target.points).all() and target.outline.shape[1:] == (3,)
 
 
 def test_chessboard_corners_are_mesh_vertices_between_dark_squares():
@@ -57,6 +57,17 @@ def test_circle_disks_have_the_exact_area_and_centre():
     area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
     assert area == pytest.approx(np.pi * 0.01**2, rel=1e-12)
     np.testing.assert_allclose(disk.mean(axis=0), grid.points[0], atol=1e-15)
+
+
+def test_two_plane_target_is_a_right_angle():
+    target = parse_target("twoplane:9x6:40")
+    a, b = target.points[:54], target.points[54:]
+    assert len(b) == 7 * 4
+    normal_a = np.cross(a[1] - a[0], a[9] - a[0])
+    normal_b = np.cross(b[1] - b[0], b[7] - b[0])
+    assert abs(normal_a @ normal_b) < 1e-12  # perpendicular planes
+    np.testing.assert_allclose(np.linalg.norm(a[1] - a[0]), 0.04)
+    assert a[:, 2].max() < 0 and b[:, 2].max() < 0  # all corners in front of the spine
 
 
 def test_specimen_heights_and_surface_geometry():
