@@ -28,8 +28,10 @@ GROUND_TRUTH_SCHEMA = 1
 
 
 def gpu_available() -> bool:
-    """True if Cycles sees a GPU compute device (CUDA, OptiX, HIP, Metal or oneAPI)."""
+    """True if Cycles sees a GPU compute device (CUDA, OptiX, HIP, Metal or oneAPI); then that
+    device type is selected in the Cycles preferences, otherwise they are left as they were."""
     prefs = bpy.context.preferences.addons["cycles"].preferences
+    before = prefs.compute_device_type
     for kind in ("OPTIX", "CUDA", "HIP", "METAL", "ONEAPI"):
         try:
             prefs.compute_device_type = kind
@@ -40,7 +42,7 @@ def gpu_available() -> bool:
             for d in prefs.devices:
                 d.use = d.type == kind
             return True
-    prefs.compute_device_type = 'NONE'
+    prefs.compute_device_type = before
     return False
 
 
@@ -50,8 +52,8 @@ def configure_cycles(scene, *, samples: int = 16, seed: int = 0, device: str = '
     available). Returns the device used."""
     scene.render.engine = 'CYCLES'
     cyc = scene.cycles
-    use_gpu = device == 'GPU' or (device == 'AUTO' and gpu_available())
-    if device == 'GPU' and not gpu_available():
+    use_gpu = device in ('GPU', 'AUTO') and gpu_available()
+    if device == 'GPU' and not use_gpu:
         raise UWStereoError("no GPU is available to Cycles on this machine; render on the CPU")
     cyc.device = 'GPU' if use_gpu else 'CPU'
     cyc.samples = samples
@@ -158,6 +160,8 @@ def iter_render_set(scene, rig: StereoRig, target_obj, target, poses: list[Pose]
     yields (done, total, message) after each image, so a modal operator can show progress and
     cancel. Existing images are never replaced unless ``overwrite``."""
     out = Path(out_dir)
+    if not out.parent.is_dir():
+        raise UWStereoError(f"{out.parent}: the folder to write the stereo set into does not exist")
     names = [f"{k:04d}.png" for k in range(len(poses))]
     clashes = [out / sub / n for sub in ("left", "right") for n in names if (out / sub / n).exists()]
     if (out / "ground_truth.json").exists():
@@ -167,16 +171,20 @@ def iter_render_set(scene, rig: StereoRig, target_obj, target, poses: list[Pose]
                                 f"folder or allow overwriting")
     for sub in ("left", "right"):
         (out / sub).mkdir(parents=True, exist_ok=True)
+    # a cancelled run must not leave the previous run's ground truth beside the new images
+    (out / "ground_truth.json").unlink(missing_ok=True)
     total = 2 * len(poses)
     done = 0
-    for name, pose in zip(names, poses):
-        place_target(target_obj, pose)
-        for side, cam in zip(SIDES, (rig.left, rig.right)):
-            render_view(scene, side, cam.pinhole, out / side.lower() / name)
-            done += 1
-            yield done, total, f"{side.lower()}/{name}"
-    apply_render_settings(scene, blender_intrinsics(rig.left.pinhole))
-    scene.camera = bpy.data.objects["UW Left Camera"]
+    try:
+        for name, pose in zip(names, poses):
+            place_target(target_obj, pose)
+            for side, cam in zip(SIDES, (rig.left, rig.right)):
+                render_view(scene, side, cam.pinhole, out / side.lower() / name)
+                done += 1
+                yield done, total, f"{side.lower()}/{name}"
+    finally:  # also on cancel (GeneratorExit) or error: the scene shows the left camera again
+        apply_render_settings(scene, blender_intrinsics(rig.left.pinhole))
+        scene.camera = bpy.data.objects["UW Left Camera"]
     record = ground_truth(rig, target, poses, names, render_info or {})
     atomic_write_text(out / "ground_truth.json", json.dumps(record, indent=1, allow_nan=False) + "\n",
                       overwrite=True)

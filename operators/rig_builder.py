@@ -32,7 +32,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from ..uw_stereo_addon import FlatPort, PinholeCamera, RefractiveCamera, StereoRig, UWStereoError
+from ..uw_stereo_addon import FlatPort, PinholeCamera, RefractiveCamera, RigFileError, StereoRig, UWStereoError
 from .node_trees import node_tree
 
 COLLECTION = "UW Stereo Rig"
@@ -50,6 +50,9 @@ class RigBuildError(UWStereoError):
 
 
 # ---------------------------------------------------------------------- intrinsics <-> Blender camera
+MIN_PORT_DISTANCE_M = 0.0005
+
+
 def check_representable(rig: StereoRig) -> None:
     """Raise :class:`RigBuildError` for what a Blender camera cannot render."""
     for side, cam in zip(SIDES, (rig.left, rig.right)):
@@ -57,6 +60,11 @@ def check_representable(rig: StereoRig) -> None:
             raise RigBuildError(
                 f"{side.lower()} camera: K has skew {cam.pinhole.skew:g} px; Blender cameras cannot "
                 f"render skew. Set it to zero and recalibrate")
+        if cam.port is not None and cam.port.interface_distance_m < MIN_PORT_DISTANCE_M:
+            raise RigBuildError(
+                f"{side.lower()} camera: the port is {cam.port.interface_distance_m * 1e3:g} mm from the centre "
+                f"of projection; Blender cannot render glass closer than {MIN_PORT_DISTANCE_M * 1e3:g} mm "
+                f"(camera rays start there)")
 
 
 def blender_intrinsics(pinhole: PinholeCamera, canvas=None) -> dict:
@@ -133,8 +141,8 @@ def port_half_sizes(cam: RefractiveCamera, margin: float = 1.25) -> tuple[float,
     outer = cam.backproject(border).origins
 
     def half(points):
-        radial = points - (points @ n)[:, None] * n
-        return float(np.abs(radial).max()) * margin + 0.005
+        radial = points - (points @ n)[:, None] * n  # in the plane: a square of this half-width covers it
+        return float(np.linalg.norm(radial, axis=1).max()) * margin + 0.005
 
     return half(inner), half(outer)
 
@@ -151,7 +159,6 @@ def _refraction_material(name: str, ior: float) -> bpy.types.Material:
     bsdf.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
     out = nodes.new("ShaderNodeOutputMaterial")
     links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
-    mat["uw_ior"] = float(ior)  # the exact (double) value beside Blender's float32 copy
     return mat
 
 
@@ -204,11 +211,12 @@ def remove_rig() -> None:
     coll = bpy.data.collections.get(COLLECTION)
     if coll is None:
         return
+    owners = {bpy.types.Camera: bpy.data.cameras, bpy.types.Mesh: bpy.data.meshes}
     for obj in list(coll.all_objects):
         data = obj.data
         bpy.data.objects.remove(obj)
-        if data is not None and data.users == 0:
-            {bpy.types.Camera: bpy.data.cameras, bpy.types.Mesh: bpy.data.meshes}[type(data)].remove(data)
+        if data is not None and data.users == 0 and type(data) in owners:
+            owners[type(data)].remove(data)  # other data (a user's light, ...) is left to Blender's purge
     bpy.data.collections.remove(coll)
 
 
@@ -223,9 +231,13 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
                             f"'Replace Existing'")
     half_sizes = [port_half_sizes(cam) if cam.port is not None else None for cam in (rig.left, rig.right)]
     if replace:
+        coll = bpy.data.collections.get(COLLECTION)
+        ours = {o.name for o in coll.all_objects} if coll is not None else set()
+        strangers = [n for n in existing_rig_objects() if n in bpy.data.objects and n not in ours]
+        if strangers:  # checked before anything is deleted
+            raise RigBuildError(f"object '{strangers[0]}' is not in the '{COLLECTION}' collection; "
+                                f"rename it first")
         remove_rig()
-        for name in existing_rig_objects():
-            raise RigBuildError(f"object '{name}' is not in the '{COLLECTION}' collection; rename it first")
 
     coll = bpy.data.collections.new(COLLECTION)
     scene.collection.children.link(coll)
@@ -243,7 +255,6 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
     root.empty_display_size = 0.1
     root[RIG_PROPERTY] = json.dumps(rig.to_dict())
     left_from_right = _homogeneous(rig.R.T, -rig.R.T @ rig.T)
-    max_reach = 0.0
     for side, cam, pose, halves in zip(SIDES, (rig.left, rig.right), (np.eye(4), left_from_right), half_sizes):
         frame = new_object(f"UW {side} Frame", None, root, pose)
         frame.empty_display_type = 'PLAIN_AXES'
@@ -254,7 +265,8 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
         cam_data.sensor_width = settings["sensor_width"]
         cam_data.lens = settings["lens"]
         cam_data.shift_x, cam_data.shift_y = settings["shift_x"], settings["shift_y"]
-        cam_data.clip_start = 0.001
+        # well below the inner glass (TOOLCHAIN: a clip_start beyond it hides the first surface)
+        cam_data.clip_start = min(0.001, cam.port.interface_distance_m / 4) if cam.port is not None else 0.001
         cam_data.clip_end = 1000.0
         cam_data.display_size = 0.05
         cam_obj = new_object(f"UW {side} Camera", cam_data, frame, _homogeneous(CV_FROM_BLENDER_CAM, np.zeros(3)))
@@ -269,10 +281,7 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
             obj = new_object(f"UW {side} Port {part}", _unit_plane_mesh(f"UW {side} Port {part}"), frame,
                              _port_plane_matrix(p.normal, dist, half))
             obj.data.materials.append(_refraction_material(f"UW {side} Port {part}", ior))
-            obj["uw_distance_m"] = float(dist)
-            obj["uw_normal"] = p.normal.tolist()
             obj["uw_index_m"] = [p.n_air, p.n_glass, p.n_water]
-        max_reach = max(max_reach, p.outer_distance_m)
     water = new_object("UW Water", _box_mesh("UW Water", _water_near_z(rig, half_sizes)), root, np.eye(4))
     water.display_type = 'WIRE'
     water.hide_render = True  # a medium is switched on by water.set_water_medium
@@ -294,61 +303,90 @@ def _np(m: Matrix) -> np.ndarray:
     return np.array([list(row) for row in m], dtype=float)
 
 
+def _local(obj) -> np.ndarray:
+    """The object's transform relative to its parent, from its current location/rotation/scale
+    (matrix_local is only refreshed by a depsgraph update)."""
+    return _np(obj.matrix_parent_inverse @ obj.matrix_basis)
+
+
 def _close(a, b, scale=1.0) -> bool:
     return bool(np.all(np.abs(np.asarray(a, float) - np.asarray(b, float)) <= FLOAT32_TOLERANCE * scale))
+
+
+def _stored_rig(root) -> StereoRig | None:
+    """The exact rig kept on the rig object, or None."""
+    if RIG_PROPERTY not in root:
+        return None
+    try:
+        return StereoRig.from_dict(json.loads(root[RIG_PROPERTY]))
+    except json.JSONDecodeError:
+        raise RigFileError(f"'{root.name}': its stored rig ({RIG_PROPERTY}) is damaged; build the rig again") from None
 
 
 def read_rig(root) -> tuple[StereoRig, list[str]]:
     """The StereoRig that the scene renders, and the differences from the exact stored rig (empty
     when the scene was not changed; the stored doubles are then returned exactly)."""
     scene_rig, diffs = read_rig_from_blender_data(root)
-    if RIG_PROPERTY not in root:
+    stored = _stored_rig(root)
+    if stored is None:
         return scene_rig, diffs + ["no exact rig is stored on the rig object: values are Blender's float32 ones"]
-    stored = StereoRig.from_dict(json.loads(root[RIG_PROPERTY]))
     diffs += _differences(stored.to_dict(), scene_rig.to_dict())
     return (stored, diffs) if not diffs else (scene_rig, diffs)
 
 
+def _refraction_ior(obj) -> float:
+    node = obj.active_material.node_tree.nodes.get("Refraction BSDF") if obj.active_material else None
+    if node is None:
+        raise RigBuildError(f"'{obj.name}': its material is no longer the rig's Refraction BSDF; build the rig again")
+    return float(node.inputs["IOR"].default_value)
+
+
+def _read_port(side: str, local_inner: np.ndarray, local_outer: np.ndarray, inner, outer) -> FlatPort:
+    n = -local_inner[:3, 2] / np.linalg.norm(local_inner[:3, 2])
+    n_outer = -local_outer[:3, 2] / np.linalg.norm(local_outer[:3, 2])
+    if np.degrees(np.arccos(np.clip(n @ n_outer, -1.0, 1.0))) > 1e-4:
+        raise RigBuildError(f"{side.lower()} port: its two glass surfaces are no longer parallel; a wedge "
+                            f"port cannot be modelled (rotate 'UW {side} Frame' to tilt the whole port)")
+    n_air, n_glass, n_water = inner["uw_index_m"]
+    ior_in, ior_out = _refraction_ior(inner), _refraction_ior(outer)
+    if not _close(ior_in, n_glass / n_air, 2.0) or not _close(ior_out, n_water / n_glass, 2.0):
+        n_glass = ior_in * n_air  # the user changed the materials: they are what renders
+        n_water = ior_out * n_glass
+    d_in, d_out = float(local_inner[:3, 3] @ n), float(local_outer[:3, 3] @ n)
+    return FlatPort(normal=n / np.linalg.norm(n), interface_distance_m=d_in, glass_thickness_m=d_out - d_in,
+                    n_air=n_air, n_glass=n_glass, n_water=n_water)
+
+
 def read_rig_from_blender_data(root) -> tuple[StereoRig, list[str]]:
     """The StereoRig rebuilt from Blender's own (float32) data: camera settings, object transforms
-    and glass IORs; with notes on edits that cannot be represented (a camera moved in its frame)."""
+    and glass IORs. Edits that no StereoRig can describe raise RigBuildError."""
     objects = bpy.data.objects
     cams, frames = [], []
-    diffs = []
     for side in SIDES:
         frame = objects.get(f"UW {side} Frame")
         cam_obj = objects.get(f"UW {side} Camera")
         if frame is None or cam_obj is None or frame.parent != root or cam_obj.parent != frame:
             raise RigBuildError(f"the rig under '{root.name}' is incomplete: 'UW {side} Frame' with its camera "
-                                f"'UW {side} Camera' is missing or re-parented")
-        W, H = cam_obj["uw_image_size"]
-        pinhole = pinhole_from_blender(cam_obj.data, (W, H), tuple(cam_obj["uw_pixel_aspect"]),
-                                       list(cam_obj["uw_distortion"]))
-        local = _np(cam_obj.matrix_basis)
+                                f"'UW {side} Camera' is missing or re-parented; build the rig again")
+        if not all(key in cam_obj for key in ("uw_image_size", "uw_pixel_aspect", "uw_distortion")):
+            raise RigBuildError(f"'{cam_obj.name}' lost its uw_* properties; build the rig again")
+        local = _local(cam_obj)
         if not _close(local[:3, :3], CV_FROM_BLENDER_CAM) or not _close(local[:3, 3], 0.0):
-            diffs.append(f"'{cam_obj.name}' was moved inside its frame; move 'UW {side} Frame' instead")
-        port = None
+            raise RigBuildError(f"'{cam_obj.name}' was moved inside its frame, which would move it away from its "
+                                f"port; move or rotate 'UW {side} Frame' instead")
+        pinhole = pinhole_from_blender(cam_obj.data, tuple(cam_obj["uw_image_size"]),
+                                       tuple(cam_obj["uw_pixel_aspect"]), list(cam_obj["uw_distortion"]))
         inner, outer = objects.get(f"UW {side} Port Inner"), objects.get(f"UW {side} Port Outer")
+        port = None
         if inner is not None and outer is not None:
-            Mi, Mo = _np(inner.matrix_basis), _np(outer.matrix_basis)
-            n = -Mi[:3, 2] / np.linalg.norm(Mi[:3, 2])
-            d_in, d_out = float(Mi[:3, 3] @ n), float(Mo[:3, 3] @ n)
-            ior_in = inner.active_material.node_tree.nodes["Refraction BSDF"].inputs["IOR"].default_value
-            ior_out = outer.active_material.node_tree.nodes["Refraction BSDF"].inputs["IOR"].default_value
-            n_air, n_glass, n_water = inner["uw_index_m"]
-            if not _close(ior_in, n_glass / n_air, 2.0) or not _close(ior_out, n_water / n_glass, 2.0):
-                diffs.append(f"{side.lower()} port: the glass materials' IOR were changed")
-                n_glass = ior_in * n_air
-                n_water = ior_out * n_glass
-            port = FlatPort(normal=n / np.linalg.norm(n), interface_distance_m=d_in,
-                            glass_thickness_m=d_out - d_in, n_air=n_air, n_glass=n_glass, n_water=n_water)
+            port = _read_port(side, _local(inner), _local(outer), inner, outer)
         cams.append(RefractiveCamera(pinhole=pinhole, port=port))
-        frames.append(_np(frame.matrix_basis))
+        frames.append(_local(frame))
     left_from_right = np.linalg.inv(frames[0]) @ frames[1]
     R = _nearest_rotation(left_from_right[:3, :3]).T
     T = -R @ left_from_right[:3, 3]
-    metadata = json.loads(root[RIG_PROPERTY]).get("metadata", {}) if RIG_PROPERTY in root else {}
-    return StereoRig(left=cams[0], right=cams[1], R=R, T=T, metadata=metadata), diffs
+    stored = _stored_rig(root)
+    return StereoRig(left=cams[0], right=cams[1], R=R, T=T, metadata=stored.metadata if stored else {}), []
 
 
 def _nearest_rotation(M: np.ndarray) -> np.ndarray:

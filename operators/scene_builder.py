@@ -93,8 +93,9 @@ def build_target(scene, target, *, emissive: bool = True, replace: bool = False)
 
 
 def place_target(obj, pose: Pose) -> None:
-    """Put the target at ``pose`` (left_from_target) relative to the rig object "UW Rig"."""
-    root = bpy.data.objects.get(ROOT)
-    if root is None:
-        raise RigBuildError("no 'UW Rig' in this file: build the rig first")
-    obj.matrix_world = root.matrix_world @ Matrix([list(map(float, row)) for row in pose.matrix()])
+    """Put the target at ``pose`` (left_from_target): relative to the left camera's frame "UW Left Frame"
+    (the rig frame, wherever the user moved it)."""
+    frame = bpy.data.objects.get("UW Left Frame")
+    if frame is None:
+        raise RigBuildError("no 'UW Left Frame' in this file: build the rig first")
+    obj.matrix_world = frame.matrix_world @ Matrix([list(map(float, row)) for row in pose.matrix()])

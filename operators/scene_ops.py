@@ -20,8 +20,12 @@ def stored_poses() -> tuple[str, list[Pose]]:
     text = bpy.data.texts.get(POSES_TEXT)
     if text is None:
         raise UWStereoError("no poses in this file: generate poses first")
-    data = json.loads(text.as_string())
-    return data["target"], [Pose(np.array(p["R"]), np.array(p["t_m"])) for p in data["poses"]]
+    try:
+        data = json.loads(text.as_string())
+        return data["target"], [Pose(np.array(p["R"], dtype=float), np.array(p["t_m"], dtype=float))
+                                for p in data["poses"]]
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+        raise UWStereoError(f"text '{POSES_TEXT}' is damaged: generate poses again") from None
 
 
 class UWSTEREO_OT_build_rig(bpy.types.Operator):
@@ -164,11 +168,12 @@ class UWSTEREO_OT_render_set(bpy.types.Operator):
 
     _timer = None
     _jobs = None
+    running = False  # one render at a time (class-wide)
 
     @classmethod
     def poll(cls, context):
-        return (rig_builder.ROOT in bpy.data.objects and scene_builder.TARGET in bpy.data.objects
-                and POSES_TEXT in bpy.data.texts)
+        return (not cls.running and rig_builder.ROOT in bpy.data.objects
+                and scene_builder.TARGET in bpy.data.objects and POSES_TEXT in bpy.data.texts)
 
     def _start(self, context):
         scene = context.scene
@@ -200,6 +205,7 @@ class UWSTEREO_OT_render_set(bpy.types.Operator):
         self._timer = wm.event_timer_add(0.05, window=context.window)
         wm.modal_handler_add(self)
         wm.progress_begin(0, 1)
+        UWSTEREO_OT_render_set.running = True
         return {'RUNNING_MODAL'}
 
     def modal(self, context, event):
@@ -220,12 +226,16 @@ class UWSTEREO_OT_render_set(bpy.types.Operator):
             self._finish(context)
             self.report({'ERROR'}, str(e))
             return {'CANCELLED'}
+        except Exception:
+            self._finish(context)  # leave no timer or progress bar behind, then show the traceback
+            raise
         context.window_manager.progress_update(done / total)
         if context.area:
             context.area.header_text_set(f"UW Stereo: rendered {done}/{total} ({name}), Esc to cancel")
         return {'RUNNING_MODAL'}
 
     def _finish(self, context):
+        UWSTEREO_OT_render_set.running = False
         wm = context.window_manager
         wm.event_timer_remove(self._timer)
         wm.progress_end()

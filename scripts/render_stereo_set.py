@@ -58,8 +58,14 @@ def main(argv):
     except UWStereoError as e:
         sys.exit(f"error: {e}")
     out = Path(args.out).resolve()
+    blend = Path(args.blend).resolve() if args.blend else None
+    if blend is not None and blend.exists() and not args.overwrite:
+        sys.exit(f"error: {blend} already exists; pass --overwrite to replace it")
     out.mkdir(parents=True, exist_ok=True)
-    rig_file = rig.save_json(out / "rig_rendered.json", overwrite=True)
+    try:
+        rig_file = rig.save_json(out / "rig_rendered.json", overwrite=args.overwrite)
+    except UWStereoError as e:
+        sys.exit(f"error: {e}")
     ops, s = bpy.ops.uw_stereo, bpy.context.scene.uw_stereo
     try:
         ops.load_rig(filepath=str(rig_file), replace_existing=True)
@@ -72,10 +78,7 @@ def main(argv):
         ops.generate_poses()
         s.samples, s.device, s.output_dir = args.samples, args.device, str(out)
         ops.render_set(overwrite=args.overwrite)
-        if args.blend:
-            blend = Path(args.blend).resolve()
-            if blend.exists() and not args.overwrite:
-                sys.exit(f"error: {blend} already exists; pass --overwrite to replace it")
+        if blend is not None:
             bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     except RuntimeError as e:  # an operator reported an error: its message, without a traceback
         sys.exit(f"error: {str(e).removeprefix('Error: ').strip()}")

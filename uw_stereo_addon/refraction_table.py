@@ -72,6 +72,11 @@ def refraction_table(camera: RefractiveCamera, distances_m, *, reference_m: floa
     """Rows of :class:`RefractionRow` for each distance (see the module docstring)."""
     if camera.port is None:
         raise UWStereoError("this camera has no housing: there is no refraction to tabulate")
+    nearest = camera.port.outer_distance_m
+    for name, value in [("reference distance", reference_m)] + [("distance", d) for d in distances_m]:
+        if not float(value) > nearest:
+            raise UWStereoError(f"{name} {float(value):g} m is not beyond the port's outer glass surface "
+                                f"({nearest * 1e3:.1f} mm from the lens): give distances in the water")
     px = camera.pinhole.pixel_grid(grid_step_px).reshape(-1, 2)
     absorbing = fit_absorbing_pinhole(camera, reference_m, grid_step_px=grid_step_px)
     rows = []

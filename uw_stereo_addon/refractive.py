@@ -6,19 +6,19 @@ inner glass plane, refract (vector Snell's law), cross the glass, refract again.
 Forward projection (point in water -> pixel) has no closed form in pixels, but the whole light path
 lies in the plane of refraction (through the centre of projection, containing the port normal n and
 the point). In that plane Snell's law says that beta = n_air sin(a_air) = n_glass sin(a_glass) =
-n_water sin(a_water) is the same in every medium, and the radial distance from the normal axis the
-ray covers is::
+n_water sin(a_water) is the same in every medium, and the radial distance from the normal axis that
+the ray covers is::
 
-    f(beta) = d beta / sqrt(n_air^2 - beta^2) + t beta / sqrt(n_glass^2 - beta^2)
-              + L beta / sqrt(n_water^2 - beta^2),      L = n.X - d - t  (depth beyond the glass)
+    f = d tan(a_air) + t tan(a_glass) + L tan(a_water),    L = n.X - d - t  (depth beyond the glass)
 
-which must equal the radial distance r of the point. f is increasing and convex on [0, beta_max)
-(each term is), so Newton's iteration started to the RIGHT of the root converges monotonically and
-quadratically, never overshooting. Since beta / sqrt(n^2 - beta^2) >= beta / n, the paraxial guess
-beta_0 = r / (d / n_air + t / n_glass + L / n_water) always lies right of the root: that is our
-safeguard (Agrawal et al., CVPR 2012, reduce the same equation to a degree-12 polynomial; the 1-D
-monotone solve is equivalent and vectorises better). The result is exact to rounding (the round trip
-project(backproject(px)) reproduces px to ~1e-9 px).
+which must equal the radial distance r of the point. We solve for u = tan of the ray angle in the
+medium of LOWEST index n_min (air, normally). Each medium's run is then c n_min u / sqrt(n^2 +
+(n^2 - n_min^2) u^2): linear in u for n = n_min, concave otherwise. So f(u) is increasing and
+concave, f(0) = -r and f(u) <= u f'(0): Newton's iteration started at the paraxial guess
+u_0 = r / f'(0) stays left of the root and climbs to it monotonically and quadratically, with no
+overshoot to guard against (5-8 iterations). Agrawal et al. (CVPR 2012) reduce the same equation to
+a degree-12 polynomial; this 1-D monotone solve is equivalent and vectorises better. The result is
+exact to rounding: project(backproject(px)) reproduces px to ~1e-12 px.
 
 Frames: everything is in the camera frame (OpenCV, metres); pixels are OpenCV (0, 0 = centre of the
 top-left pixel).
@@ -139,7 +139,7 @@ class RefractiveCamera:
         # (a ray cannot leave the lens at 90 degrees or more); a glass of zero thickness does not.
         media = [(d, na), (L, nw)] + ([(t, ng)] if t > 0 else [])
         n_min = min(idx for _, idx in media)
-        # Unknown: u = tan of the ray angle in the slowest medium (index n_min). Each medium's radial
+        # Unknown: u = tan of the ray angle in the medium of lowest index n_min. Each medium's radial
         # run is c * n_min u / sqrt(n^2 + (n^2 - n_min^2) u^2): linear for n = n_min, concave otherwise.
         terms = [(c, idx * idx, idx * idx - n_min * n_min) for c, idx in media]
 

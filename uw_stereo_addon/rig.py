@@ -114,7 +114,7 @@ class StereoRig:
         if not isinstance(data, dict):
             raise RigFileError("rig: expected a JSON object at the top level")
         version = _get(data, "schema_version", "")
-        if version != SCHEMA_VERSION:
+        if type(version) is not int or version != SCHEMA_VERSION:
             raise RigFileError(
                 f"schema_version: this version of uw-stereo reads rig files of schema_version "
                 f"{SCHEMA_VERSION}, the file has {version!r}"
@@ -148,6 +148,8 @@ class StereoRig:
             text = path.read_text(encoding="utf-8")
         except OSError as e:
             raise RigFileError(f"{path}: cannot read the rig file ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise RigFileError(f"{path}: not a text (UTF-8 JSON) file; is this a rig file?") from None
         try:
             data = json.loads(text, parse_constant=_reject_constant)
         except json.JSONDecodeError as e:
@@ -165,6 +167,8 @@ class StereoRig:
 
         with atomic_output_path(path, overwrite=overwrite) as tmp:
             fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
+            if not fs.isOpened():
+                raise RigFileError(f"{path}: OpenCV cannot open it for writing")
             for i, cam in ((1, self.left), (2, self.right)):
                 fs.write(f"K{i}", cam.pinhole.K)
                 fs.write(f"D{i}", cam.pinhole.dist.reshape(1, -1))

@@ -61,12 +61,24 @@ def visible_in_both(rig: StereoRig, points_left: np.ndarray, margin_px: float = 
     return True
 
 
+def faces_both(pose: Pose, target_centre: np.ndarray, camera_centres: np.ndarray,
+               max_angle_deg: float = 75.0) -> bool:
+    """True if the printed side (the target's -z) faces every camera centre (K, 3, left frame) at no
+    more than ``max_angle_deg`` from its normal."""
+    normal = -pose.R[:, 2]
+    to_cams = camera_centres - target_centre
+    cos = (to_cams @ normal) / np.linalg.norm(to_cams, axis=1)
+    return bool(np.all(cos >= np.cos(np.radians(max_angle_deg))))
+
+
 def sample_poses(rig: StereoRig, outline_points: np.ndarray, n: int, *, depth_range_m=(1.0, 2.5),
                  max_tilt_deg: float = 40.0, margin_px: float = 10.0, seed: int = 0,
                  max_tries: int = 2000) -> list[Pose]:
     """``n`` random target poses, each with every outline point (M, 3, target frame) visible in
-    both cameras, ``margin_px`` inside the border. The target centre is aimed at cells of a grid
-    over the left image in turn (coverage of the whole image, as a careful user does), at a depth
+    both cameras, ``margin_px`` inside the border, its printed side facing both. The target centre
+    is aimed at the cells of a grid over the left image in a random order, every cell once before
+    any twice (coverage of the whole image, as a careful user does; a cell that the right camera
+    cannot share is given up for a random aim after a quarter of the tries), at a depth
     drawn uniformly from ``depth_range_m`` (along the left optical axis), tilted up to
     ``max_tilt_deg`` about a random in-plane axis and rolled at random. Deterministic for a seed."""
     rng = np.random.default_rng(seed)
@@ -75,13 +87,19 @@ def sample_poses(rig: StereoRig, outline_points: np.ndarray, n: int, *, depth_ra
         raise UWStereoError(f"depth_range_m: expected 0 < near <= far, got {depth_range_m}")
     w, h = rig.left.image_size
     grid = max(1, int(np.ceil(np.sqrt(n))))
+    cells = np.concatenate([rng.permutation(grid * grid) for _ in range(-(-n // (grid * grid)))])
     centre = outline_points.mean(axis=0)
+    camera_centres = np.array([np.zeros(3), rig.left_from_right(np.zeros(3))])
     poses = []
     for k in range(n):
-        cell = ((k * 7) % (grid * grid))  # a stride visits the cells in a spread-out order
-        cx, cy = (cell % grid + 0.5) / grid, (cell // grid + 0.5) / grid
-        for _ in range(max_tries):
-            u = np.array([(cx + rng.uniform(-0.5, 0.5) / grid) * w, (cy + rng.uniform(-0.5, 0.5) / grid) * h])
+        cx, cy = (cells[k] % grid + 0.5) / grid, (cells[k] // grid + 0.5) / grid
+        for attempt in range(max_tries):
+            if attempt == max_tries // 4:  # a cell the other camera cannot see: aim anywhere instead
+                cx, cy, grid_here = 0.5, 0.5, 1
+            elif attempt == 0:
+                grid_here = grid
+            u = np.array([(cx + rng.uniform(-0.5, 0.5) / grid_here) * w,
+                          (cy + rng.uniform(-0.5, 0.5) / grid_here) * h])
             ray = rig.left.backproject(u)
             depth = rng.uniform(lo, hi)
             s = (depth - ray.origins[2]) / ray.directions[2]
@@ -91,7 +109,8 @@ def sample_poses(rig: StereoRig, outline_points: np.ndarray, n: int, *, depth_ra
             R = rotation_from_axis_angle([*(axis / np.linalg.norm(axis) * tilt), 0.0]) @ \
                 rotation_from_axis_angle([0.0, 0.0, rng.uniform(-np.pi, np.pi)])
             pose = Pose(R, target_centre - R @ centre)
-            if visible_in_both(rig, pose.apply(outline_points), margin_px):
+            if faces_both(pose, target_centre, camera_centres) and \
+                    visible_in_both(rig, pose.apply(outline_points), margin_px):
                 poses.append(pose)
                 break
         else:

@@ -296,7 +296,7 @@ class ScaleBar:
     target_m: float = 0.06
 
     def __post_init__(self):
-        if not (self.length_m > self.target_m > 0):
+        if not (np.isfinite(self.length_m) and self.length_m > self.target_m > 0):
             raise TargetSpecError(f"scalebar: length must exceed the {self.target_m * 1e3:g} mm targets, "
                                   f"got {self.length_m * 1e3:g} mm")
 
@@ -398,7 +398,7 @@ class Surface:
     BUMPS = ((0.3, 0.35, 0.08, 0.18), (0.7, 0.6, 0.05, 0.12), (0.45, 0.75, -0.03, 0.1))  # x, y, amp, width (/size)
 
     def __post_init__(self):
-        if not self.size_m > 0:
+        if not (np.isfinite(self.size_m) and self.size_m > 0):
             raise TargetSpecError(f"surface: size must be positive, got {self.size_m * 1e3:g} mm")
 
     @property

@@ -7,6 +7,7 @@ from importlib import import_module
 import cv2
 import numpy as np
 import pytest
+from mathutils import Vector
 
 from conftest import ADDON, bpy
 from test_extension import _draw
@@ -64,6 +65,37 @@ def test_moving_the_rig_moves_everything_and_edits_are_read_back(addon, tmp_path
     np.testing.assert_allclose(stored.R, rig.R, atol=1e-6)
 
 
+def test_edits_a_rig_cannot_describe_are_refused(addon, tmp_path):
+    load_and_build(example_rig("tilted"), tmp_path)
+    root = bpy.data.objects["UW Rig"]
+    bpy.data.objects["UW Left Camera"].location.x += 0.01  # the camera leaves its port behind
+    with pytest.raises(RuntimeError, match="moved inside its frame"):
+        bpy.ops.uw_stereo.rig_from_scene()
+    bpy.data.objects["UW Left Camera"].location.x -= 0.01
+    bpy.data.objects["UW Right Port Outer"].rotation_euler.x += 0.05  # a wedge
+    with pytest.raises(RuntimeError, match="no longer parallel"):
+        bpy.ops.uw_stereo.rig_from_scene()
+    bpy.data.objects["UW Right Port Outer"].rotation_euler.x -= 0.05
+    assert bridge().read_rig(root)[1] == []
+
+
+def test_targets_follow_the_left_frame(addon, tmp_path):
+    """Poses are relative to the left camera: moving its frame (with the rest of the rig) keeps them."""
+    load_and_build(example_rig("thin_close").scaled(0.1), tmp_path)
+    for side in ("Left", "Right"):  # both frames by the same offset: the same rig, elsewhere
+        bpy.data.objects[f"UW {side} Frame"].location += Vector((0.1, 0.2, -0.3))
+    bpy.ops.uw_stereo.add_target()
+    assert bpy.ops.uw_stereo.generate_poses() == {'FINISHED'}
+    assert bridge().read_rig(bpy.data.objects["UW Rig"])[1] == []
+    pose = json.loads(bpy.data.texts["UW Stereo Poses.json"].as_string())["poses"][0]
+    bpy.context.view_layer.update()
+    cam = np.array(bpy.data.objects["UW Left Frame"].matrix_world)
+    target = np.array(bpy.data.objects["UW Target"].matrix_world)
+    left_from_target = np.linalg.inv(cam) @ target
+    np.testing.assert_allclose(left_from_target[:3, :3], pose["R"], atol=1e-6)
+    np.testing.assert_allclose(left_from_target[:3, 3], pose["t_m"], atol=1e-6)
+
+
 def test_skew_is_refused_and_nothing_is_built(addon, tmp_path):
     rig = example_rig("thin_close")
     K = rig.left.pinhole.K.copy()
@@ -91,6 +123,15 @@ def test_existing_rig_is_not_replaced_silently(addon, tmp_path):
     with pytest.raises(RuntimeError, match="UW Water"):
         bpy.ops.uw_stereo.build_rig(replace_existing=True)
     assert bpy.data.objects["UW Water"] == mine and "UW Rig" not in bpy.data.objects
+    # and with a rig present, the refusal comes before anything is deleted
+    bpy.ops.wm.read_homefile(use_empty=True)
+    load_and_build(example_rig("thin_close"), tmp_path)
+    stray = bpy.data.objects["UW Left Camera"]
+    bpy.data.collections["UW Stereo Rig"].objects.unlink(stray)
+    bpy.context.scene.collection.objects.link(stray)
+    with pytest.raises(RuntimeError, match="UW Left Camera"):
+        bpy.ops.uw_stereo.build_rig(replace_existing=True)
+    assert "UW Rig" in bpy.data.objects and "UW Right Port Outer" in bpy.data.objects
 
 
 def render_small_set(tmp_path, name, *, housing="tilted", poses=2):

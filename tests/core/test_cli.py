@@ -58,3 +58,8 @@ def test_errors_are_one_line(tmp_path):
     (tmp_path / "rig.json").write_text("{}")
     out = cli("run", tmp_path)
     assert out.returncode == 2 and "schema_version: missing field" in out.stderr
+
+
+def test_distances_inside_the_housing_are_refused():
+    out = cli("refraction-table", SAMPLE / "rig.json", "--distances", "0.05", "1.0")
+    assert out.returncode == 2 and "not beyond the port's outer glass surface" in out.stderr

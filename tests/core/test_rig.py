@@ -123,3 +123,31 @@ def test_sample_rig_is_regenerable():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     assert mod.make_rig().equals(StereoRig.load_json(SAMPLE))
+
+
+def test_more_bad_files(tmp_path, rig):
+    (tmp_path / "binary.json").write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(RigFileError, match="not a text"):
+        StereoRig.load_json(tmp_path / "binary.json")
+    data = json.loads(SAMPLE.read_text())
+    data["schema_version"] = True
+    (tmp_path / "bool.json").write_text(json.dumps(data))
+    with pytest.raises(RigFileError, match="schema_version"):
+        StereoRig.load_json(tmp_path / "bool.json")
+
+
+def test_written_files_have_ordinary_permissions_and_clear_write_errors(rig, tmp_path):
+    import os
+    import stat
+
+    from uw_stereo_addon import UWStereoError
+
+    path = rig.save_json(tmp_path / "rig.json")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
+    with pytest.raises(UWStereoError, match="does not exist"):
+        rig.save_json(tmp_path / "missing" / "rig.json")
+    (tmp_path / "dir.json").mkdir()
+    with pytest.raises(UWStereoError, match="cannot write"):
+        rig.save_json(tmp_path / "dir.json", overwrite=True)
