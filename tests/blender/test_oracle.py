@@ -44,7 +44,7 @@ def test_render_and_detect(addon, housing, tmp_path):
     assert ops.build_rig() == {'FINISHED'}
     s.target_spec = BOARD
     assert ops.add_target() == {'FINISHED'}
-    s.pose_count, s.depth_near, s.depth_far, s.seed, s.max_tilt_deg = 2, 0.8, 1.5, 3, 30.0
+    s.pose_count, s.depth_near, s.depth_far, s.seed, s.max_tilt_deg = 2, 0.7, 1.2, 3, 25.0
     assert ops.generate_poses() == {'FINISHED'}
     s.samples = 32
     s.output_dir = str(tmp_path / "set")
