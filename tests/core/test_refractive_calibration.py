@@ -1,0 +1,81 @@
+"""Refractive bundle adjustment on synthetic observations: exact projections of boards by known
+housings, 0.05 px noise (about what detection achieves on the 1600x1200 renders, see
+benchmarks/render_oracle.py) and one 12 px outlier. Tolerances are the issue's (port distance within
+2 mm close / 1 mm far, tilt within 0.15 / 0.1 deg) and every error within 2.5 reported sigmas."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from uw_stereo_addon.calibration.refractive import CalibrationError, HousingFacts, calibrate_refractive
+from uw_stereo_addon.examples import example_rig
+from uw_stereo_addon.synthetic import sample_poses
+from uw_stereo_addon.targets import parse_target
+
+BOARD = parse_target("chessboard:9x6:40")
+
+
+def views_of(rig, n, rng, depth=(0.8, 2.5), noise_px=0.05):
+    out = []
+    for k, pose in enumerate(sample_poses(rig, BOARD.outline, n, depth_range_m=depth, seed=7)):
+        X = pose.apply(BOARD.points)
+        left = rig.left.project(X).pixels + rng.normal(0, noise_px, (len(X), 2))
+        right = rig.right.project(rig.right_from_left(X)).pixels + rng.normal(0, noise_px, (len(X), 2))
+        out.append(SimpleNamespace(name=f"{k:04d}", ids=np.arange(len(X)), object_points=BOARD.points,
+                                   left=left, right=right))
+    return out
+
+
+def facts_of(rig, **over):
+    return tuple(HousingFacts(glass_thickness_m=c.port.glass_thickness_m, n_glass=c.port.n_glass,
+                              n_water=c.port.n_water, **over) for c in (rig.left, rig.right))
+
+
+@pytest.mark.parametrize("housing, d_tol_mm, tilt_tol_deg", [("thin_close", 2.0, 0.15), ("thick_far", 1.0, 0.1),
+                                                             ("tilted", 1.0, 0.1)])
+def test_recovers_the_housings(housing, d_tol_mm, tilt_tol_deg, rng):
+    rig = example_rig(housing)
+    views = views_of(rig, 15, rng)
+    views[4].left[10] += [12.0, -8.0]  # a wrong detected corner
+    result = calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, views, facts_of(rig))
+    assert result.rms_px < 0.1
+    assert any("outlier" in w for w in result.warnings)
+    for side, cam in (("left", rig.left), ("right", rig.right)):
+        d, sd = result.parameters[f"{side}.interface_distance_m"]
+        tilt, st = result.parameters[f"{side}.tilt_deg"]
+        assert abs(d - cam.port.interface_distance_m) * 1e3 < d_tol_mm
+        assert abs(d - cam.port.interface_distance_m) < 2.5 * sd
+        assert abs(tilt - cam.port.tilt_deg) < tilt_tol_deg
+        angle = np.degrees(np.arccos(np.clip(result.rig.left.port.normal @ rig.left.port.normal, -1, 1)))
+        assert angle < tilt_tol_deg
+    assert result.correlations[("left.d_m", "right.d_m")] > 0.5  # DESIGN.md: the two d move together
+
+
+def test_water_index_can_be_estimated(rng):
+    rig = example_rig("thick_far")
+    views = views_of(rig, 15, rng, depth=(0.6, 2.5))
+    facts = facts_of(rig, initial_distance_m=0.05)
+    facts = tuple(HousingFacts(glass_thickness_m=f.glass_thickness_m, n_glass=f.n_glass, n_water=1.333,
+                               initial_distance_m=0.05) for f in facts)
+    result = calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, views, facts,
+                                  estimate_water=True)
+    n, sigma = result.parameters["n_water"]
+    assert abs(n - rig.left.port.n_water) < max(3 * sigma, 5e-4)
+
+
+def test_boards_at_one_distance_are_flagged(rng):
+    rig = example_rig("thick_far")
+    views = views_of(rig, 8, rng, depth=(1.5, 1.6))
+    result = calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, views, facts_of(rig))
+    assert any("hardly be told apart" in w for w in result.warnings)
+
+
+def test_too_few_views_and_nans(rng):
+    rig = example_rig("thick_far")
+    views = views_of(rig, 3, rng)
+    with pytest.raises(CalibrationError, match="at least 3"):
+        calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, views[:2], facts_of(rig))
+    views[1].right[3] = np.nan
+    with pytest.raises(CalibrationError, match="NaN"):
+        calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, views, facts_of(rig))

@@ -1,0 +1,323 @@
+"""Underwater refractive calibration: housings, board poses (and optionally the stereo extrinsics and
+the water index) by bundle adjustment of the EXACT reprojection error (seed 000's two-step method:
+in-air intrinsics fixed, then the housing underwater).
+
+Parameters (all in the left camera / rig frame, metres):
+
+- per housing: the port normal n = (a, b, 1) / |(a, b, 1)| (a, b = tangents of the tilt about y and
+  x) and the interface distance d; glass thickness and index are the user's facts (fixed);
+- optionally the water index (shared by both housings: the same water);
+- optionally the stereo extrinsics (rotation vector, T); by default the in-air ones are kept, which is
+  right when the cameras do not move in their housings (DESIGN.md: freeing them makes sigma(d) ~2.5x
+  larger);
+- per view: the board pose left_from_target (rotation vector, t).
+
+Residuals: detected minus projected pixels of every board point in both images, with a robust loss
+(soft L1, scale ``f_scale_px``) so a wrong detected corner does not spoil the result. The Jacobian
+is block-sparse (each view's residuals depend on the globals and its own 6 pose parameters), which
+the central-difference Jacobian exploits (2 x (globals + 6) evaluations whatever the number of
+views); a robust Levenberg-Marquardt on the small normal equations does the rest (the problem is
+ill-conditioned, d trades against the board distances: exact steps matter, iterative sparse solvers
+stall here). Standard deviations
+come from (J^T J)^-1 scaled by the residual variance at the solution.
+
+Initialisation needs no guesses: each board pose comes from solvePnP on the left image with the
+paraxial underwater model (in-air ray tangents divided by n_water), the ports start perpendicular to
+the optical axis at ``initial_distance_m``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..camera import PinholeCamera
+from ..errors import UWStereoError
+from ..housing import FlatPort
+from ..refractive import RefractiveCamera
+from ..rig import StereoRig
+
+#: Residual (px) given to a point that the current parameters cannot image at all.
+UNIMAGEABLE_PX = 1000.0
+
+
+class CalibrationError(UWStereoError):
+    """A calibration that cannot be run or did not converge."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class HousingFacts:
+    """What the user knows of one housing: glass thickness (m) and index, the water index (the start
+    value when it is estimated), and a first guess of the interface distance (m)."""
+
+    glass_thickness_m: float
+    n_glass: float
+    n_water: float
+    n_air: float = 1.0
+    initial_distance_m: float = 0.03
+
+
+@dataclass(frozen=True)
+class RefractiveCalibration:
+    """The result: the rig, RMS and per-view RMS (px), every estimated parameter with its standard
+    deviation, the correlation matrix of the globals, warnings, and the solver's report."""
+
+    rig: StereoRig
+    rms_px: float
+    per_view_rms_px: dict
+    parameters: dict            # name -> (value, sigma), SI units (m, rad) and degrees for tilt
+    correlations: dict          # (name, name) -> correlation of the globals
+    warnings: list = field(default_factory=list)
+    iterations: int = 0
+    cost: float = 0.0
+    converged: bool = True
+
+
+def _rodrigues(v: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.Rodrigues(np.asarray(v, dtype=float))[0]
+
+
+def _normal(a: float, b: float) -> np.ndarray:
+    n = np.array([a, b, 1.0])
+    return n / np.linalg.norm(n)
+
+
+def _initial_poses(pinhole: PinholeCamera, views, n_water: float) -> list[np.ndarray]:
+    """Board poses (6,) per view by solvePnP on the paraxial underwater model of the left camera."""
+    import cv2
+
+    out = []
+    for view in views:
+        xy, ok = pinhole.undistort_normalized(pinhole.pixels_to_normalized(view.left))
+        if not ok.all():
+            raise CalibrationError(f"view {view.name}: detected points outside the lens model's field of view")
+        good, rvec, tvec = cv2.solvePnP(view.object_points.astype(np.float64), (xy / n_water).astype(np.float64),
+                                        np.eye(3), None, flags=cv2.SOLVEPNP_ITERATIVE)
+        if not good:
+            raise CalibrationError(f"view {view.name}: no initial board pose (solvePnP failed)")
+        out.append(np.concatenate([rvec.ravel(), tvec.ravel()]))
+    return out
+
+
+class _Problem:
+    """Parameter vector <-> model, residuals and the Jacobian's sparsity."""
+
+    def __init__(self, left, right, R, T, views, facts, estimate_water, free_extrinsics):
+        self.left, self.right, self.views, self.facts = left, right, views, facts
+        self.R0, self.T0 = R, T
+        self.estimate_water, self.free_extrinsics = estimate_water, free_extrinsics
+        self.names = ["left.tilt_a", "left.tilt_b", "left.d_m", "right.tilt_a", "right.tilt_b", "right.d_m"]
+        if estimate_water:
+            self.names.append("n_water")
+        if free_extrinsics:
+            self.names += ["rig.rx", "rig.ry", "rig.rz", "rig.tx_m", "rig.ty_m", "rig.tz_m"]
+        self.n_global = len(self.names)
+        self.counts = [len(v.ids) for v in views]
+
+    def unpack(self, p):
+        g = p[: self.n_global]
+        k = 6
+        n_water = g[k] if self.estimate_water else None
+        k += self.estimate_water
+        if self.free_extrinsics:
+            R, T = _rodrigues(g[k:k + 3]), g[k + 3:k + 6]
+        else:
+            R, T = self.R0, self.T0
+        poses = p[self.n_global:].reshape(-1, 6)
+        return g, n_water, R, T, poses
+
+    def cameras(self, p):
+        g, n_water, R, T, _ = self.unpack(p)
+        cams = []
+        for i, (pinhole, facts) in enumerate(((self.left, self.facts[0]), (self.right, self.facts[1]))):
+            port = FlatPort(normal=_normal(g[3 * i], g[3 * i + 1]), interface_distance_m=max(g[3 * i + 2], 0.0),
+                            glass_thickness_m=facts.glass_thickness_m, n_air=facts.n_air, n_glass=facts.n_glass,
+                            n_water=n_water if n_water is not None else facts.n_water)
+            cams.append(RefractiveCamera(pinhole=pinhole, port=port))
+        return cams[0], cams[1], R, T
+
+    def residuals(self, p):
+        left, right, R, T = self.cameras(p)
+        _, _, _, _, poses = self.unpack(p)
+        X = np.concatenate([v.object_points @ _rodrigues(q[:3]).T + q[3:] for v, q in zip(self.views, poses)])
+        observed_l = np.concatenate([v.left for v in self.views])
+        observed_r = np.concatenate([v.right for v in self.views])
+        res = []
+        for cam, pts, obs in ((left, X, observed_l), (right, X @ R.T + T, observed_r)):
+            d = cam.project(pts).pixels - obs
+            d[~np.isfinite(d)] = UNIMAGEABLE_PX
+            res.append(d)
+        # order: per view, left then right rows, so the sparsity pattern is block-structured
+        out, start = [], 0
+        for n in self.counts:
+            out += [res[0][start:start + n].ravel(), res[1][start:start + n].ravel()]
+            start += n
+        return np.concatenate(out)
+
+    def jacobian(self, p):
+        """Dense Jacobian by central differences, exploiting the block structure: each global is
+        perturbed alone; the k-th pose parameter of every view at once (their rows are disjoint)."""
+        n_views = len(self.views)
+        rows_of_view = np.repeat(np.arange(n_views), [4 * n for n in self.counts])
+        J = np.zeros((4 * sum(self.counts), len(p)))
+        steps = 1e-6 * (1.0 + np.abs(p))
+        for j in range(self.n_global):
+            e = np.zeros_like(p)
+            e[j] = steps[j]
+            J[:, j] = (self.residuals(p + e) - self.residuals(p - e)) / (2 * steps[j])
+        for k in range(6):
+            cols = self.n_global + 6 * np.arange(n_views) + k
+            e = np.zeros_like(p)
+            e[cols] = steps[cols]
+            diff = (self.residuals(p + e) - self.residuals(p - e)) / (2 * steps[cols][rows_of_view])
+            J[np.arange(len(diff)), cols[rows_of_view]] = diff
+        return J
+
+
+def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
+                         facts: tuple[HousingFacts, HousingFacts], *, estimate_water: bool = False,
+                         free_extrinsics: bool = False, f_scale_px: float = 1.0,
+                         max_iterations: int = 100) -> RefractiveCalibration:
+    """Calibrate both housings (and the board poses) from underwater stereo views of a target.
+
+    :param left, right: in-air intrinsics (kept fixed).
+    :param R, T: in-air stereo extrinsics X_right = R X_left + T (T in m), kept unless ``free_extrinsics``.
+    :param views: underwater stereo views (calibration.observations.StereoView: name, ids,
+        object_points (N, 3) m in the target frame, left (N, 2) and right (N, 2) px).
+    :param facts: the two housings' :class:`HousingFacts` (left, right).
+    """
+    if len(views) < 3:
+        raise CalibrationError(f"{len(views)} underwater view(s) with the board seen by both cameras; at least 3 "
+                               f"are needed (better 10+, at several distances and angles) to separate the port "
+                               f"distance from the board distances")
+    for v in views:
+        if not (np.all(np.isfinite(v.left)) and np.all(np.isfinite(v.right)) and np.all(np.isfinite(v.object_points))):
+            raise CalibrationError(f"view {v.name}: NaN or infinite coordinates in the detections")
+    R, T = np.asarray(R, dtype=float), np.asarray(T, dtype=float)
+    problem = _Problem(left, right, R, T, views, facts, estimate_water, free_extrinsics)
+    g0 = [0.0, 0.0, facts[0].initial_distance_m, 0.0, 0.0, facts[1].initial_distance_m]
+    if estimate_water:
+        g0.append(facts[0].n_water)
+    if free_extrinsics:
+        import cv2
+
+        g0 += list(cv2.Rodrigues(R)[0].ravel()) + list(T)
+    poses0 = _initial_poses(left, views, facts[0].n_water)
+    p0 = np.concatenate([g0, np.concatenate(poses0)])
+    sol = levenberg_marquardt(problem.residuals, problem.jacobian, p0, f_scale=f_scale_px,
+                              max_iterations=max_iterations)
+    if not sol.converged:
+        raise CalibrationError(f"the bundle adjustment did not converge in {sol.iterations} iterations; nothing was "
+                               f"saved. Check the housing facts (glass thickness, indices) and that the boards were "
+                               f"detected right")
+    return _result(problem, sol)
+
+
+@dataclass(frozen=True)
+class Solution:
+    x: np.ndarray
+    cost: float
+    iterations: int
+    converged: bool
+
+
+def soft_l1_weights(r: np.ndarray, f_scale: float) -> np.ndarray:
+    """IRLS weights of the soft-L1 loss rho(z) = 2 (sqrt(1 + z) - 1), z = (r / f_scale)^2, per
+    2-D residual (both coordinates of a point share the weight of its distance)."""
+    z = (r.reshape(-1, 2) ** 2).sum(axis=1) / f_scale**2
+    return np.repeat(1.0 / np.sqrt(1.0 + z), 2)
+
+
+def levenberg_marquardt(residuals, jacobian, p0, *, f_scale: float, max_iterations: int = 100,
+                        xtol: float = 1e-12) -> Solution:
+    """Robust (soft-L1, by iteratively reweighted least squares) Levenberg-Marquardt on the normal
+    equations, which are small here (globals + 6 per view) however many points there are."""
+    def cost(r):
+        z = (r.reshape(-1, 2) ** 2).sum(axis=1) / f_scale**2
+        return float(f_scale**2 * np.sum(np.sqrt(1.0 + z) - 1.0))
+
+    p, r = np.asarray(p0, dtype=float), residuals(p0)
+    c, lam = cost(r), 1e-3
+    for it in range(1, max_iterations + 1):
+        J = jacobian(p)
+        w = soft_l1_weights(r, f_scale)
+        A = J.T @ (w[:, None] * J)
+        g = J.T @ (w * r)
+        while True:
+            try:
+                step = -np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
+            except np.linalg.LinAlgError:
+                step = np.full_like(p, np.nan)
+            if not np.all(np.isfinite(step)):
+                return Solution(p, c, it, False)
+            r_new = residuals(p + step)
+            c_new = cost(r_new)
+            if c_new <= c:
+                p, r, c, lam = p + step, r_new, c_new, max(lam / 3.0, 1e-12)
+                break
+            lam *= 4.0
+            if lam > 1e12:
+                return Solution(p, c, it, True)  # no step lowers the cost: a minimum
+        if np.max(np.abs(step) / (1e-3 + np.abs(p))) < xtol:
+            return Solution(p, c, it, True)
+    return Solution(p, c, max_iterations, False)
+
+
+def _result(problem: _Problem, sol) -> RefractiveCalibration:
+    left, right, R, T = problem.cameras(sol.x)
+    res = problem.residuals(sol.x)
+    dist = np.linalg.norm(res.reshape(-1, 2), axis=1)
+    inliers = dist < 5 * max(np.median(dist), 0.05)  # the robust loss ignored the rest
+    J = problem.jacobian(sol.x)
+    keep = np.repeat(inliers, 2)
+    J, r = J[keep], res[keep]
+    dof = max(len(r) - len(sol.x), 1)
+    sigma2 = float(r @ r) / dof
+    try:
+        cov = np.linalg.inv(J.T @ J) * sigma2
+    except np.linalg.LinAlgError:
+        cov = np.full((len(sol.x), len(sol.x)), np.inf)
+    sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    params, g = {}, sol.x
+    for i, side in enumerate(("left", "right")):
+        a, b, d = g[3 * i: 3 * i + 3]
+        port = (left if side == "left" else right).port
+        params[f"{side}.interface_distance_m"] = (float(d), float(sig[3 * i + 2]))
+        # tilt and its sigma (first order, from the tangents' sigmas)
+        tilt = np.degrees(np.arctan(np.hypot(a, b)))
+        dtilt = np.degrees(np.hypot(sig[3 * i], sig[3 * i + 1]))
+        params[f"{side}.tilt_deg"] = (float(tilt), float(dtilt))
+        params[f"{side}.normal"] = (port.normal.tolist(), [float(sig[3 * i]), float(sig[3 * i + 1]), 0.0])
+    if problem.estimate_water:
+        params["n_water"] = (float(g[6]), float(sig[6]))
+    n = problem.n_global
+    corr = cov[:n, :n] / np.outer(sig[:n], sig[:n]) if np.all(sig[:n] > 0) else np.zeros((n, n))
+    correlations = {(a, b): float(corr[i, j]) for i, a in enumerate(problem.names)
+                    for j, b in enumerate(problem.names) if i < j}
+    per_view, start = {}, 0
+    for view, count in zip(problem.views, problem.counts):
+        block = dist[start:start + 2 * count]
+        per_view[view.name] = float(np.sqrt(np.mean(block**2)))
+        start += 2 * count
+    warnings = []
+    if (~inliers).any():
+        warnings.append(f"{int((~inliers).sum())} detected point(s) were treated as outliers (more than "
+                        f"{5 * max(np.median(dist), 0.05):.2f} px off)")
+    depths = np.array([np.median((v.object_points @ _rodrigues(q[:3]).T + q[3:])[:, 2]) for v, q in
+                       zip(problem.views, problem.unpack(sol.x)[4])])
+    if np.ptp(depths) < 0.3:
+        warnings.append(f"the boards span only {np.ptp(depths) * 100:.0f} cm in distance: the port distance and "
+                        f"the board distances can hardly be told apart; add views nearer and farther")
+    for side in ("left", "right"):
+        if params[f"{side}.interface_distance_m"][1] > 0.002:
+            warnings.append(f"{side} port distance is poorly determined (sigma "
+                            f"{params[f'{side}.interface_distance_m'][1] * 1e3:.1f} mm): add boards closer than 1 m "
+                            f"and tilted boards")
+    rig = StereoRig(left=left, right=right, R=R, T=T, metadata={"calibration": "refractive bundle adjustment"})
+    return RefractiveCalibration(rig=rig, rms_px=float(np.sqrt(np.mean(dist[inliers] ** 2))),
+                                 per_view_rms_px=per_view, parameters=params, correlations=correlations,
+                                 warnings=warnings, iterations=sol.iterations, cost=sol.cost,
+                                 converged=sol.converged)
