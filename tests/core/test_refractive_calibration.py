@@ -79,3 +79,29 @@ def test_too_few_views_and_nans(rng):
     views[1].right[3] = np.nan
     with pytest.raises(CalibrationError, match="NaN"):
         calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, views, facts_of(rig))
+
+
+def test_refractive_beats_the_pinhole_baseline_away_from_the_boards(rng):
+    """Seed 001/002's workaround fits the boards' distances well and extrapolates badly: lengths of a
+    500 mm bar at 0.8-3.5 m from boards at 1-2.5 m (the bar's ends imaged without noise, so what is
+    compared is the calibrations' error alone)."""
+    from uw_stereo_addon.calibration.baselines import pinhole_underwater
+    from uw_stereo_addon.triangulation import triangulate_midpoint
+
+    rig = example_rig("thick_far")
+    views = views_of(rig, 15, rng, depth=(1.0, 2.5))
+    refractive = calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, views, facts_of(rig))
+    baseline = pinhole_underwater(views, rig.left.image_size, rig.left.pinhole, rig.right.pinhole)
+    assert 1.25 < baseline.focal_ratio[0] < 1.45  # ~ n_water (seed 001 Table II)
+    errors = {"refractive": [], "pinhole": []}
+    for depth in np.linspace(0.8, 3.5, 12):
+        ends = np.array([[-0.25, 0.05, depth], [0.25, -0.05, depth + 0.05]])
+        length = np.linalg.norm(ends[1] - ends[0])
+        left = rig.left.project(ends).pixels
+        right = rig.right.project(rig.right_from_left(ends)).pixels
+        for name, model in (("refractive", refractive.rig), ("pinhole", baseline.rig)):
+            X, _ = triangulate_midpoint(model, left, right)
+            errors[name].append((np.linalg.norm(X[1] - X[0]) - length) / length)
+    rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in errors.items()}
+    assert np.max(np.abs(errors["refractive"])) < 0.0015  # 0.15 %
+    assert rms["pinhole"] > 5 * rms["refractive"]
