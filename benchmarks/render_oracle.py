@@ -27,21 +27,22 @@ sys.path.insert(0, str(REPO / "scripts"))
 from dev_blender import enable_extension  # noqa: E402
 
 
-def detect_errors(folder: Path, board) -> list:
+def detect_errors(folder: Path, target) -> list:
+    """Distances (px) between detected and exactly projected target points, every image."""
     import cv2
     import numpy as np
+
+    from uw_stereo_addon.detection import detect
 
     gt = json.loads((folder / "ground_truth.json").read_text())
     errors = []
     for image in gt["images"]:
         for side in ("left", "right"):
-            img = cv2.imread(str(folder / side / image["name"]), cv2.IMREAD_GRAYSCALE)
-            ok, found = cv2.findChessboardCornersSB(img, (board.cols, board.rows), flags=cv2.CALIB_CB_ACCURACY)
-            if not ok:
+            found = detect(cv2.imread(str(folder / side / image["name"]), cv2.IMREAD_GRAYSCALE), target)
+            if not found.found:
                 raise RuntimeError(f"{side}/{image['name']}: board not detected")
-            found, truth = found.reshape(-1, 2), np.array(image[f"pixels_{side}"])
-            e, e_rev = np.linalg.norm(found - truth, axis=1), np.linalg.norm(found[::-1] - truth, axis=1)
-            errors += list(e if e.mean() <= e_rev.mean() else e_rev)
+            truth = np.array(image[f"pixels_{side}"])[found.ids]
+            errors += list(np.linalg.norm(found.pixels - truth, axis=1))
     return errors
 
 

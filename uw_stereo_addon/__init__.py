@@ -18,13 +18,14 @@ pixels ((0, 0) is the centre of the top-left pixel), X_right = R @ X_left + T.
 """
 
 from .camera import PinholeCamera
-from .errors import CameraModelError, HousingGeometryError, RigFileError, ShapeError, UWStereoError
+from .errors import (CalibrationError, CameraModelError, HousingGeometryError, RigFileError, ShapeError,
+                     UWStereoError)
 from .housing import FlatPort, normal_from_tilt, water_index
 from .refractive import Projection, Rays, RefractiveCamera, refract
 from .rig import StereoRig
 
 __all__ = [
-    "CameraModelError", "FlatPort", "HousingGeometryError", "PinholeCamera", "Projection", "Rays",
+    "CalibrationError", "CameraModelError", "FlatPort", "HousingGeometryError", "PinholeCamera", "Projection", "Rays",
     "RefractiveCamera", "RigFileError", "ShapeError", "StereoRig", "UWStereoError", "normal_from_tilt",
     "refract", "water_index",
 ]

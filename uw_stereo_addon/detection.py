@@ -1,8 +1,9 @@
 """Feature detection on target images with OpenCV, returning points in OpenCV pixels ((0, 0) is the
 centre of the top-left pixel) in the order of the target's ``points``.
 
-- chessboards: ``cv2.findChessboardCornersSB`` (accuracy mode); the board's 180 deg ambiguity is
-  left to the caller (an asymmetric board fixes it);
+- chessboards: ``cv2.findChessboardCornersSB`` (accuracy mode). Its colour rule fixes the 180 deg
+  ambiguity of our boards (one side even, one odd; black top-left square), in the opposite order to
+  ``Chessboard.points``, so the corners are reversed here (checked on renders at every roll);
 - ChArUco: ``cv2.aruco.CharucoDetector`` for the ids, then ``cv2.cornerSubPix`` on every corner:
   OpenCV up to 4.12 returns ChArUco corners shifted by +0.5 px (opencv/opencv#25539, fixed in
   #28380); refining from them converges to the saddle point whatever the version, so the result is
@@ -47,7 +48,8 @@ def detect(image: np.ndarray, target) -> Detection:
         ok, corners = cv2.findChessboardCornersSB(image, (target.cols, target.rows), flags=cv2.CALIB_CB_ACCURACY)
         if not ok:
             return _none()
-        return Detection(corners.reshape(-1, 2).astype(float), np.arange(target.cols * target.rows))
+        # SB orders the corners of our boards (black top-left square) last to first: reverse them
+        return Detection(corners.reshape(-1, 2)[::-1].astype(float), np.arange(target.cols * target.rows))
     if isinstance(target, Charuco):
         corners, ids, _, _ = cv2.aruco.CharucoDetector(target.cv2_board()).detectBoard(image)
         if ids is None or len(ids) == 0:

@@ -18,6 +18,10 @@ class HousingGeometryError(UWStereoError, ValueError):
     """Invalid flat-port housing: normal, distances or refractive indices."""
 
 
+class CalibrationError(UWStereoError, ValueError):
+    """A calibration that cannot be run on the data given, or that did not converge."""
+
+
 class RigFileError(UWStereoError, ValueError):
     """A rig/calibration file that is missing fields, has the wrong schema or impossible values."""
 

@@ -12,26 +12,14 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import ADDON, bpy
-from importlib import import_module
+from conftest import bpy
 
+from uw_stereo_addon.detection import detect
 from uw_stereo_addon.examples import HOUSINGS, example_rig
+from uw_stereo_addon.targets import parse_target
 
 SCALE = 0.5
 BOARD = "chessboard:9x6:40"
-
-
-def detect(path, board):
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    ok, corners = cv2.findChessboardCornersSB(img, (board.cols, board.rows), flags=cv2.CALIB_CB_ACCURACY)
-    return corners.reshape(-1, 2) if ok else None
-
-
-def corner_errors(found, truth):
-    """Distances (px) between detected and true corners, resolving the board's 180 deg ambiguity."""
-    e = np.linalg.norm(found - truth, axis=1)
-    e_rev = np.linalg.norm(found[::-1] - truth, axis=1)
-    return e if e.mean() <= e_rev.mean() else e_rev
 
 
 @pytest.mark.parametrize("housing", sorted(HOUSINGS))
@@ -51,13 +39,14 @@ def test_render_and_detect(addon, housing, tmp_path):
     assert ops.render_set() == {'FINISHED'}
 
     gt = json.loads((tmp_path / "set" / "ground_truth.json").read_text())
-    target = import_module("uw_stereo_addon.targets").parse_target(gt["target"]["spec"])
+    target = parse_target(gt["target"]["spec"])
     errors = []
     for image in gt["images"]:
         for side in ("left", "right"):
-            found = detect(tmp_path / "set" / side / image["name"], target)
-            assert found is not None, f"{side}/{image['name']}: board not detected"
-            errors.append(corner_errors(found, np.array(image[f"pixels_{side}"])))
+            found = detect(cv2.imread(str(tmp_path / "set" / side / image["name"]), cv2.IMREAD_GRAYSCALE), target)
+            assert found.found, f"{side}/{image['name']}: board not detected"
+            # in the target's own point order: detect() must get the board's orientation right
+            errors.append(np.linalg.norm(found.pixels - np.array(image[f"pixels_{side}"])[found.ids], axis=1))
     errors = np.concatenate(errors)
     rms = float(np.sqrt(np.mean(errors**2)))
     assert rms <= 0.1 and errors.max() <= 0.3, (housing, rms, errors.max())

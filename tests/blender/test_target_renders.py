@@ -59,10 +59,7 @@ def test_two_plane_target(addon, tmp_path):
         found = detect(cv2.imread(str(out / side / "0000.png"), cv2.IMREAD_GRAYSCALE), target)
         assert len(found.ids) == 54 + 28, side  # both boards
         truth = np.array(gt["images"][0][f"pixels_{side}"])
-        for board in (slice(0, 54), slice(54, 82)):
-            f, t = found.pixels[board], truth[board]
-            e, e_rev = np.linalg.norm(f - t, axis=1), np.linalg.norm(f[::-1] - t, axis=1)
-            errors.append(e if e.mean() < e_rev.mean() else e_rev)
+        errors.append(np.linalg.norm(found.pixels - truth[found.ids], axis=1))  # both boards in order
     errors = np.concatenate(errors)
     assert np.sqrt(np.mean(errors**2)) <= 0.1 and errors.max() <= 0.3, errors
 

@@ -8,7 +8,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from uw_stereo_addon.calibration.refractive import CalibrationError, HousingFacts, calibrate_refractive
+from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refractive
+from uw_stereo_addon.errors import CalibrationError
 from uw_stereo_addon.examples import example_rig
 from uw_stereo_addon.synthetic import sample_poses
 from uw_stereo_addon.targets import parse_target

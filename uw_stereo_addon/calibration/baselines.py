@@ -17,7 +17,7 @@ import numpy as np
 from ..camera import PinholeCamera
 from ..refractive import RefractiveCamera
 from ..rig import StereoRig
-from .refractive import CalibrationError
+from ..errors import CalibrationError
 
 
 @dataclass(frozen=True)

@@ -33,17 +33,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera import PinholeCamera
-from ..errors import UWStereoError
+from ..errors import CalibrationError
 from ..housing import FlatPort
 from ..refractive import RefractiveCamera
 from ..rig import StereoRig
 
 #: Residual (px) given to a point that the current parameters cannot image at all.
 UNIMAGEABLE_PX = 1000.0
-
-
-class CalibrationError(UWStereoError):
-    """A calibration that cannot be run or did not converge."""
 
 
 @dataclass(frozen=True, kw_only=True)
