@@ -6,7 +6,8 @@ Commands:
   and print how far refraction moves image points, over distance);
 - ``refraction-table RIG.json``: that table for any rig file;
 - ``export-yaml RIG.json OUT.yaml``: the pinhole parts as an OpenCV FileStorage YAML;
-- ``water-index``: refractive index of water from temperature, salinity and wavelength.
+- ``water-index``: refractive index of water from temperature, salinity and wavelength;
+- ``calibrate``: in-air and underwater refractive calibration from two stereo sets, with a report.
 
 Errors in the input are reported in one line on stderr with exit status 2.
 """
@@ -82,6 +83,49 @@ def cmd_water_index(args) -> int:
     return 0
 
 
+def _stereo_set(folder: str, pattern: str | None):
+    from .imagesets import pair_by_pattern, read_stereo_set
+
+    if pattern:
+        left_glob, _, right_glob = pattern.partition(",")
+        return pair_by_pattern(folder, left_glob, right_glob)
+    return read_stereo_set(folder)
+
+
+def cmd_calibrate(args) -> int:
+    from .calibration.pipeline import calibrate_sets, write_outcome
+    from .calibration.refractive import HousingFacts
+    from .targets import parse_target
+
+    if args.n_water is not None:
+        n_water = args.n_water
+    else:
+        n_water = water_index(args.temperature, args.salinity, args.wavelength)
+    guess = [v * 1e-3 for v in args.port_distance_mm]
+    facts = tuple(HousingFacts(glass_thickness_m=t * 1e-3, n_glass=n, n_water=n_water, initial_distance_m=g)
+                  for t, n, g in zip(args.glass_thickness_mm, args.n_glass, guess))
+    target = parse_target(args.target)
+    air_set, water_set = _stereo_set(args.air, args.pattern), _stereo_set(args.water, args.pattern)
+    print(f"in air: {len(air_set)} pairs, underwater: {len(water_set)} pairs, {air_set.image_size[0]}x"
+          f"{air_set.image_size[1]} px, target {target.spec}, n_water {n_water:.5f}", flush=True)
+    outcome = calibrate_sets(air_set, water_set, target, facts, estimate_water=args.estimate_water,
+                             free_extrinsics=args.free_extrinsics, processes=args.processes)
+    write_outcome(outcome, args.out, facts, overwrite=args.overwrite)
+    r, a = outcome.refractive, outcome.air
+    print(f"in air: RMS {a.rms_left_px:.3f} / {a.rms_right_px:.3f} px (left / right), baseline {a.baseline_m * 1e3:.2f} mm")
+    print(f"underwater: RMS {r.rms_px:.3f} px; pinhole baseline (a): RMS {outcome.baseline.rms_stereo_px:.3f} px")
+    for side in ("left", "right"):
+        d, sd = r.parameters[f"{side}.interface_distance_m"]
+        tilt, st = r.parameters[f"{side}.tilt_deg"]
+        print(f"  {side} port: d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.3f} +- {st:.3f} deg")
+    if "n_water" in r.parameters:
+        print(f"  n_water = {r.parameters['n_water'][0]:.5f} +- {r.parameters['n_water'][1]:.5f}")
+    for w in r.warnings:
+        print(f"warning: {w}")
+    print(f"wrote {Path(args.out) / 'rig.json'} and the report {Path(args.out) / 'report.md'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m uw_stereo_addon", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -102,6 +146,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("output", help="output .yaml file")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.set_defaults(func=cmd_export_yaml)
+
+    p = sub.add_parser("calibrate", help="in-air + underwater refractive calibration of a stereo rig")
+    p.add_argument("--air", required=True, help="in-air stereo set (folder with left/ and right/)")
+    p.add_argument("--water", required=True, help="underwater stereo set (folder with left/ and right/)")
+    p.add_argument("--pattern", help="pair files in one folder by globs instead, e.g. 'left*,right*'")
+    p.add_argument("--target", required=True, help="target spec, e.g. chessboard:9x6:40")
+    p.add_argument("--glass-thickness-mm", type=float, nargs=2, required=True, metavar=("LEFT", "RIGHT"))
+    p.add_argument("--n-glass", type=float, nargs=2, required=True, metavar=("LEFT", "RIGHT"),
+                   help="glass (or acrylic) index of each port")
+    p.add_argument("--port-distance-mm", type=float, nargs=2, default=[30.0, 30.0], metavar=("LEFT", "RIGHT"),
+                   help="first guess of lens centre to inner glass (default 30 mm; any sensible value works)")
+    p.add_argument("--n-water", type=float, help="water index (else from --temperature/--salinity/--wavelength)")
+    p.add_argument("--temperature", type=float, default=15.0, help="degC, for the water index")
+    p.add_argument("--salinity", type=float, default=35.0, help="psu, for the water index (0: fresh water)")
+    p.add_argument("--wavelength", type=float, default=550.0, help="nm, for the water index")
+    p.add_argument("--estimate-water", action="store_true", help="estimate the water index too")
+    p.add_argument("--free-extrinsics", action="store_true",
+                   help="re-estimate R, T underwater (when the cameras may have moved in their housings)")
+    p.add_argument("--processes", type=int, default=2, help="detection worker processes")
+    p.add_argument("--out", required=True, help="output folder: rig.json, rig_opencv.yaml, report.*")
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("water-index", help="refractive index of water (Quan & Fry 1995)")
     p.add_argument("--temperature", type=float, default=20.0, help="degC (0-30)")

@@ -1,0 +1,68 @@
+"""The whole calibration from two stereo image sets: detect the target in air and underwater,
+calibrate in air, calibrate the housings underwater, fit baseline (a), and write the rig and the
+report. The CLI (``python -m uw_stereo_addon calibrate``) and the Blender operator call this.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import CalibrationError
+from ..imagesets import StereoSet
+from .air import AirCalibration, calibrate_air
+from .baselines import PinholeBaseline, pinhole_underwater
+from .observations import DetectionResult, detect_set
+from .refractive import HousingFacts, RefractiveCalibration, calibrate_refractive
+from .report import write_report
+
+
+@dataclass(frozen=True)
+class CalibrationOutcome:
+    air_detections: DetectionResult
+    water_detections: DetectionResult
+    air: AirCalibration
+    refractive: RefractiveCalibration
+    baseline: PinholeBaseline
+
+
+def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tuple[HousingFacts, HousingFacts], *,
+                   estimate_water: bool = False, free_extrinsics: bool = False, processes: int = 2,
+                   dist_coeffs: int = 5) -> CalibrationOutcome:
+    """Run every step; raises CalibrationError (or ImageSetError) with what to do when a step cannot."""
+    if tuple(air_set.image_size) != tuple(water_set.image_size):
+        raise CalibrationError(f"the in-air images are {air_set.image_size[0]}x{air_set.image_size[1]} px and the "
+                               f"underwater ones {water_set.image_size[0]}x{water_set.image_size[1]} px: the same "
+                               f"cameras at the same settings are needed for both")
+    air_det = detect_set(air_set, target, processes=processes)
+    water_det = detect_set(water_set, target, processes=processes)
+    for label, det in (("in-air", air_det), ("underwater", water_det)):
+        if all(s.status == "not found" for s in det.statuses):
+            raise CalibrationError(
+                f"the target {target.spec} was found in none of the {len(det.statuses)} {label} images: check the "
+                f"spec (chessboards count INNER corners: a board of 10 x 7 squares is chessboard:9x6:<square mm>) "
+                f"and that the images show the board whole")
+    air = calibrate_air(air_det, dist_coeffs=dist_coeffs)
+    views = list(water_det.stereo_views)
+    refractive = calibrate_refractive(air.left, air.right, air.R, air.T, views, facts,
+                                      estimate_water=estimate_water, free_extrinsics=free_extrinsics)
+    baseline = pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
+    return CalibrationOutcome(air_det, water_det, air, refractive, baseline)
+
+
+def write_outcome(outcome: CalibrationOutcome, out_dir, facts, *, overwrite: bool = False) -> dict:
+    """rig.json (the refractive rig), rig_opencv.yaml, rig_pinhole_underwater.json and the report."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rig = outcome.refractive.rig
+    rig.save_json(out / "rig.json", overwrite=overwrite)
+    rig.export_opencv_yaml(out / "rig_opencv.yaml", overwrite=overwrite)
+    outcome.baseline.rig.save_json(out / "rig_pinhole_underwater.json", overwrite=overwrite)
+    report = write_report(out, refractive=outcome.refractive, air=outcome.air, baseline=outcome.baseline,
+                          views=list(outcome.water_detections.stereo_views),
+                          image_size=outcome.water_detections.image_size, facts=facts, overwrite=overwrite)
+    report["detections"] = {
+        "in_air": [vars(s) for s in outcome.air_detections.statuses],
+        "underwater": [vars(s) for s in outcome.water_detections.statuses],
+    }
+    return report
