@@ -109,7 +109,8 @@ def cmd_calibrate(args) -> int:
     print(f"in air: {len(air_set)} pairs, underwater: {len(water_set)} pairs, {air_set.image_size[0]}x"
           f"{air_set.image_size[1]} px, target {target.spec}, n_water {n_water:.5f}", flush=True)
     outcome = calibrate_sets(air_set, water_set, target, facts, estimate_water=args.estimate_water,
-                             free_extrinsics=args.free_extrinsics, processes=args.processes)
+                             free_extrinsics=args.free_extrinsics, joint=not args.two_step,
+                             processes=args.processes)
     write_outcome(outcome, args.out, facts, overwrite=args.overwrite)
     r, a = outcome.refractive, outcome.air
     print(f"in air: RMS {a.rms_left_px:.3f} / {a.rms_right_px:.3f} px (left / right), baseline {a.baseline_m * 1e3:.2f} mm")
@@ -164,6 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--estimate-water", action="store_true", help="estimate the water index too")
     p.add_argument("--free-extrinsics", action="store_true",
                    help="re-estimate R, T underwater (when the cameras may have moved in their housings)")
+    p.add_argument("--two-step", action="store_true",
+                   help="keep the in-air calibration fixed underwater (seed 000's method); default: adjust "
+                        "intrinsics, extrinsics and housings jointly from the in-air and underwater images")
     p.add_argument("--processes", type=int, default=2, help="detection worker processes")
     p.add_argument("--out", required=True, help="output folder: rig.json, rig_opencv.yaml, report.*")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")

@@ -205,11 +205,11 @@ class PinholeCamera:
 
     @cached_property
     def fov_radius(self) -> float:
-        """Largest undistorted normalised radius (tan of the angle off the optical axis) of any
-        pixel on the image border: directions farther out cannot be imaged, even where the
-        distortion polynomial folds them back into the image."""
+        """Largest undistorted normalised radius (tan of the angle off the optical axis) of the
+        image border (sampled every ~1/128 of each side, corners included): directions farther out
+        cannot be imaged, even where the distortion polynomial folds them back into the image."""
         w, h = self.image_size
-        u, v = np.arange(-0.5, w, 0.5), np.arange(-0.5, h, 0.5)
+        u, v = np.linspace(-0.5, w - 0.5, 129), np.linspace(-0.5, h - 0.5, 97)  # corners included
         border = np.concatenate([np.stack([u, np.full_like(u, -0.5)], -1), np.stack([u, np.full_like(u, h - 0.5)], -1),
                                  np.stack([np.full_like(v, -0.5), v], -1), np.stack([np.full_like(v, w - 0.5), v], -1)])
         xy, ok = self.undistort_normalized(self.pixels_to_normalized(border))

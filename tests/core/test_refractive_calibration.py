@@ -106,3 +106,29 @@ def test_refractive_beats_the_pinhole_baseline_away_from_the_boards(rng):
     rms = {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in errors.items()}
     assert np.max(np.abs(errors["refractive"])) < 0.0015  # 0.15 %
     assert rms["pinhole"] > 5 * rms["refractive"]
+
+
+def test_joint_adjustment_absorbs_in_air_intrinsics_errors(rng):
+    """In-air intrinsics off by a few sigma spoil the two-step port distance; adjusting them jointly
+    with the in-air views recovers it, and its sigma covers the error."""
+    from uw_stereo_addon import PinholeCamera
+
+    rig = example_rig("thick_far")
+    air_rig = example_rig("air")
+    water = views_of(rig, 12, rng, depth=(0.8, 2.5))
+    air = views_of(air_rig, 12, rng, depth=(0.5, 1.2))
+    K = rig.left.pinhole.K.copy()
+    K[0, 0] += 2.0  # fx 2 px too long
+    K[0, 2] -= 1.5  # cx 1.5 px to the left
+    wrong_left = PinholeCamera(K=K, image_size=rig.left.image_size, dist=rig.left.pinhole.dist)
+    facts = facts_of(rig)
+    two_step = calibrate_refractive(wrong_left, rig.right.pinhole, rig.R, rig.T, water, facts)
+    joint = calibrate_refractive(wrong_left, rig.right.pinhole, rig.R, rig.T, water, facts, air_views=air)
+    d_true = rig.left.port.interface_distance_m
+    d2, s2 = two_step.parameters["left.interface_distance_m"]
+    dj, sj = joint.parameters["left.interface_distance_m"]
+    assert abs(d2 - d_true) > 3 * s2  # the two-step result is confidently wrong
+    assert abs(dj - d_true) < 2.5 * sj and sj < 2e-3
+    fx, sfx = joint.parameters["left.fx"]
+    assert abs(fx - rig.left.pinhole.fx) < 3 * sfx
+    assert "in air: 0000" in joint.per_view_rms_px

@@ -27,9 +27,13 @@ class CalibrationOutcome:
 
 
 def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tuple[HousingFacts, HousingFacts], *,
-                   estimate_water: bool = False, free_extrinsics: bool = False, processes: int = 2,
-                   dist_coeffs: int = 5) -> CalibrationOutcome:
-    """Run every step; raises CalibrationError (or ImageSetError) with what to do when a step cannot."""
+                   estimate_water: bool = False, free_extrinsics: bool = False, joint: bool = True,
+                   processes: int = 2, dist_coeffs: int = 5) -> CalibrationOutcome:
+    """Run every step; raises CalibrationError (or ImageSetError) with what to do when a step cannot.
+
+    ``joint``: adjust the intrinsics and extrinsics with the housings, from the in-air and the
+    underwater views together (honest sigmas, better port distances); False: seed 000's two-step
+    method (in-air calibration kept fixed)."""
     if tuple(air_set.image_size) != tuple(water_set.image_size):
         raise CalibrationError(f"the in-air images are {air_set.image_size[0]}x{air_set.image_size[1]} px and the "
                                f"underwater ones {water_set.image_size[0]}x{water_set.image_size[1]} px: the same "
@@ -45,7 +49,8 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
     air = calibrate_air(air_det, dist_coeffs=dist_coeffs)
     views = list(water_det.stereo_views)
     refractive = calibrate_refractive(air.left, air.right, air.R, air.T, views, facts,
-                                      estimate_water=estimate_water, free_extrinsics=free_extrinsics)
+                                      estimate_water=estimate_water, free_extrinsics=free_extrinsics,
+                                      air_views=list(air_det.stereo_views) if joint else ())
     baseline = pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
     return CalibrationOutcome(air_det, water_det, air, refractive, baseline)
 

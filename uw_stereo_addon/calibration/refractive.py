@@ -56,8 +56,9 @@ class HousingFacts:
 
 @dataclass(frozen=True)
 class RefractiveCalibration:
-    """The result: the rig, RMS and per-view RMS (px), every estimated parameter with its standard
-    deviation, the correlation matrix of the globals, warnings, and the solver's report."""
+    """The result: the rig, RMS of the underwater views and per-view RMS (px; in-air views of a joint
+    adjustment prefixed "in air: "), every estimated parameter with its standard deviation, the
+    correlations of the globals, warnings, and the solver's report."""
 
     rig: StereoRig
     rms_px: float
@@ -98,59 +99,96 @@ def _initial_poses(pinhole: PinholeCamera, views, n_water: float) -> list[np.nda
     return out
 
 
-class _Problem:
-    """Parameter vector <-> model, residuals and the Jacobian's sparsity."""
+INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 
-    def __init__(self, left, right, R, T, views, facts, estimate_water, free_extrinsics):
-        self.left, self.right, self.views, self.facts = left, right, views, facts
+
+class _Problem:
+    """Parameter vector <-> model, residuals and the Jacobian's block structure.
+
+    Layout: the globals (named in ``self.names``: ports, [n_water], [extrinsics], [intrinsics]),
+    then 6 pose parameters per view: the underwater views, then the in-air views (if any)."""
+
+    def __init__(self, left, right, R, T, views, facts, estimate_water, free_extrinsics,
+                 air_views=(), free_intrinsics=False):
+        self.left, self.right, self.facts = left, right, facts
+        self.views = list(views) + list(air_views)
+        self.n_water_views = len(views)
         self.R0, self.T0 = R, T
-        self.estimate_water, self.free_extrinsics = estimate_water, free_extrinsics
         self.names = ["left.tilt_a", "left.tilt_b", "left.d_m", "right.tilt_a", "right.tilt_b", "right.d_m"]
         if estimate_water:
             self.names.append("n_water")
         if free_extrinsics:
             self.names += ["rig.rx", "rig.ry", "rig.rz", "rig.tx_m", "rig.ty_m", "rig.tz_m"]
+        if free_intrinsics:
+            self.names += [f"{side}.{k}" for side in ("left", "right") for k in INTRINSICS]
+        self.index = {name: i for i, name in enumerate(self.names)}
         self.n_global = len(self.names)
-        self.counts = [len(v.ids) for v in views]
+        self.counts = [len(v.ids) for v in self.views]
 
-    def unpack(self, p):
+    def initial_globals(self) -> list:
+        import cv2
+
+        g = [0.0, 0.0, self.facts[0].initial_distance_m, 0.0, 0.0, self.facts[1].initial_distance_m]
+        if "n_water" in self.index:
+            g.append(self.facts[0].n_water)
+        if "rig.rx" in self.index:
+            g += list(cv2.Rodrigues(np.asarray(self.R0, dtype=float))[0].ravel()) + list(self.T0)
+        if "left.fx" in self.index:
+            for cam in (self.left, self.right):
+                k1, k2, p1, p2, k3 = cam.dist[:5]
+                g += [cam.fx, cam.fy, cam.cx, cam.cy, k1, k2, p1, p2, k3]
+        return g
+
+    def _get(self, g, name, default):
+        return g[self.index[name]] if name in self.index else default
+
+    def cameras(self, p):
+        """(left, right) RefractiveCameras underwater, their pinholes, and R, T, at ``p``."""
         g = p[: self.n_global]
-        k = 6
-        n_water = g[k] if self.estimate_water else None
-        k += self.estimate_water
-        if self.free_extrinsics:
+        if "rig.rx" in self.index:
+            k = self.index["rig.rx"]
             R, T = _rodrigues(g[k:k + 3]), g[k + 3:k + 6]
         else:
             R, T = self.R0, self.T0
-        poses = p[self.n_global:].reshape(-1, 6)
-        return g, n_water, R, T, poses
-
-    def cameras(self, p):
-        g, n_water, R, T, _ = self.unpack(p)
         cams = []
-        for i, (pinhole, facts) in enumerate(((self.left, self.facts[0]), (self.right, self.facts[1]))):
+        for i, (side, pinhole, facts) in enumerate((("left", self.left, self.facts[0]),
+                                                    ("right", self.right, self.facts[1]))):
+            if f"{side}.fx" in self.index:
+                k = self.index[f"{side}.fx"]
+                fx, fy, cx, cy, k1, k2, p1, p2, k3 = g[k:k + 9]
+                pinhole = PinholeCamera(K=[[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]],
+                                        image_size=pinhole.image_size, dist=(k1, k2, p1, p2, k3))
             port = FlatPort(normal=_normal(g[3 * i], g[3 * i + 1]), interface_distance_m=max(g[3 * i + 2], 0.0),
                             glass_thickness_m=facts.glass_thickness_m, n_air=facts.n_air, n_glass=facts.n_glass,
-                            n_water=n_water if n_water is not None else facts.n_water)
+                            n_water=self._get(g, "n_water", facts.n_water))
             cams.append(RefractiveCamera(pinhole=pinhole, port=port))
         return cams[0], cams[1], R, T
 
+    def poses(self, p) -> np.ndarray:
+        return p[self.n_global:].reshape(-1, 6)
+
     def residuals(self, p):
         left, right, R, T = self.cameras(p)
-        _, _, _, _, poses = self.unpack(p)
-        X = np.concatenate([v.object_points @ _rodrigues(q[:3]).T + q[3:] for v, q in zip(self.views, poses)])
-        observed_l = np.concatenate([v.left for v in self.views])
-        observed_r = np.concatenate([v.right for v in self.views])
-        res = []
-        for cam, pts, obs in ((left, X, observed_l), (right, X @ R.T + T, observed_r)):
-            d = cam.project(pts).pixels - obs
-            d[~np.isfinite(d)] = UNIMAGEABLE_PX
-            res.append(d)
-        # order: per view, left then right rows, so the sparsity pattern is block-structured
-        out, start = [], 0
-        for n in self.counts:
-            out += [res[0][start:start + n].ravel(), res[1][start:start + n].ravel()]
-            start += n
+        in_air = (RefractiveCamera(pinhole=left.pinhole), RefractiveCamera(pinhole=right.pinhole))
+        X = [v.object_points @ _rodrigues(q[:3]).T + q[3:] for v, q in zip(self.views, self.poses(p))]
+        out = []
+        for group, (cam_l, cam_r) in ((slice(0, self.n_water_views), (left, right)),
+                                      (slice(self.n_water_views, None), in_air)):
+            views, points = self.views[group], X[group]
+            if not views:
+                continue
+            pts = np.concatenate(points)
+            res = []
+            for cam, P, obs in ((cam_l, pts, [v.left for v in views]), (cam_r, pts @ R.T + T, [v.right for v in views])):
+                d = cam.project(P).pixels - np.concatenate(obs)
+                d[~np.isfinite(d)] = UNIMAGEABLE_PX
+                res.append(d)
+            # per view, left then right rows: the block structure the Jacobian relies on
+            start = 0
+            for v in views:
+                n = len(v.ids)
+                out += [res[0][start:start + n].ravel(), res[1][start:start + n].ravel()]
+                start += n
         return np.concatenate(out)
 
     def jacobian(self, p):
@@ -175,7 +213,7 @@ class _Problem:
 
 def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
                          facts: tuple[HousingFacts, HousingFacts], *, estimate_water: bool = False,
-                         free_extrinsics: bool = False, f_scale_px: float = 1.0,
+                         free_extrinsics: bool = False, air_views=(), f_scale_px: float = 1.0,
                          max_iterations: int = 100) -> RefractiveCalibration:
     """Calibrate both housings (and the board poses) from underwater stereo views of a target.
 
@@ -184,6 +222,10 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
     :param views: underwater stereo views (calibration.observations.StereoView: name, ids,
         object_points (N, 3) m in the target frame, left (N, 2) and right (N, 2) px).
     :param facts: the two housings' :class:`HousingFacts` (left, right).
+    :param air_views: in-air stereo views of the same cameras. Given, the adjustment is JOINT: the
+        intrinsics (fx, fy, cx, cy, k1, k2, p1, p2, k3) and the extrinsics are estimated from the in-air
+        and the underwater images together (starting from ``left``, ``right``, ``R``, ``T``), so
+        the housings' standard deviations include the intrinsics' uncertainty.
     """
     if len(views) < 3:
         raise CalibrationError(f"{len(views)} underwater view(s) with the board seen by both cameras; at least 3 "
@@ -193,16 +235,11 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
         if not (np.all(np.isfinite(v.left)) and np.all(np.isfinite(v.right)) and np.all(np.isfinite(v.object_points))):
             raise CalibrationError(f"view {v.name}: NaN or infinite coordinates in the detections")
     R, T = np.asarray(R, dtype=float), np.asarray(T, dtype=float)
-    problem = _Problem(left, right, R, T, views, facts, estimate_water, free_extrinsics)
-    g0 = [0.0, 0.0, facts[0].initial_distance_m, 0.0, 0.0, facts[1].initial_distance_m]
-    if estimate_water:
-        g0.append(facts[0].n_water)
-    if free_extrinsics:
-        import cv2
-
-        g0 += list(cv2.Rodrigues(R)[0].ravel()) + list(T)
-    poses0 = _initial_poses(left, views, facts[0].n_water)
-    p0 = np.concatenate([g0, np.concatenate(poses0)])
+    joint = len(air_views) > 0
+    problem = _Problem(left, right, R, T, views, facts, estimate_water, free_extrinsics or joint,
+                       air_views=air_views, free_intrinsics=joint)
+    poses0 = _initial_poses(left, views, facts[0].n_water) + _initial_poses(left, air_views, 1.0)
+    p0 = np.concatenate([problem.initial_globals(), np.concatenate(poses0)])
     sol = levenberg_marquardt(problem.residuals, problem.jacobian, p0, f_scale=f_scale_px,
                               max_iterations=max_iterations)
     if not sol.converged:
@@ -287,23 +324,25 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
         dtilt = np.degrees(np.hypot(sig[3 * i], sig[3 * i + 1]))
         params[f"{side}.tilt_deg"] = (float(tilt), float(dtilt))
         params[f"{side}.normal"] = (port.normal.tolist(), [float(sig[3 * i]), float(sig[3 * i + 1]), 0.0])
-    if problem.estimate_water:
-        params["n_water"] = (float(g[6]), float(sig[6]))
+    for name in problem.names[6:]:  # n_water, extrinsics, intrinsics where estimated
+        params[name] = (float(g[problem.index[name]]), float(sig[problem.index[name]]))
     n = problem.n_global
     corr = cov[:n, :n] / np.outer(sig[:n], sig[:n]) if np.all(sig[:n] > 0) else np.zeros((n, n))
     correlations = {(a, b): float(corr[i, j]) for i, a in enumerate(problem.names)
                     for j, b in enumerate(problem.names) if i < j}
-    per_view, start = {}, 0
-    for view, count in zip(problem.views, problem.counts):
-        block = dist[start:start + 2 * count]
-        per_view[view.name] = float(np.sqrt(np.mean(block**2)))
+    per_view, start, water_rows = {}, 0, np.zeros(len(dist), dtype=bool)
+    for k, (view, count) in enumerate(zip(problem.views, problem.counts)):
+        block = slice(start, start + 2 * count)
+        name = view.name if k < problem.n_water_views else f"in air: {view.name}"
+        per_view[name] = float(np.sqrt(np.mean(dist[block] ** 2)))
+        water_rows[block] = k < problem.n_water_views
         start += 2 * count
     warnings = []
     if (~inliers).any():
         warnings.append(f"{int((~inliers).sum())} detected point(s) were treated as outliers (more than "
                         f"{5 * max(np.median(dist), 0.05):.2f} px off)")
     depths = np.array([np.median((v.object_points @ _rodrigues(q[:3]).T + q[3:])[:, 2]) for v, q in
-                       zip(problem.views, problem.unpack(sol.x)[4])])
+                       zip(problem.views[:problem.n_water_views], problem.poses(sol.x))])
     if np.ptp(depths) < 0.3:
         warnings.append(f"the boards span only {np.ptp(depths) * 100:.0f} cm in distance: the port distance and "
                         f"the board distances can hardly be told apart; add views nearer and farther")
@@ -313,7 +352,7 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
                             f"{params[f'{side}.interface_distance_m'][1] * 1e3:.1f} mm): add boards closer than 1 m "
                             f"and tilted boards")
     rig = StereoRig(left=left, right=right, R=R, T=T, metadata={"calibration": "refractive bundle adjustment"})
-    return RefractiveCalibration(rig=rig, rms_px=float(np.sqrt(np.mean(dist[inliers] ** 2))),
+    return RefractiveCalibration(rig=rig, rms_px=float(np.sqrt(np.mean(dist[inliers & water_rows] ** 2))),
                                  per_view_rms_px=per_view, parameters=params, correlations=correlations,
                                  warnings=warnings, iterations=sol.iterations, cost=sol.cost,
                                  converged=sol.converged)
