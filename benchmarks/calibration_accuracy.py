@@ -1,0 +1,193 @@
+"""Calibration accuracy on Cycles renders (issue 4's acceptance): boards at mid-range calibrate the
+rig, a 500 mm scale bar is measured at 0.8-3.5 m (so the range extrapolates, as in the field).
+
+For each housing (a thin port close to the lens, a thick port far from it): one in-air set of the
+same cameras (boards at 0.5-1.2 m), an underwater board set (1-2.5 m) and a scale-bar set
+(0.8-3.5 m), rendered at 1600x1200 by scripts/render_stereo_set.py (skipped when the folders exist
+in --work). Calibrations compared: refractive joint (default), refractive two-step (seed 000),
+baseline (a) pinhole fitted underwater, baseline (b) in-air unchanged. The bar's two centres are
+"clicked" 1 px off the truth and refined with cv2.cornerSubPix, then triangulated with each rig.
+
+    python benchmarks/calibration_accuracy.py --work /tmp/uw_bench [--render]
+
+Writes benchmarks/results/calibration_accuracy.{md,json} and calibration_accuracy.png.
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from uw_stereo_addon.calibration.air import calibrate_air  # noqa: E402
+from uw_stereo_addon.calibration.baselines import pinhole_underwater  # noqa: E402
+from uw_stereo_addon.calibration.observations import detect_set  # noqa: E402
+from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refractive  # noqa: E402
+from uw_stereo_addon.examples import example_rig  # noqa: E402
+from uw_stereo_addon.imagesets import load_grey, read_stereo_set  # noqa: E402
+from uw_stereo_addon.targets import parse_target  # noqa: E402
+from uw_stereo_addon.triangulation import triangulate_midpoint  # noqa: E402
+
+HOUSINGS = ("thin_close", "thick_far")
+SETS = {  # name: (rig, target, poses, near, far, max tilt, seed)
+    "air_boards": ("air", "chessboard:9x6:40", 15, 0.5, 1.2, 45, 1),
+    "{h}_boards": ("{h}", "chessboard:9x6:40", 15, 1.0, 2.5, 40, 2),
+    "{h}_bar": ("{h}", "scalebar:500", 12, 0.8, 3.5, 30, 3),
+}
+
+
+def render_missing(work: Path, samples: int) -> None:
+    for h in HOUSINGS:
+        for name, (rig, target, poses, near, far, tilt, seed) in SETS.items():
+            folder = work / name.format(h=h)
+            if (folder / "ground_truth.json").is_file():
+                continue
+            rig_file = work / f"{rig.format(h=h)}.json"
+            example_rig(rig.format(h=h)).save_json(rig_file, overwrite=True)
+            subprocess.run([sys.executable, str(REPO / "scripts" / "render_stereo_set.py"), "--rig", str(rig_file),
+                            "--target", target, "--poses", str(poses), "--near", str(near), "--far", str(far),
+                            "--max-tilt", str(tilt), "--seed", str(seed), "--samples", str(samples),
+                            "--out", str(folder), "--overwrite"], check=True, capture_output=True)
+
+
+def clicked_bar_ends(folder: Path) -> tuple[list, np.ndarray, np.ndarray]:
+    """Per bar image: the two target centres refined from 1-px-off clicks, left and right (px)."""
+    import cv2
+
+    gt = json.loads((folder / "ground_truth.json").read_text())
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
+    lefts, rights, depths = [], [], []
+    for image in gt["images"]:
+        ends = []
+        for side in ("left", "right"):
+            truth = np.array(image[f"pixels_{side}"], dtype=np.float32)
+            click = (truth + [[0.7, -0.7], [-0.7, 0.7]]).astype(np.float32).reshape(-1, 1, 2)
+            refined = cv2.cornerSubPix(load_grey(folder / side / image["name"]), click, (7, 7), (-1, -1), criteria)
+            ends.append(refined.reshape(-1, 2).astype(float))
+        lefts.append(ends[0])
+        rights.append(ends[1])
+        depths.append(float(np.mean(np.array(image["points_left_m"])[:, 2])))
+    return depths, np.array(lefts), np.array(rights)
+
+
+def length_errors_pct(rig, lefts, rights, length_m=0.5) -> np.ndarray:
+    X, _ = triangulate_midpoint(rig, lefts, rights)
+    return (np.linalg.norm(X[:, 1] - X[:, 0], axis=1) / length_m - 1.0) * 100
+
+
+def evaluate(work: Path, housing: str) -> dict:
+    target = parse_target("chessboard:9x6:40")
+    truth = example_rig(housing)
+    air_det = detect_set(read_stereo_set(work / "air_boards"), target)
+    water_det = detect_set(read_stereo_set(work / f"{housing}_boards"), target)
+    air = calibrate_air(air_det)
+    facts = tuple(HousingFacts(glass_thickness_m=c.port.glass_thickness_m, n_glass=c.port.n_glass,
+                               n_water=c.port.n_water) for c in (truth.left, truth.right))
+    views = list(water_det.stereo_views)
+    t0 = time.perf_counter()
+    two_step = calibrate_refractive(air.left, air.right, air.R, air.T, views, facts)
+    t_two = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    joint = calibrate_refractive(air.left, air.right, air.R, air.T, views, facts, air_views=list(air_det.stereo_views))
+    t_joint = time.perf_counter() - t0
+    baseline = pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
+    depths, lefts, rights = clicked_bar_ends(work / f"{housing}_bar")
+    order = np.argsort(depths)
+    rigs = {"refractive joint": joint.rig, "refractive two-step": two_step.rig,
+            "pinhole underwater (a)": baseline.rig, "in air unchanged (b)": air.rig()}
+    errors = {name: length_errors_pct(rig, lefts, rights)[order] for name, rig in rigs.items()}
+    ports = {}
+    for name, cal in (("joint", joint), ("two-step", two_step)):
+        for side, cam in (("left", truth.left), ("right", truth.right)):
+            d, sd = cal.parameters[f"{side}.interface_distance_m"]
+            tilt, st = cal.parameters[f"{side}.tilt_deg"]
+            ports[f"{name} {side}"] = {"d_error_mm": (d - cam.port.interface_distance_m) * 1e3, "d_sigma_mm": sd * 1e3,
+                                       "tilt_error_deg": tilt - cam.port.tilt_deg, "tilt_sigma_deg": st}
+    return {"housing": housing, "depths_m": list(np.array(depths)[order]),
+            "length_error_pct": {k: list(v) for k, v in errors.items()},
+            "summary": {k: {"mean_abs_pct": float(np.mean(np.abs(v))), "max_abs_pct": float(np.max(np.abs(v))),
+                            "rms_pct": float(np.sqrt(np.mean(v**2)))} for k, v in errors.items()},
+            "ports": ports, "rms_px": {"joint": joint.rms_px, "two-step": two_step.rms_px,
+                                       "in air": air.rms_stereo_px, "pinhole (a)": baseline.rms_stereo_px},
+            "adjustment_seconds": {"joint": t_joint, "two-step": t_two},
+            "views": {"in air": len(air_det.stereo_views), "underwater": len(views), "bar": len(depths)}}
+
+
+def plot(results: list, path: Path) -> None:
+    """Length error (%) against distance (m), one panel per housing (cv2 drawing, no matplotlib)."""
+    import cv2
+
+    W, H, pad = 640, 360, 50
+    colours = {"refractive joint": (0, 120, 0), "refractive two-step": (200, 120, 0),
+               "pinhole underwater (a)": (0, 0, 200)}
+    panels = []
+    for r in results:
+        img = np.full((H, W, 3), 255, np.uint8)
+        ymax = max(0.2, max(max(abs(e) for e in r["length_error_pct"][k]) for k in colours)) * 1.1
+        def xy(d, e):
+            return int(pad + (d - 0.6) / 3.1 * (W - 2 * pad)), int(H / 2 - e / ymax * (H / 2 - pad))
+        cv2.line(img, xy(0.6, 0), xy(3.7, 0), (150, 150, 150), 1)
+        for k, c in colours.items():
+            pts = [xy(d, e) for d, e in zip(r["depths_m"], r["length_error_pct"][k])]
+            for a, b in zip(pts, pts[1:]):
+                cv2.line(img, a, b, c, 2)
+            for p in pts:
+                cv2.circle(img, p, 4, c, -1)
+        cv2.putText(img, f"{r['housing']}: 500 mm bar length error (%), +-{ymax:.2f} % full scale, 0.6-3.7 m",
+                    (10, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+        for i, (k, c) in enumerate(colours.items()):
+            cv2.putText(img, k, (10, H - 10 - 16 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, c, 1)
+        panels.append(img)
+    cv2.imwrite(str(path), np.vstack(panels))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--work", required=True, help="folder for the rendered sets (reused when present)")
+    parser.add_argument("--render", action="store_true", help="render the sets that are missing")
+    parser.add_argument("--samples", type=int, default=16)
+    args = parser.parse_args()
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    if args.render:
+        render_missing(work, args.samples)
+    results = [evaluate(work, h) for h in HOUSINGS]
+    lines = ["| housing | calibration | length error mean abs (%) | max (%) | RMS (%) | RMS vs refractive joint |",
+             "|---|---|---:|---:|---:|---:|"]
+    for r in results:
+        ref = r["summary"]["refractive joint"]["rms_pct"]
+        for k, s in r["summary"].items():
+            lines.append(f"| {r['housing']} | {k} | {s['mean_abs_pct']:.3f} | {s['max_abs_pct']:.3f} "
+                         f"| {s['rms_pct']:.3f} | {s['rms_pct'] / ref:.1f}x |")
+    lines += ["", "| housing | adjustment | port | d error (mm) | sigma d (mm) | tilt error (deg) | sigma tilt (deg) |",
+              "|---|---|---|---:|---:|---:|---:|"]
+    for r in results:
+        for k, p in r["ports"].items():
+            how, side = k.split(" ")
+            lines.append(f"| {r['housing']} | {how} | {side} | {p['d_error_mm']:+.2f} | {p['d_sigma_mm']:.2f} "
+                         f"| {p['tilt_error_deg']:+.3f} | {p['tilt_sigma_deg']:.3f} |")
+    lines += ["", "| housing | RMS joint / two-step / in air / pinhole (a) (px) | adjustment joint / two-step (s) | views air / water / bar |",
+              "|---|---|---|---|"]
+    for r in results:
+        q, t, v = r["rms_px"], r["adjustment_seconds"], r["views"]
+        lines.append(f"| {r['housing']} | {q['joint']:.3f} / {q['two-step']:.3f} / {q['in air']:.3f} / "
+                     f"{q['pinhole (a)']:.3f} | {t['joint']:.1f} / {t['two-step']:.1f} "
+                     f"| {v['in air']} / {v['underwater']} / {v['bar']} |")
+    table = "\n".join(lines)
+    out = REPO / "benchmarks" / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "calibration_accuracy.json").write_text(json.dumps(results, indent=1) + "\n")
+    (out / "calibration_accuracy.md").write_text(table + "\n\nMeasured by `python benchmarks/calibration_accuracy.py`"
+                                                 " on 1600x1200 Cycles renders (16 samples).\n")
+    plot(results, out / "calibration_accuracy.png")
+    print(table)
+
+
+if __name__ == "__main__":
+    main()
