@@ -2,9 +2,9 @@
 
 import bpy
 
-from . import properties, rig_ops, scene_ops
+from . import calibrate_ops, properties, rig_ops, scene_ops
 
-classes = properties.classes + rig_ops.classes + scene_ops.classes
+classes = properties.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes
 
 
 def register():

@@ -50,6 +50,20 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
                                      default=0, min=0, max=200000)
     output_dir: bpy.props.StringProperty(name="Output", description="Stereo-set folder to write (left/, right/)",
                                          subtype='DIR_PATH', default="//stereo_set")
+    # ---- calibration
+    air_set: bpy.props.StringProperty(name="In Air", subtype='DIR_PATH',
+                                      description="In-air stereo set (a folder with left/ and right/)")
+    water_set: bpy.props.StringProperty(name="Underwater", subtype='DIR_PATH',
+                                        description="Underwater stereo set (a folder with left/ and right/)")
+    glass_thickness_mm: bpy.props.FloatVectorProperty(name="Glass (mm)", size=2, default=(8.0, 8.0), min=0.0,
+                                                      description="Port glass thickness, left and right, mm")
+    n_glass: bpy.props.FloatVectorProperty(name="Glass Index", size=2, default=(1.49, 1.49), min=1.0, max=2.5,
+                                           description="Refractive index of each port (acrylic 1.49, glass 1.52)")
+    n_water: bpy.props.FloatProperty(name="Water Index", default=1.341, min=1.0, max=1.5, precision=4,
+                                     description="Refractive index of the water (sea water ~1.341 at 550 nm)")
+    estimate_water: bpy.props.BoolProperty(name="Estimate Water Index", default=False)
+    calibration_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//calibration",
+                                              description="Folder for rig.json and the report")
 
 
 classes = (UWSTEREO_PG_settings,)

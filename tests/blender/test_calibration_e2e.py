@@ -39,7 +39,7 @@ def test_calibrate_rendered_sets(addon, tmp_path):
     air = render(tmp_path, "air", "air", (0.5, 1.0), 45.0)
     water = render(tmp_path, "thick_far", "water", (0.8, 2.0), 40.0)
     args = ["calibrate", "--air", air, "--water", water, "--target", "chessboard:9x6:40",
-            "--glass-thickness-mm", 30, 30, "--n-glass", 1.517, 1.517, "--temperature", 15, "--salinity", 35,
+            "--glass-thickness-mm", 30, 30, "--n-glass", 1.517, 1.517, "--n-water", 1.34375,
             "--out", tmp_path / "cal"]
     out = cli(*args)
     assert out.returncode == 0, out.stderr
@@ -62,3 +62,16 @@ def test_calibrate_rendered_sets(addon, tmp_path):
     assert missing.returncode == 2 and "nowhere" in missing.stderr and "Traceback" not in missing.stderr
     wrong = cli(*[a if a != "chessboard:9x6:40" else "chessboard:7x5:40" for a in args[:-1]], tmp_path / "cal3")
     assert wrong.returncode == 2 and "found in none" in wrong.stderr, wrong.stderr
+
+    # the operator (headless) runs the same calibration and stores the rig: identical numbers
+    s = bpy.context.scene.uw_stereo
+    s.air_set, s.water_set, s.target_spec = str(air), str(water), "chessboard:9x6:40"
+    s.glass_thickness_mm, s.n_glass = (30.0, 30.0), (1.517, 1.517)
+    s.n_water = 1.34375  # exact in Blender's float32, so both paths get the same input
+    s.calibration_dir = str(tmp_path / "cal_op")
+    with pytest.raises(RuntimeError, match="already holds a rig"):
+        bpy.ops.uw_stereo.calibrate()
+    assert bpy.ops.uw_stereo.calibrate(overwrite=True) == {'FINISHED'}
+    stored = StereoRig.from_dict(json.loads(bpy.data.texts["UW Stereo Rig.json"].as_string()))
+    assert stored.to_dict()["left"] == rig.to_dict()["left"] and stored.to_dict()["right"] == rig.to_dict()["right"]
+    assert "Calibration report" in bpy.data.texts["UW Stereo Calibration.md"].as_string()

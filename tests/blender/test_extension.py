@@ -16,7 +16,8 @@ from uw_stereo_addon import StereoRig
 from uw_stereo_addon.refraction_table import format_table, refraction_table
 
 SAMPLE_RIG = REPO / "sample_projects" / "flat_port_pair" / "rig.json"
-OPERATORS = ("load_rig", "export_rig", "refraction_report")
+OPERATORS = ("load_rig", "export_rig", "refraction_report", "build_rig", "rig_from_scene", "set_water", "add_target",
+             "generate_poses", "render_set", "calibrate")
 
 
 def blender_ext_cli():
@@ -194,3 +195,15 @@ def test_panel_draws_in_every_state(addon):
     bpy.data.texts["UW Stereo Rig.json"].from_string("{broken")
     broken = _draw(panel)
     assert any(entry[0] == "label" and entry[2] == 'ERROR' for entry in broken)
+
+
+def test_calibrate_panel_draws_in_every_state(addon, tmp_path):
+    panel = bpy.types.UWSTEREO_PT_calibrate
+    assert ("label", "Choose an in-air and an underwater stereo set", 'INFO') in _draw(panel)
+    assert not bpy.ops.uw_stereo.calibrate.poll()
+    s = bpy.context.scene.uw_stereo
+    s.air_set, s.water_set = str(tmp_path / "air"), str(tmp_path / "water")
+    assert bpy.ops.uw_stereo.calibrate.poll()
+    assert ("operator", "uw_stereo.calibrate") in _draw(panel)
+    with pytest.raises(RuntimeError, match="air"):  # the sets do not exist: the CLI's clear error
+        bpy.ops.uw_stereo.calibrate()

@@ -1,0 +1,33 @@
+"""Sidebar panel "Calibrate": the two stereo sets, the target, the housing facts."""
+
+import bpy
+
+
+class UWSTEREO_PT_calibrate(bpy.types.Panel):
+    bl_label = "Calibrate"
+    bl_idname = "UWSTEREO_PT_calibrate"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "UW Stereo"
+
+    def draw(self, context):
+        layout = self.layout
+        s = context.scene.uw_stereo
+        col = layout.column(align=True)
+        col.prop(s, "air_set")
+        col.prop(s, "water_set")
+        col.prop(s, "target_spec")
+        col = layout.column(align=True)
+        col.prop(s, "glass_thickness_mm")
+        col.prop(s, "n_glass")
+        col.prop(s, "n_water")
+        col.prop(s, "estimate_water")
+        col.prop(s, "calibration_dir")
+        layout.operator("uw_stereo.calibrate", icon='PLAY')
+        if not (s.air_set and s.water_set):
+            layout.label(text="Choose an in-air and an underwater stereo set", icon='INFO')
+        if "UW Stereo Calibration.md" in bpy.data.texts:
+            layout.label(text="Report: text 'UW Stereo Calibration.md'", icon='TEXT')
+
+
+classes = (UWSTEREO_PT_calibrate,)
