@@ -2,13 +2,12 @@
 
 import bpy
 
+from .sidebar import SidebarPanel
 
-class UWSTEREO_PT_calibrate(bpy.types.Panel):
+
+class UWSTEREO_PT_calibrate(SidebarPanel, bpy.types.Panel):
     bl_label = "Calibrate"
     bl_idname = "UWSTEREO_PT_calibrate"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "UW Stereo"
 
     def draw(self, context):
         layout = self.layout

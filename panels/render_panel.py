@@ -4,14 +4,12 @@ import bpy
 
 from ..operators import rig_builder, scene_builder
 from ..operators.scene_ops import POSES_TEXT
+from .sidebar import SidebarPanel
 
 
-class UWSTEREO_PT_render(bpy.types.Panel):
+class UWSTEREO_PT_render(SidebarPanel, bpy.types.Panel):
     bl_label = "Rig & Render"
     bl_idname = "UWSTEREO_PT_render"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "UW Stereo"
 
     def draw(self, context):
         layout = self.layout

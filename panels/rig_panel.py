@@ -5,14 +5,12 @@ import bpy
 from ..operators.rig_store import load_stored_rig, stored_rig_text
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.rig import describe_camera
+from .sidebar import SidebarPanel
 
 
-class UWSTEREO_PT_rig(bpy.types.Panel):
+class UWSTEREO_PT_rig(SidebarPanel, bpy.types.Panel):
     bl_label = "Rig"
     bl_idname = "UWSTEREO_PT_rig"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "UW Stereo"
 
     def draw(self, context):
         layout = self.layout
