@@ -105,16 +105,18 @@ def cmd_calibrate(args) -> int:
     facts = tuple(HousingFacts(glass_thickness_m=t * 1e-3, n_glass=n, n_water=n_water, initial_distance_m=g)
                   for t, n, g in zip(args.glass_thickness_mm, args.n_glass, guess))
     target = parse_target(args.target)
+    air_target = parse_target(args.air_target) if args.air_target else target
     air_set, water_set = _stereo_set(args.air, args.pattern), _stereo_set(args.water, args.pattern)
     print(f"in air: {len(air_set)} pairs, underwater: {len(water_set)} pairs, {air_set.image_size[0]}x"
           f"{air_set.image_size[1]} px, target {target.spec}, n_water {n_water:.5f}", flush=True)
-    outcome = calibrate_sets(air_set, water_set, target, facts, estimate_water=args.estimate_water,
+    outcome = calibrate_sets(air_set, water_set, target, facts, air_target=air_target, estimate_water=args.estimate_water,
                              free_extrinsics=args.free_extrinsics, joint=not args.two_step,
                              processes=args.processes)
     write_outcome(outcome, args.out, facts, overwrite=args.overwrite)
     r, a = outcome.refractive, outcome.air
     print(f"in air: RMS {a.rms_left_px:.3f} / {a.rms_right_px:.3f} px (left / right), baseline {a.baseline_m * 1e3:.2f} mm")
-    print(f"underwater: RMS {r.rms_px:.3f} px; pinhole baseline (a): RMS {outcome.baseline.rms_stereo_px:.3f} px")
+    base = f"; pinhole baseline (a): RMS {outcome.baseline.rms_stereo_px:.3f} px" if outcome.baseline else ""
+    print(f"underwater: RMS {r.rms_px:.3f} px{base}")
     for side in ("left", "right"):
         d, sd = r.parameters[f"{side}.interface_distance_m"]
         tilt, st = r.parameters[f"{side}.tilt_deg"]
@@ -153,6 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--water", required=True, help="underwater stereo set (folder with left/ and right/)")
     p.add_argument("--pattern", help="pair files in one folder by globs instead, e.g. 'left*,right*'")
     p.add_argument("--target", required=True, help="target spec, e.g. chessboard:9x6:40")
+    p.add_argument("--air-target", help="the in-air set's target when it differs (e.g. a chessboard in air, a "
+                                        "two-plane target underwater for a single-image calibration)")
     p.add_argument("--glass-thickness-mm", type=float, nargs=2, required=True, metavar=("LEFT", "RIGHT"))
     p.add_argument("--n-glass", type=float, nargs=2, required=True, metavar=("LEFT", "RIGHT"),
                    help="glass (or acrylic) index of each port")

@@ -72,10 +72,25 @@ def test_boards_at_one_distance_are_flagged(rng):
     assert any("hardly be told apart" in w for w in result.warnings)
 
 
+def test_single_image_of_a_3d_target(rng):
+    """Seed 000's single-image mode: one stereo view of the two-plane target gives the housings."""
+    target = parse_target("twoplane:9x6:40")
+    rig = example_rig("thin_close")
+    pose = sample_poses(rig, target.outline, 1, depth_range_m=(1.1, 1.4), max_tilt_deg=15, seed=2)[0]
+    X = pose.apply(target.points)
+    view = SimpleNamespace(name="one", ids=np.arange(len(X)), object_points=target.points,
+                           left=rig.left.project(X).pixels + rng.normal(0, 0.05, (len(X), 2)),
+                           right=rig.right.project(rig.right_from_left(X)).pixels + rng.normal(0, 0.05, (len(X), 2)))
+    result = calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, [view], facts_of(rig))
+    for side, cam in (("left", rig.left), ("right", rig.right)):
+        d, sd = result.parameters[f"{side}.interface_distance_m"]
+        assert abs(d - cam.port.interface_distance_m) < max(2.5 * sd, 1e-3) and sd < 3e-3
+
+
 def test_too_few_views_and_nans(rng):
     rig = example_rig("thick_far")
     views = views_of(rig, 3, rng)
-    with pytest.raises(CalibrationError, match="at least 3"):
+    with pytest.raises(CalibrationError, match="needs at least 3"):
         calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, views[:2], facts_of(rig))
     views[1].right[3] = np.nan
     with pytest.raises(CalibrationError, match="NaN"):

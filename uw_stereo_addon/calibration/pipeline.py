@@ -23,11 +23,11 @@ class CalibrationOutcome:
     water_detections: DetectionResult
     air: AirCalibration
     refractive: RefractiveCalibration
-    baseline: PinholeBaseline
+    baseline: PinholeBaseline | None
 
 
 def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tuple[HousingFacts, HousingFacts], *,
-                   estimate_water: bool = False, free_extrinsics: bool = False, joint: bool = True,
+                   air_target=None, estimate_water: bool = False, free_extrinsics: bool = False, joint: bool = True,
                    processes: int = 2, dist_coeffs: int = 5) -> CalibrationOutcome:
     """Run every step; raises CalibrationError (or ImageSetError) with what to do when a step cannot.
 
@@ -38,12 +38,12 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
         raise CalibrationError(f"the in-air images are {air_set.image_size[0]}x{air_set.image_size[1]} px and the "
                                f"underwater ones {water_set.image_size[0]}x{water_set.image_size[1]} px: the same "
                                f"cameras at the same settings are needed for both")
-    air_det = detect_set(air_set, target, processes=processes)
+    air_det = detect_set(air_set, air_target or target, processes=processes)
     water_det = detect_set(water_set, target, processes=processes)
     for label, det in (("in-air", air_det), ("underwater", water_det)):
         if all(s.status == "not found" for s in det.statuses):
             raise CalibrationError(
-                f"the target {target.spec} was found in none of the {len(det.statuses)} {label} images: check the "
+                f"the target {det.target.spec} was found in none of the {len(det.statuses)} {label} images: check the "
                 f"spec (chessboards count INNER corners: a board of 10 x 7 squares is chessboard:9x6:<square mm>) "
                 f"and that the images show the board whole")
     air = calibrate_air(air_det, dist_coeffs=dist_coeffs)
@@ -51,7 +51,8 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
     refractive = calibrate_refractive(air.left, air.right, air.R, air.T, views, facts,
                                       estimate_water=estimate_water, free_extrinsics=free_extrinsics,
                                       air_views=list(air_det.stereo_views) if joint else ())
-    baseline = pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
+    baseline = (pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
+                if len(views) >= 3 else None)  # a single-image calibration has no baseline (a)
     return CalibrationOutcome(air_det, water_det, air, refractive, baseline)
 
 
@@ -62,7 +63,8 @@ def write_outcome(outcome: CalibrationOutcome, out_dir, facts, *, overwrite: boo
     rig = outcome.refractive.rig
     rig.save_json(out / "rig.json", overwrite=overwrite)
     rig.export_opencv_yaml(out / "rig_opencv.yaml", overwrite=overwrite)
-    outcome.baseline.rig.save_json(out / "rig_pinhole_underwater.json", overwrite=overwrite)
+    if outcome.baseline is not None:
+        outcome.baseline.rig.save_json(out / "rig_pinhole_underwater.json", overwrite=overwrite)
     report = write_report(out, refractive=outcome.refractive, air=outcome.air, baseline=outcome.baseline,
                           views=list(outcome.water_detections.stereo_views),
                           image_size=outcome.water_detections.image_size, facts=facts, overwrite=overwrite)

@@ -21,6 +21,9 @@ ill-conditioned, d trades against the board distances: exact steps matter, itera
 stall here). Standard deviations
 come from (J^T J)^-1 scaled by the residual variance at the solution.
 
+Single-image mode (seed 000's Tsai-style step): one stereo view of a 3-D target (two-plane) is
+enough, since its depth range separates the port distance from the board distance.
+
 Initialisation needs no guesses: each board pose comes from solvePnP on the left image with the
 paraxial underwater model (in-air ray tangents divided by n_water), the ports start perpendicular to
 the optical axis at ``initial_distance_m``.
@@ -227,10 +230,12 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
         and the underwater images together (starting from ``left``, ``right``, ``R``, ``T``), so
         the housings' standard deviations include the intrinsics' uncertainty.
     """
-    if len(views) < 3:
-        raise CalibrationError(f"{len(views)} underwater view(s) with the board seen by both cameras; at least 3 "
-                               f"are needed (better 10+, at several distances and angles) to separate the port "
-                               f"distance from the board distances")
+    three_d = any(np.ptp(v.object_points @ np.linalg.svd(v.object_points - v.object_points.mean(0))[2][2]) > 1e-6
+                  for v in views)
+    if len(views) < (1 if three_d else 3):
+        raise CalibrationError(f"{len(views)} underwater view(s) with the board seen by both cameras; a flat board "
+                               f"needs at least 3 (better 10+, at several distances and angles) to separate the "
+                               f"port distance from the board distances; one view of a 3-D target can do")
     for v in views:
         if not (np.all(np.isfinite(v.left)) and np.all(np.isfinite(v.right)) and np.all(np.isfinite(v.object_points))):
             raise CalibrationError(f"view {v.name}: NaN or infinite coordinates in the detections")
@@ -303,7 +308,8 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
     left, right, R, T = problem.cameras(sol.x)
     res = problem.residuals(sol.x)
     dist = np.linalg.norm(res.reshape(-1, 2), axis=1)
-    inliers = dist < 5 * max(np.median(dist), 0.05)  # the robust loss ignored the rest
+    outlier_px = max(6 * np.median(dist), 0.5)
+    inliers = dist < outlier_px  # the robust loss ignored the rest
     J = problem.jacobian(sol.x)
     keep = np.repeat(inliers, 2)
     J, r = J[keep], res[keep]
@@ -340,7 +346,7 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
     warnings = []
     if (~inliers).any():
         warnings.append(f"{int((~inliers).sum())} detected point(s) were treated as outliers (more than "
-                        f"{5 * max(np.median(dist), 0.05):.2f} px off)")
+                        f"{outlier_px:.2f} px off)")
     depths = np.array([np.median((v.object_points @ _rodrigues(q[:3]).T + q[3:])[:, 2]) for v, q in
                        zip(problem.views[:problem.n_water_views], problem.poses(sol.x))])
     if np.ptp(depths) < 0.3:

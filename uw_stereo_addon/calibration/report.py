@@ -90,9 +90,11 @@ def _picture(image_size, points_by_view, residuals=None, path=None):
 def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts, overwrite: bool = False) -> dict:
     """Write report.json, report.md, coverage_*.png and residuals_*.png into ``out_dir``; returns
     the report dict. ``refractive``: RefractiveCalibration; ``air``: AirCalibration; ``baseline``:
-    PinholeBaseline; ``views``: the underwater stereo views."""
+    PinholeBaseline or None (fewer than 3 views); ``views``: the underwater stereo views."""
     out = Path(out_dir)
-    rigs = {"refractive": refractive.rig, "pinhole underwater (a)": baseline.rig, "in air unchanged (b)": air.rig()}
+    rigs = {"refractive": refractive.rig, "in air unchanged (b)": air.rig()}
+    if baseline is not None:
+        rigs["pinhole underwater (a)"] = baseline.rig
     report = {
         "schema_version": 1,
         "kind": "uw_stereo.calibration_report",
@@ -103,9 +105,9 @@ def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts
                        "correlations": {f"{a} / {b}": c for (a, b), c in refractive.correlations.items()},
                        "warnings": list(refractive.warnings),
                        "housing_facts": [vars(f) for f in facts]},
-        "baseline_pinhole": {"rms_px": {"left": baseline.rms_left_px, "right": baseline.rms_right_px,
-                                        "stereo": baseline.rms_stereo_px},
-                             "water_air_focal_ratio": list(baseline.focal_ratio)},
+        "baseline_pinhole": None if baseline is None else {
+            "rms_px": {"left": baseline.rms_left_px, "right": baseline.rms_right_px, "stereo": baseline.rms_stereo_px},
+            "water_air_focal_ratio": list(baseline.focal_ratio)},
         "per_view": reprojection_table(refractive.rig, views),
         "board_reconstruction": {name: board_reconstruction(rig, views) for name, rig in rigs.items()},
     }
@@ -146,9 +148,12 @@ def _markdown(r: dict) -> str:
             lines.append(f"| {name[:-2]} (mm) | {v * 1e3:.2f} | {s * 1e3:.2f} |")
         else:
             lines.append(f"| {name} | {v:.4f} | {s:.4f} |")
-    ratio = r["baseline_pinhole"]["water_air_focal_ratio"]
-    lines += ["", f"Baseline (a), pinhole fitted underwater: RMS stereo {r['baseline_pinhole']['rms_px']['stereo']:.3f} px, "
-                  f"water/air focal ratio {ratio[0]:.4f} (left), {ratio[1]:.4f} (right).", "",
+    if r["baseline_pinhole"] is not None:
+        ratio = r["baseline_pinhole"]["water_air_focal_ratio"]
+        lines += ["", f"Baseline (a), pinhole fitted underwater: RMS stereo "
+                      f"{r['baseline_pinhole']['rms_px']['stereo']:.3f} px, water/air focal ratio {ratio[0]:.4f} "
+                      f"(left), {ratio[1]:.4f} (right)."]
+    lines += ["",
               "Board reconstruction (known vs triangulated points, after a rigid fit per view):", "",
               "| calibration | mean (mm) | max (mm) | min (mm) | sigma (mm) | scale error mean / max (%) |",
               "|---|---:|---:|---:|---:|---:|"]
