@@ -5,8 +5,9 @@ For each housing (a thin port close to the lens, a thick port far from it): one 
 same cameras (boards at 0.5-1.2 m), an underwater board set (1-2.5 m) and a scale-bar set
 (0.8-3.5 m), rendered at 1600x1200 by scripts/render_stereo_set.py (skipped when the folders exist
 in --work). Calibrations compared: refractive joint (default), refractive two-step (seed 000),
-baseline (a) pinhole fitted underwater, baseline (b) in-air unchanged. The bar's two centres are
-"clicked" 1 px off the truth and refined with cv2.cornerSubPix, then triangulated with each rig.
+baseline (a) pinhole fitted underwater, baseline (b) in-air unchanged, and the true rig (what the
+bar-end localisation alone costs). The bar's two centres are "clicked" 1 px off the truth and
+refined with cv2.cornerSubPix, then triangulated with each rig.
 
     python benchmarks/calibration_accuracy.py --work /tmp/uw_bench [--render]
 
@@ -42,8 +43,8 @@ SETS = {  # name: (rig, target, poses, near, far, max tilt, seed)
 }
 
 
-def render_missing(work: Path, samples: int) -> None:
-    for h in HOUSINGS:
+def render_missing(work: Path, samples: int, housings) -> None:
+    for h in housings:
         for name, (rig, target, poses, near, far, tilt, seed) in SETS.items():
             folder = work / name.format(h=h)
             if (folder / "ground_truth.json").is_file():
@@ -100,7 +101,8 @@ def evaluate(work: Path, housing: str) -> dict:
     depths, lefts, rights = clicked_bar_ends(work / f"{housing}_bar")
     order = np.argsort(depths)
     rigs = {"refractive joint": joint.rig, "refractive two-step": two_step.rig,
-            "pinhole underwater (a)": baseline.rig, "in air unchanged (b)": air.rig()}
+            "pinhole underwater (a)": baseline.rig, "in air unchanged (b)": air.rig(),
+            "true rig (measurement floor)": truth}
     errors = {name: length_errors_pct(rig, lefts, rights)[order] for name, rig in rigs.items()}
     ports = {}
     for name, cal in (("joint", joint), ("two-step", two_step)):
@@ -152,12 +154,13 @@ def main():
     parser.add_argument("--work", required=True, help="folder for the rendered sets (reused when present)")
     parser.add_argument("--render", action="store_true", help="render the sets that are missing")
     parser.add_argument("--samples", type=int, default=16)
+    parser.add_argument("--housings", nargs="+", default=list(HOUSINGS), choices=HOUSINGS)
     args = parser.parse_args()
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     if args.render:
-        render_missing(work, args.samples)
-    results = [evaluate(work, h) for h in HOUSINGS]
+        render_missing(work, args.samples, args.housings)
+    results = [evaluate(work, h) for h in args.housings]
     lines = ["| housing | calibration | length error mean abs (%) | max (%) | RMS (%) | RMS vs refractive joint |",
              "|---|---|---:|---:|---:|---:|"]
     for r in results:
