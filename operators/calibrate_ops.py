@@ -5,8 +5,10 @@ cancels with Esc, and on success stores the calibrated rig in the scene. Headles
 (bpy.app.background) it waits for the subprocess and prints its output."""
 
 import os
+import queue
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import bpy
@@ -37,6 +39,7 @@ class UWSTEREO_OT_calibrate(bpy.types.Operator):
                                       description="Replace the outputs and the scene's rig")
     _process = None
     _timer = None
+    _queue = None
     _lines = None
 
     @classmethod
@@ -50,16 +53,17 @@ class UWSTEREO_OT_calibrate(bpy.types.Operator):
             self.report({'ERROR'}, "This scene already holds a rig; enable 'Overwrite' to replace it")
             return {'CANCELLED'}
         cmd = calibrate_command(s) + (["--overwrite"] if self.overwrite else [])
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(PACKAGE_ROOT), *sys.path]))
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(PACKAGE_ROOT), *sys.path]), PYTHONUNBUFFERED="1")
         process = subprocess.Popen(cmd, cwd=str(PACKAGE_ROOT), env=env, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, text=True, bufsize=1)
         if bpy.app.background:
             output, _ = process.communicate()
             print(output, end="", flush=True)
             return self._finish(context, process.returncode, output.splitlines())
+        # a thread reads the pipe (whole lines, on every platform); the timer empties the queue
+        self._queue, self._lines = queue.Queue(), []
+        threading.Thread(target=_read_lines, args=(process.stdout, self._queue), daemon=True).start()
         UWSTEREO_OT_calibrate._process = process
-        self._lines = []
-        os.set_blocking(process.stdout.fileno(), False)
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.2, window=context.window)
         wm.modal_handler_add(self)
@@ -68,25 +72,37 @@ class UWSTEREO_OT_calibrate(bpy.types.Operator):
     def modal(self, context, event):
         process = UWSTEREO_OT_calibrate._process
         if event.type == 'ESC':
-            process.terminate()
-            process.wait()
             self._stop(context)
             self.report({'WARNING'}, "Calibration cancelled; nothing was stored")
             return {'CANCELLED'}
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}
-        for line in iter(process.stdout.readline, ""):
-            self._lines.append(line.rstrip())
+        finished = False
+        while not self._queue.empty():
+            line = self._queue.get()
+            if line is None:  # end of the output
+                finished = True
+                break
+            self._lines.append(line)
             if context.area:
-                context.area.header_text_set(f"UW Stereo calibration: {line.strip()[:120]} (Esc to cancel)")
-        if process.poll() is None:
+                context.area.header_text_set(f"UW Stereo calibration: {line[:120]} (Esc to cancel)")
+        if not finished:
             return {'RUNNING_MODAL'}
-        self._lines += process.stdout.read().splitlines()
+        returncode = process.wait()
         self._stop(context)
-        return self._finish(context, process.returncode, self._lines)
+        return self._finish(context, returncode, self._lines)
 
     def _stop(self, context):
+        """End the subprocess if it still runs (terminate, then kill), remove the timer."""
+        process = UWSTEREO_OT_calibrate._process
         UWSTEREO_OT_calibrate._process = None
+        if process is not None and process.poll() is None:
+            process.terminate()
+            try:
+                process.wait(timeout=2)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
         context.window_manager.event_timer_remove(self._timer)
         if context.area:
             context.area.header_text_set(None)
@@ -99,12 +115,13 @@ class UWSTEREO_OT_calibrate(bpy.types.Operator):
         out = Path(bpy.path.abspath(context.scene.uw_stereo.calibration_dir))
         try:
             rig = StereoRig.load_json(out / "rig.json")
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
+            text = (out / "report.md").read_text(encoding="utf-8")
+        except (UWStereoError, OSError) as e:
+            self.report({'ERROR'}, f"the calibration ran but its outputs cannot be read: {e}")
             return {'CANCELLED'}
         store_rig(context.scene, rig)
         report = bpy.data.texts.get("UW Stereo Calibration.md") or bpy.data.texts.new("UW Stereo Calibration.md")
-        report.from_string((out / "report.md").read_text(encoding="utf-8"))
+        report.from_string(text)
         for line in lines:
             if line.startswith("warning:"):
                 self.report({'WARNING'}, line)
@@ -113,8 +130,15 @@ class UWSTEREO_OT_calibrate(bpy.types.Operator):
 
     def cancel(self, context):
         if UWSTEREO_OT_calibrate._process is not None:
-            UWSTEREO_OT_calibrate._process.terminate()
             self._stop(context)
+
+
+def _read_lines(stream, lines: queue.Queue) -> None:
+    """Put every line of ``stream`` on ``lines``, then None (runs in a thread; touches no bpy)."""
+    for line in stream:
+        lines.put(line.rstrip("\n"))
+    stream.close()
+    lines.put(None)
 
 
 classes = (UWSTEREO_OT_calibrate,)

@@ -3,9 +3,9 @@
 - (a) ``pinhole_underwater``: pinhole + Brown distortion fitted directly to the underwater images
   (seeds 001 and 002: the refraction is absorbed into focal length and distortion; right only near
   the distances of the boards);
-- (b) ``in_air_unchanged``: the in-air calibration used underwater as it is.
+- (b) the in-air calibration used underwater as it is: ``AirCalibration.rig()``.
 
-Both return StereoRigs without housings, so the same triangulation and reports apply to them.
+Both are StereoRigs without housings, so the same triangulation and reports apply to them.
 """
 
 from __future__ import annotations
@@ -47,23 +47,22 @@ def pinhole_underwater(views, image_size, air_left: PinholeCamera, air_right: Pi
         K0 = air.K.copy()
         K0[0, 0] *= n_water
         K0[1, 1] *= n_water
-        err, K, dist, _, _ = cv2.calibrateCamera(obj, pts, tuple(image_size), K0, np.zeros(5),
-                                                 flags=cv2.CALIB_USE_INTRINSIC_GUESS)
+        try:
+            err, K, dist, _, _ = cv2.calibrateCamera(obj, pts, tuple(image_size), K0, np.zeros(5),
+                                                     flags=cv2.CALIB_USE_INTRINSIC_GUESS)
+        except cv2.error as e:
+            raise CalibrationError(f"{side}: OpenCV could not fit the pinhole baseline ({e.err})") from None
         cams.append(PinholeCamera(K=K, image_size=tuple(image_size), dist=dist.ravel()[:5]))
         rms.append(float(err))
     pl = [v.left.astype(np.float32).reshape(-1, 1, 2) for v in views]
     pr = [v.right.astype(np.float32).reshape(-1, 1, 2) for v in views]
-    err, _, _, _, _, R, T, _, _ = cv2.stereoCalibrate(
-        obj, pl, pr, cams[0].K.copy(), cams[0].dist[:5].copy(), cams[1].K.copy(), cams[1].dist[:5].copy(),
-        tuple(image_size),
-        flags=cv2.CALIB_FIX_INTRINSIC)
+    try:
+        err, _, _, _, _, R, T, _, _ = cv2.stereoCalibrate(
+            obj, pl, pr, cams[0].K.copy(), cams[0].dist[:5].copy(), cams[1].K.copy(), cams[1].dist[:5].copy(),
+            tuple(image_size), flags=cv2.CALIB_FIX_INTRINSIC)
+    except cv2.error as e:
+        raise CalibrationError(f"OpenCV could not fit the pinhole baseline's stereo pose ({e.err})") from None
     rig = StereoRig(left=RefractiveCamera(pinhole=cams[0]), right=RefractiveCamera(pinhole=cams[1]),
                     R=R, T=T.ravel(), metadata={"calibration": "baseline (a): pinhole fitted underwater"})
     ratio = (cams[0].fx / air_left.fx, cams[1].fx / air_right.fx)
     return PinholeBaseline(rig, rms[0], rms[1], float(err), ratio)
-
-
-def in_air_unchanged(air_left: PinholeCamera, air_right: PinholeCamera, R, T) -> StereoRig:
-    """Baseline (b): the in-air calibration, no housing."""
-    return StereoRig(left=RefractiveCamera(pinhole=air_left), right=RefractiveCamera(pinhole=air_right),
-                     R=R, T=T, metadata={"calibration": "baseline (b): in-air calibration used underwater"})

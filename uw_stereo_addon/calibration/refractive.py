@@ -159,8 +159,9 @@ class _Problem:
             if f"{side}.fx" in self.index:
                 k = self.index[f"{side}.fx"]
                 fx, fy, cx, cy, k1, k2, p1, p2, k3 = g[k:k + 9]
-                pinhole = PinholeCamera(K=[[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]],
-                                        image_size=pinhole.image_size, dist=(k1, k2, p1, p2, k3))
+                # skew and k4-k6 (a rational model) stay as calibrated in air
+                pinhole = PinholeCamera(K=[[fx, pinhole.skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]],
+                                        image_size=pinhole.image_size, dist=(k1, k2, p1, p2, k3, *pinhole.dist[5:]))
             port = FlatPort(normal=_normal(g[3 * i], g[3 * i + 1]), interface_distance_m=max(g[3 * i + 2], 0.0),
                             glass_thickness_m=facts.glass_thickness_m, n_air=facts.n_air, n_glass=facts.n_glass,
                             n_water=self._get(g, "n_water", facts.n_water))
@@ -236,7 +237,7 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
         raise CalibrationError(f"{len(views)} underwater view(s) with the board seen by both cameras; a flat board "
                                f"needs at least 3 (better 10+, at several distances and angles) to separate the "
                                f"port distance from the board distances; one view of a 3-D target can do")
-    for v in views:
+    for v in list(views) + list(air_views):
         if not (np.all(np.isfinite(v.left)) and np.all(np.isfinite(v.right)) and np.all(np.isfinite(v.object_points))):
             raise CalibrationError(f"view {v.name}: NaN or infinite coordinates in the detections")
     R, T = np.asarray(R, dtype=float), np.asarray(T, dtype=float)
@@ -315,25 +316,32 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
     J, r = J[keep], res[keep]
     dof = max(len(r) - len(sol.x), 1)
     sigma2 = float(r @ r) / dof
-    try:
-        cov = np.linalg.inv(J.T @ J) * sigma2
-    except np.linalg.LinAlgError:
-        cov = np.full((len(sol.x), len(sol.x)), np.inf)
+    cov = np.linalg.pinv(J.T @ J) * sigma2  # pinv: an undetermined direction gets sigma 0, flagged below
     sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     params, g = {}, sol.x
     for i, side in enumerate(("left", "right")):
         a, b, d = g[3 * i: 3 * i + 3]
         port = (left if side == "left" else right).port
         params[f"{side}.interface_distance_m"] = (float(d), float(sig[3 * i + 2]))
-        # tilt and its sigma (first order, from the tangents' sigmas)
-        tilt = np.degrees(np.arctan(np.hypot(a, b)))
-        dtilt = np.degrees(np.hypot(sig[3 * i], sig[3 * i + 1]))
+        # tilt = atan(r), r = |(a, b)|; first-order sigma from the tangents' covariance, or their
+        # combined sigma where the tilt is too small for a direction to exist
+        r = np.hypot(a, b)
+        C = cov[3 * i:3 * i + 2, 3 * i:3 * i + 2]
+        spread = np.sqrt(max(np.trace(C), 0.0))
+        if r > 3 * spread:
+            grad = np.array([a, b]) / (r * (1 + r * r))
+            dtilt = np.degrees(np.sqrt(max(grad @ C @ grad, 0.0)))
+        else:
+            dtilt = np.degrees(spread)
+        tilt = np.degrees(np.arctan(r))
         params[f"{side}.tilt_deg"] = (float(tilt), float(dtilt))
+        # sigmas of the normal's tangents a, b (n = (a, b, 1) / |(a, b, 1)|)
         params[f"{side}.normal"] = (port.normal.tolist(), [float(sig[3 * i]), float(sig[3 * i + 1]), 0.0])
     for name in problem.names[6:]:  # n_water, extrinsics, intrinsics where estimated
         params[name] = (float(g[problem.index[name]]), float(sig[problem.index[name]]))
     n = problem.n_global
-    corr = cov[:n, :n] / np.outer(sig[:n], sig[:n]) if np.all(sig[:n] > 0) else np.zeros((n, n))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = np.nan_to_num(cov[:n, :n] / np.outer(sig[:n], sig[:n]))
     correlations = {(a, b): float(corr[i, j]) for i, a in enumerate(problem.names)
                     for j, b in enumerate(problem.names) if i < j}
     per_view, start, water_rows = {}, 0, np.zeros(len(dist), dtype=bool)
@@ -344,6 +352,9 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
         water_rows[block] = k < problem.n_water_views
         start += 2 * count
     warnings = []
+    undetermined = [name for name, s_ in zip(problem.names, sig) if s_ == 0.0]
+    if undetermined:
+        warnings.append(f"the data do not determine {', '.join(undetermined)} (reported sigma 0); add views")
     if (~inliers).any():
         warnings.append(f"{int((~inliers).sum())} detected point(s) were treated as outliers (more than "
                         f"{outlier_px:.2f} px off)")

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import CalibrationError
 from ..files import atomic_output_path, atomic_write_text
 from ..rig import StereoRig
 from ..triangulation import triangulate_midpoint
@@ -45,6 +46,8 @@ def reprojection_table(rig: StereoRig, views) -> list[dict]:
 def _rigid_fit(A: np.ndarray, B: np.ndarray):
     """R, t minimising |R A + t - B| (Kabsch), points (N, 3)."""
     ok = np.all(np.isfinite(B), axis=1)
+    if ok.sum() < 3:
+        raise CalibrationError("a view could not be triangulated (fewer than 3 points): the rig does not fit it")
     a, b = A[ok], B[ok]
     ca, cb = a.mean(0), b.mean(0)
     U, _, Vt = np.linalg.svd((a - ca).T @ (b - cb))
