@@ -98,6 +98,9 @@ def evaluate(work: Path, housing: str) -> dict:
     joint = calibrate_refractive(air.left, air.right, air.R, air.T, views, facts, air_views=list(air_det.stereo_views))
     t_joint = time.perf_counter() - t0
     baseline = pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
+    # the same underwater detections with the TRUE intrinsics and extrinsics: what the housing step
+    # achieves on its own, free of the in-air calibration's errors
+    exact_air = calibrate_refractive(truth.left.pinhole, truth.right.pinhole, truth.R, truth.T, views, facts)
     depths, lefts, rights = clicked_bar_ends(work / f"{housing}_bar")
     order = np.argsort(depths)
     rigs = {"refractive joint": joint.rig, "refractive two-step": two_step.rig,
@@ -105,7 +108,7 @@ def evaluate(work: Path, housing: str) -> dict:
             "true rig (measurement floor)": truth}
     errors = {name: length_errors_pct(rig, lefts, rights)[order] for name, rig in rigs.items()}
     ports = {}
-    for name, cal in (("joint", joint), ("two-step", two_step)):
+    for name, cal in (("joint", joint), ("two-step", two_step), ("true-intrinsics", exact_air)):
         for side, cam in (("left", truth.left), ("right", truth.right)):
             d, sd = cal.parameters[f"{side}.interface_distance_m"]
             tilt, st = cal.parameters[f"{side}.tilt_deg"]
