@@ -65,11 +65,8 @@ def write_outcome(outcome: CalibrationOutcome, out_dir, facts, *, overwrite: boo
     rig.export_opencv_yaml(out / "rig_opencv.yaml", overwrite=overwrite)
     if outcome.baseline is not None:
         outcome.baseline.rig.save_json(out / "rig_pinhole_underwater.json", overwrite=overwrite)
-    report = write_report(out, refractive=outcome.refractive, air=outcome.air, baseline=outcome.baseline,
-                          views=list(outcome.water_detections.stereo_views),
-                          image_size=outcome.water_detections.image_size, facts=facts, overwrite=overwrite)
-    report["detections"] = {
-        "in_air": [vars(s) for s in outcome.air_detections.statuses],
-        "underwater": [vars(s) for s in outcome.water_detections.statuses],
-    }
-    return report
+    statuses = {"in_air": outcome.air_detections.statuses, "underwater": outcome.water_detections.statuses}
+    return write_report(out, refractive=outcome.refractive, air=outcome.air, baseline=outcome.baseline,
+                        views=list(outcome.water_detections.stereo_views),
+                        image_size=outcome.water_detections.image_size, facts=facts, statuses=statuses,
+                        overwrite=overwrite)

@@ -25,18 +25,28 @@ from ..triangulation import triangulate_midpoint
 RESIDUAL_GAIN = 200.0
 
 
-def reprojection_table(rig: StereoRig, views) -> list[dict]:
-    """Per view and camera: mean, sigma and max of the reprojection distance (px), with the board
-    pose re-estimated for this rig from the triangulated points (so any rig can be compared)."""
-    rows = []
+def residuals(rig: StereoRig, views) -> tuple[list, list]:
+    """Per view, the left and right reprojection residuals (N, 2) px (detected minus projected),
+    with the board pose re-estimated for this rig from the triangulated points, so that any rig
+    (refractive or a baseline) can be compared on the same views."""
+    out_l, out_r = [], []
     for view in views:
         X, _ = triangulate_midpoint(rig, view.left, view.right)
         R, t = _rigid_fit(view.object_points, X)
         Xb = view.object_points @ R.T + t
+        out_l.append(view.left - rig.left.project(Xb).pixels)
+        out_r.append(view.right - rig.right.project(rig.right_from_left(Xb)).pixels)
+    return out_l, out_r
+
+
+def reprojection_table(views, res_left, res_right) -> list[dict]:
+    """Per view and camera: mean, sigma and max of the reprojection distance (px), from
+    :func:`residuals`."""
+    rows = []
+    for view, rl, rr in zip(views, res_left, res_right):
         row = {"view": view.name}
-        for side, cam, pts, obs in (("left", rig.left, Xb, view.left),
-                                    ("right", rig.right, rig.right_from_left(Xb), view.right)):
-            e = np.linalg.norm(cam.project(pts).pixels - obs, axis=1)
+        for side, r in (("left", rl), ("right", rr)):
+            e = np.linalg.norm(r, axis=1)
             row[side] = {"mean_px": float(np.nanmean(e)), "sigma_px": float(np.nanstd(e)),
                          "max_px": float(np.nanmax(e))}
         rows.append(row)
@@ -90,11 +100,14 @@ def _picture(image_size, points_by_view, residuals=None, path=None):
         cv2.imwrite(str(tmp), img)
 
 
-def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts, overwrite: bool = False) -> dict:
+def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts, statuses=None,
+                 overwrite: bool = False) -> dict:
     """Write report.json, report.md, coverage_*.png and residuals_*.png into ``out_dir``; returns
     the report dict. ``refractive``: RefractiveCalibration; ``air``: AirCalibration; ``baseline``:
-    PinholeBaseline or None (fewer than 3 views); ``views``: the underwater stereo views."""
+    PinholeBaseline or None (fewer than 3 views); ``views``: the underwater stereo views;
+    ``statuses``: {set name: [ImageStatus, ...]}, the detection status of every image."""
     out = Path(out_dir)
+    res_l, res_r = residuals(refractive.rig, views)
     rigs = {"refractive": refractive.rig, "in air unchanged (b)": air.rig()}
     if baseline is not None:
         rigs["pinhole underwater (a)"] = baseline.rig
@@ -111,29 +124,17 @@ def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts
         "baseline_pinhole": None if baseline is None else {
             "rms_px": {"left": baseline.rms_left_px, "right": baseline.rms_right_px, "stereo": baseline.rms_stereo_px},
             "water_air_focal_ratio": list(baseline.focal_ratio)},
-        "per_view": reprojection_table(refractive.rig, views),
+        "per_view": reprojection_table(views, res_l, res_r),
         "board_reconstruction": {name: board_reconstruction(rig, views) for name, rig in rigs.items()},
+        "detections": {name: [vars(s) for s in items] for name, items in (statuses or {}).items()},
     }
     atomic_write_text(out / "report.json", json.dumps(report, indent=1, allow_nan=False) + "\n", overwrite=overwrite)
     atomic_write_text(out / "report.md", _markdown(report), overwrite=overwrite)
-    for side, cam in (("left", refractive.rig.left), ("right", refractive.rig.right)):
+    for side, res in (("left", res_l), ("right", res_r)):
         pts = [getattr(v, side) for v in views]
         _picture(image_size, pts, path=out / f"coverage_{side}.png")
-    res_l, res_r = _residuals(refractive.rig, views)
-    _picture(image_size, [v.left for v in views], res_l, out / "residuals_left.png")
-    _picture(image_size, [v.right for v in views], res_r, out / "residuals_right.png")
+        _picture(image_size, pts, res, out / f"residuals_{side}.png")
     return report
-
-
-def _residuals(rig, views):
-    out_l, out_r = [], []
-    for view in views:
-        X, _ = triangulate_midpoint(rig, view.left, view.right)
-        R, t = _rigid_fit(view.object_points, X)
-        Xb = view.object_points @ R.T + t
-        out_l.append(view.left - rig.left.project(Xb).pixels)
-        out_r.append(view.right - rig.right.project(rig.right_from_left(Xb)).pixels)
-    return out_l, out_r
 
 
 def _markdown(r: dict) -> str:
