@@ -83,7 +83,7 @@ def main():
                      "corners": int(e.size), "seconds_per_pair": per_pair})
     air = rows[0]["seconds_per_pair"]
     w, h = rig.left.image_size
-    lines = [f"| housing | corners | RMS (px) | max (px) | render time per pair (s) | vs in air |",
+    lines = ["| housing | corners | RMS (px) | max (px) | render time per pair (s) | vs in air |",
              "|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['housing']} | {r['corners']} | {r['rms_px']:.3f} | {r['max_px']:.3f} "

@@ -15,7 +15,6 @@ import tempfile
 from pathlib import Path
 
 import bpy
-import numpy as np
 
 from ..uw_stereo_addon import StereoRig, UWStereoError
 from ..uw_stereo_addon.files import OutputExistsError, atomic_write_text

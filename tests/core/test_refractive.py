@@ -1,7 +1,6 @@
 """The exact flat-port camera: round trips, limit cases, Snell's law, Fermat reference, validity."""
 
 import numpy as np
-import pytest
 
 from uw_stereo_addon import FlatPort, PinholeCamera, RefractiveCamera, normal_from_tilt, refract
 from uw_stereo_addon.fermat import fermat_project
