@@ -37,7 +37,7 @@ from uw_stereo_addon.triangulation import triangulate_midpoint  # noqa: E402
 
 HOUSINGS = ("thin_close", "thick_far")
 SETS = {  # name: (rig, target, poses, near, far, max tilt, seed)
-    "air_boards": ("air", "chessboard:9x6:40", 15, 0.5, 1.2, 45, 1),
+    "air_boards": ("air", "chessboard:9x6:40", 40, 0.5, 1.2, 40, 1),
     "{h}_boards": ("{h}", "chessboard:9x6:40", 15, 1.0, 2.5, 40, 2),
     "{h}_bar": ("{h}", "scalebar:500", 12, 0.8, 3.5, 30, 3),
 }

@@ -19,7 +19,7 @@ SEA_WATER = round(water_index(temperature_c=15.0, salinity_psu=35.0, wavelength_
 #: name -> (interface distance m, glass thickness m, glass index, tilt deg, tilt azimuth deg); None = in air
 HOUSINGS = {
     "thin_close": (0.010, 0.005, 1.492, 0.0, 0.0),    # thin acrylic port right at the lens
-    "thick_far": (0.080, 0.030, 1.517, 0.0, 0.0),     # thick glass port far from the lens
+    "thick_far": (0.080, 0.030, 1.517, 3.0, 60.0),    # thick glass port far from the lens, 3 deg off axis
     "tilted": (0.040, 0.015, 1.517, 5.0, 30.0),       # port mounted 5 deg off the optical axis
     "air": None,                                      # no housing
 }

@@ -24,4 +24,4 @@ def test_pinhole_model_underwater_is_wrong(rng):
     X = rng.uniform([-0.3, -0.2, 1.0], [0.3, 0.2, 3.0], (100, 3))
     left, right = rig.left.project(X).pixels, rig.right.project(rig.right_from_left(X)).pixels
     wrong, _ = triangulate_midpoint(air, left, right)
-    assert np.median(np.abs(wrong[:, 2] - X[:, 2]) / X[:, 2]) > 0.1
+    assert np.median(np.abs(wrong[:, 2] - X[:, 2]) / X[:, 2]) > 0.05

@@ -18,8 +18,10 @@ is block-sparse (each view's residuals depend on the globals and its own 6 pose 
 the central-difference Jacobian exploits (2 x (globals + 6) evaluations whatever the number of
 views); a robust Levenberg-Marquardt on the small normal equations does the rest (the problem is
 ill-conditioned, d trades against the board distances: exact steps matter, iterative sparse solvers
-stall here). Standard deviations
-come from (J^T J)^-1 scaled by the residual variance at the solution.
+stall here). Detection accuracy varies from image to image (foreshortened boards, blur), so after a
+first solution every image is weighted by its own robustly estimated noise level and the problem
+is solved again (twice). Standard deviations come from (J^T J)^-1 of the weighted problem scaled by
+its residual variance at the solution.
 
 Single-image mode (seed 000's Tsai-style step): one stereo view of a 3-D target (two-plane) is
 enough, since its depth range separates the port distance from the board distance.
@@ -127,6 +129,28 @@ class _Problem:
         self.index = {name: i for i, name in enumerate(self.names)}
         self.n_global = len(self.names)
         self.counts = [len(v.ids) for v in self.views]
+        self.row_weights = np.ones(4 * sum(self.counts))  # see image_weights
+
+    def image_blocks(self) -> list[slice]:
+        """Residual rows of each image: per view, the left image's then the right image's."""
+        starts = np.cumsum([0] + [2 * n for n in self.counts for _ in range(2)])
+        return [slice(a, b) for a, b in zip(starts[:-1], starts[1:])]
+
+    def image_weights(self, p) -> np.ndarray:
+        """Row weights that give every image the same noise level: detection accuracy varies from
+        image to image (a strongly foreshortened board, blur), and images whose points are detected
+        worse must count less. Each image's noise sigma is estimated robustly from its residuals
+        at ``p`` (median of the squared distances / 1.386, the median of chi-square with 2 degrees of
+        freedom), floored at half the median over images so a perfect image does not dominate; the
+        weight is median sigma / sigma, so the weighted residuals stay in pixels."""
+        d2 = (self.residuals(p, weighted=False).reshape(-1, 2) ** 2).sum(axis=1)
+        sigma = np.array([np.sqrt(np.median(d2[b.start // 2:b.stop // 2]) / 1.386) for b in self.image_blocks()])
+        ref = float(np.median(sigma))
+        weights = ref / np.maximum(sigma, 0.5 * ref)
+        out = np.empty_like(self.row_weights)
+        for b, w in zip(self.image_blocks(), weights):
+            out[b] = w
+        return out
 
     def initial_globals(self) -> list:
         import cv2
@@ -171,7 +195,9 @@ class _Problem:
     def poses(self, p) -> np.ndarray:
         return p[self.n_global:].reshape(-1, 6)
 
-    def residuals(self, p):
+    def residuals(self, p, weighted: bool = True):
+        """Detected minus projected pixels, per view left then right rows, times ``row_weights``
+        unless ``weighted`` is False."""
         left, right, R, T = self.cameras(p)
         in_air = (RefractiveCamera(pinhole=left.pinhole), RefractiveCamera(pinhole=right.pinhole))
         X = [v.object_points @ _rodrigues(q[:3]).T + q[3:] for v, q in zip(self.views, self.poses(p))]
@@ -193,7 +219,8 @@ class _Problem:
                 n = len(v.ids)
                 out += [res[0][start:start + n].ravel(), res[1][start:start + n].ravel()]
                 start += n
-        return np.concatenate(out)
+        out = np.concatenate(out)
+        return out * self.row_weights if weighted else out
 
     def jacobian(self, p):
         """Dense Jacobian by central differences, exploiting the block structure: each global is
@@ -248,6 +275,12 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
     p0 = np.concatenate([problem.initial_globals(), np.concatenate(poses0)])
     sol = levenberg_marquardt(problem.residuals, problem.jacobian, p0, f_scale=f_scale_px,
                               max_iterations=max_iterations)
+    for _ in range(2):  # re-solve with every image weighted by its own noise level
+        if not sol.converged:
+            break
+        problem.row_weights = problem.image_weights(sol.x)
+        sol = levenberg_marquardt(problem.residuals, problem.jacobian, sol.x, f_scale=f_scale_px,
+                                  max_iterations=max_iterations)
     if not sol.converged:
         raise CalibrationError(f"the bundle adjustment did not converge in {sol.iterations} iterations; nothing was "
                                f"saved. Check the housing facts (glass thickness, indices) and that the boards were "
@@ -307,10 +340,11 @@ def levenberg_marquardt(residuals, jacobian, p0, *, f_scale: float, max_iteratio
 
 def _result(problem: _Problem, sol) -> RefractiveCalibration:
     left, right, R, T = problem.cameras(sol.x)
-    res = problem.residuals(sol.x)
-    dist = np.linalg.norm(res.reshape(-1, 2), axis=1)
-    outlier_px = max(6 * np.median(dist), 0.5)
-    inliers = dist < outlier_px  # the robust loss ignored the rest
+    res = problem.residuals(sol.x)  # weighted: the covariance is that of the weighted problem
+    dist = np.linalg.norm(problem.residuals(sol.x, weighted=False).reshape(-1, 2), axis=1)
+    weighted_dist = np.linalg.norm(res.reshape(-1, 2), axis=1)
+    outlier_px = max(6 * np.median(weighted_dist), 0.5)
+    inliers = weighted_dist < outlier_px  # the robust loss ignored the rest
     J = problem.jacobian(sol.x)
     keep = np.repeat(inliers, 2)
     J, r = J[keep], res[keep]
