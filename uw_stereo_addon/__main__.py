@@ -7,7 +7,8 @@ Commands:
 - ``refraction-table RIG.json``: that table for any rig file;
 - ``export-yaml RIG.json OUT.yaml``: the pinhole parts as an OpenCV FileStorage YAML;
 - ``water-index``: refractive index of water from temperature, salinity and wavelength;
-- ``calibrate``: in-air and underwater refractive calibration from two stereo sets, with a report.
+- ``calibrate``: in-air and underwater refractive calibration from two stereo sets, with a report;
+- ``correct``: corrected and rectified images of one pair or a whole set, with the residual maps.
 
 Errors in the input are reported in one line on stderr with exit status 2.
 """
@@ -129,6 +130,31 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_correct(args) -> int:
+    from .imagesets import single_pair
+    from .rectified_images import correct_set
+
+    rig = StereoRig.load_json(args.rig)
+    if args.set:
+        stereo_set = _stereo_set(args.set, args.pattern)
+    elif args.left and args.right:
+        stereo_set = single_pair(args.left, args.right)
+    else:
+        raise UWStereoError("give either --set FOLDER or both --left and --right image files")
+    print(f"{len(stereo_set)} pair(s), {stereo_set.image_size[0]}x{stereo_set.image_size[1]} px, distance range "
+          f"{args.range[0]:g}-{args.range[1]:g} m, virtual centre {args.centre}", flush=True)
+    summary = correct_set(rig, stereo_set, args.out, depth_range_m=args.range, centre=args.centre, alpha=args.alpha,
+                          overwrite=args.overwrite,
+                          progress=lambda k, n, name: print(f"pair {k}/{n}: {name}", flush=True))
+    print(f"maps built in {summary['maps_seconds']:.2f} s; exact at {summary['reference_depth_m']:.3f} m")
+    for side, r in summary["residual_px"].items():
+        print(f"  {side}: residual over {args.range[0]:g}-{args.range[1]:g} m: max {r['max_px']:.3f} px, "
+              f"95% {r['p95_px']:.3f} px")
+    print(f"wrote {len(summary['pairs_written'])} rectified pair(s), rectification.json, residuals.png and "
+          f"preview.png to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m uw_stereo_addon", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -176,6 +202,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder: rig.json, rig_opencv.yaml, report.*")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("correct", help="corrected + rectified images of a pair or a set (originals untouched)")
+    p.add_argument("--rig", required=True, help="the underwater calibration (rig JSON from calibrate)")
+    p.add_argument("--set", help="stereo set folder (left/ and right/, or one folder with --pattern)")
+    p.add_argument("--pattern", help="pair files in one folder by globs, e.g. 'left*,right*'")
+    p.add_argument("--left", help="one left image (with --right) instead of a set")
+    p.add_argument("--right", help="one right image (with --left)")
+    p.add_argument("--range", type=float, nargs=2, default=[0.5, 4.0], metavar=("NEAR", "FAR"),
+                   help="working distance range (m) the correction is balanced for (default 0.5 4)")
+    p.add_argument("--centre", choices=("best-fit", "camera"), default="best-fit",
+                   help="virtual pinhole centre: best fit to the rays in water (default), or the camera's "
+                        "(seed 000's reference-distance correction)")
+    p.add_argument("--alpha", type=float, default=0.0,
+                   help="0: only valid pixels in the rectified images; 1: every original pixel kept")
+    p.add_argument("--out", required=True, help="output folder (not an input folder)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.set_defaults(func=cmd_correct)
 
     p = sub.add_parser("water-index", help="refractive index of water (Quan & Fry 1995)")
     p.add_argument("--temperature", type=float, default=20.0, help="degC (0-30)")

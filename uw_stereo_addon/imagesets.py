@@ -98,12 +98,43 @@ def load_grey(path) -> np.ndarray:
     be read or decoded."""
     import cv2
 
+    return _decode(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
+
+
+def load_image(path) -> np.ndarray:
+    """The image at ``path`` as stored (grey (H, W) or BGR(A) (H, W, C), 8 or 16 bits), EXIF
+    orientation ignored; errors as :func:`load_grey`."""
+    import cv2
+
+    return _decode(path, cv2.IMREAD_UNCHANGED | cv2.IMREAD_IGNORE_ORIENTATION)
+
+
+def single_pair(left_path, right_path) -> StereoSet:
+    """A set of one pair: two image files of the same size (key: the left file's name)."""
+    paths = [Path(left_path), Path(right_path)]
+    sizes = []
+    for p in paths:
+        if not p.is_file():
+            raise ImageSetError(f"{p}: no such image file")
+        size = _image_size(p)
+        if size is None:
+            raise ImageSetError(f"{p}: not a readable image (truncated, damaged or not an image)")
+        sizes.append(size)
+    if sizes[0] != sizes[1]:
+        raise ImageSetError(f"the pair differs in size: {paths[0].name} {sizes[0][0]}x{sizes[0][1]} px, "
+                            f"{paths[1].name} {sizes[1][0]}x{sizes[1][1]} px")
+    return StereoSet(names=(paths[0].name,), left_paths=(paths[0],), right_paths=(paths[1],), image_size=sizes[0])
+
+
+def _decode(path, flags) -> np.ndarray:
+    import cv2
+
     path = Path(path)
     try:
         data = np.fromfile(path, dtype=np.uint8)  # not cv2.imread: it fails on non-ASCII paths on Windows
     except OSError as e:
         raise ImageSetError(f"{path}: cannot read it ({e.strerror})") from None
-    image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION) if data.size else None
+    image = cv2.imdecode(data, flags) if data.size else None
     if image is None:
         raise ImageSetError(f"{path}: not a readable image (truncated, damaged or not an image); "
                             f"replace or remove it")
