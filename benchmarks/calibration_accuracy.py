@@ -6,8 +6,9 @@ same cameras (boards at 0.5-1.2 m), an underwater board set (1-2.5 m) and a scal
 (0.8-3.5 m), rendered at 1600x1200 by scripts/render_stereo_set.py (skipped when the folders exist
 in --work). Calibrations compared: refractive joint (default), refractive two-step (seed 000),
 baseline (a) pinhole fitted underwater, baseline (b) in-air unchanged, and the true rig (what the
-bar-end localisation alone costs). The bar's two centres are "clicked" 1 px off the truth and
-refined with cv2.cornerSubPix, then triangulated with each rig.
+bar-end localisation alone costs). The bar's two centres are triangulated with each rig from their
+exact projections (the calibration's error alone) and from "clicks" 1 px off the truth refined
+with cv2.cornerSubPix (what a user gets: detection noise added).
 
     python benchmarks/calibration_accuracy.py --work /tmp/uw_bench [--render]
 
@@ -57,13 +58,15 @@ def render_missing(work: Path, samples: int, housings) -> None:
                             "--out", str(folder), "--overwrite"], check=True, capture_output=True)
 
 
-def clicked_bar_ends(folder: Path) -> tuple[list, np.ndarray, np.ndarray]:
-    """Per bar image: the two target centres refined from 1-px-off clicks, left and right (px)."""
+def bar_ends(folder: Path) -> tuple[list, dict]:
+    """Per bar image: the depth (m) and the two target centres, left and right (px): "clicked" =
+    refined from 1-px-off clicks (what a user gets), "exact" = their exact projections (what the
+    calibration alone costs)."""
     import cv2
 
     gt = json.loads((folder / "ground_truth.json").read_text())
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
-    lefts, rights, depths = [], [], []
+    lefts, rights, depths, exact = [], [], [], ([], [])
     for image in gt["images"]:
         ends = []
         for side in ("left", "right"):
@@ -73,8 +76,11 @@ def clicked_bar_ends(folder: Path) -> tuple[list, np.ndarray, np.ndarray]:
             ends.append(refined.reshape(-1, 2).astype(float))
         lefts.append(ends[0])
         rights.append(ends[1])
+        exact[0].append(image["pixels_left"])
+        exact[1].append(image["pixels_right"])
         depths.append(float(np.mean(np.array(image["points_left_m"])[:, 2])))
-    return depths, np.array(lefts), np.array(rights)
+    return depths, {"clicked": (np.array(lefts), np.array(rights)),
+                    "exact": (np.array(exact[0], dtype=float), np.array(exact[1], dtype=float))}
 
 
 def length_errors_pct(rig, lefts, rights, length_m=0.5) -> np.ndarray:
@@ -101,12 +107,13 @@ def evaluate(work: Path, housing: str) -> dict:
     # the same underwater detections with the TRUE intrinsics and extrinsics: what the housing step
     # achieves on its own, free of the in-air calibration's errors
     exact_air = calibrate_refractive(truth.left.pinhole, truth.right.pinhole, truth.R, truth.T, views, facts)
-    depths, lefts, rights = clicked_bar_ends(work / f"{housing}_bar")
+    depths, ends = bar_ends(work / f"{housing}_bar")
     order = np.argsort(depths)
     rigs = {"refractive joint": joint.rig, "refractive two-step": two_step.rig,
             "pinhole underwater (a)": baseline.rig, "in air unchanged (b)": air.rig(),
             "true rig (measurement floor)": truth}
-    errors = {name: length_errors_pct(rig, lefts, rights)[order] for name, rig in rigs.items()}
+    errors = {how: {name: length_errors_pct(rig, *pixels)[order] for name, rig in rigs.items()}
+              for how, pixels in ends.items()}
     ports = {}
     for name, cal in (("joint", joint), ("two-step", two_step), ("true-intrinsics", exact_air)):
         for side, cam in (("left", truth.left), ("right", truth.right)):
@@ -115,9 +122,10 @@ def evaluate(work: Path, housing: str) -> dict:
             ports[f"{name} {side}"] = {"d_error_mm": (d - cam.port.interface_distance_m) * 1e3, "d_sigma_mm": sd * 1e3,
                                        "tilt_error_deg": tilt - cam.port.tilt_deg, "tilt_sigma_deg": st}
     return {"housing": housing, "depths_m": list(np.array(depths)[order]),
-            "length_error_pct": {k: list(v) for k, v in errors.items()},
-            "summary": {k: {"mean_abs_pct": float(np.mean(np.abs(v))), "max_abs_pct": float(np.max(np.abs(v))),
-                            "rms_pct": float(np.sqrt(np.mean(v**2)))} for k, v in errors.items()},
+            "length_error_pct": {how: {k: list(v) for k, v in e.items()} for how, e in errors.items()},
+            "summary": {how: {k: {"mean_abs_pct": float(np.mean(np.abs(v))), "max_abs_pct": float(np.max(np.abs(v))),
+                                  "rms_pct": float(np.sqrt(np.mean(v**2)))} for k, v in e.items()}
+                        for how, e in errors.items()},
             "ports": ports, "rms_px": {"joint": joint.rms_px, "two-step": two_step.rms_px,
                                        "in air": air.rms_stereo_px, "pinhole (a)": baseline.rms_stereo_px},
             "adjustment_seconds": {"joint": t_joint, "two-step": t_two},
@@ -134,17 +142,18 @@ def plot(results: list, path: Path) -> None:
     panels = []
     for r in results:
         img = np.full((H, W, 3), 255, np.uint8)
-        ymax = max(0.2, max(max(abs(e) for e in r["length_error_pct"][k]) for k in colours)) * 1.1
+        errors = r["length_error_pct"]["exact"]
+        ymax = max(0.2, max(max(abs(e) for e in errors[k]) for k in colours)) * 1.1
         def xy(d, e):
             return int(pad + (d - 0.6) / 3.1 * (W - 2 * pad)), int(H / 2 - e / ymax * (H / 2 - pad))
         cv2.line(img, xy(0.6, 0), xy(3.7, 0), (150, 150, 150), 1)
         for k, c in colours.items():
-            pts = [xy(d, e) for d, e in zip(r["depths_m"], r["length_error_pct"][k])]
+            pts = [xy(d, e) for d, e in zip(r["depths_m"], errors[k])]
             for a, b in zip(pts, pts[1:]):
                 cv2.line(img, a, b, c, 2)
             for p in pts:
                 cv2.circle(img, p, 4, c, -1)
-        cv2.putText(img, f"{r['housing']}: 500 mm bar length error (%), +-{ymax:.2f} % full scale, 0.6-3.7 m",
+        cv2.putText(img, f"{r['housing']}: 500 mm bar length error (%, exact ends), +-{ymax:.2f} % full scale, 0.6-3.7 m",
                     (10, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
         for i, (k, c) in enumerate(colours.items()):
             cv2.putText(img, k, (10, H - 10 - 16 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, c, 1)
@@ -164,13 +173,15 @@ def main():
     if args.render:
         render_missing(work, args.samples, args.housings)
     results = [evaluate(work, h) for h in args.housings]
-    lines = ["| housing | calibration | length error mean abs (%) | max (%) | RMS (%) | RMS vs refractive joint |",
-             "|---|---|---:|---:|---:|---:|"]
+    lines = ["| housing | calibration | exact ends: mean abs (%) | max (%) | RMS (%) | RMS vs joint "
+             "| clicked ends: mean abs (%) | max (%) | RMS (%) |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in results:
-        ref = r["summary"]["refractive joint"]["rms_pct"]
-        for k, s in r["summary"].items():
+        ref = r["summary"]["exact"]["refractive joint"]["rms_pct"]
+        for k, s in r["summary"]["exact"].items():
+            c = r["summary"]["clicked"][k]
             lines.append(f"| {r['housing']} | {k} | {s['mean_abs_pct']:.3f} | {s['max_abs_pct']:.3f} "
-                         f"| {s['rms_pct']:.3f} | {s['rms_pct'] / ref:.1f}x |")
+                         f"| {s['rms_pct']:.3f} | {s['rms_pct'] / ref:.1f}x | {c['mean_abs_pct']:.3f} "
+                         f"| {c['max_abs_pct']:.3f} | {c['rms_pct']:.3f} |")
     lines += ["", "| housing | adjustment | port | d error (mm) | sigma d (mm) | tilt error (deg) | sigma tilt (deg) |",
               "|---|---|---|---:|---:|---:|---:|"]
     for r in results:

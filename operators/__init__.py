@@ -2,9 +2,9 @@
 
 import bpy
 
-from . import calibrate_ops, properties, rig_ops, scene_ops
+from . import calibrate_ops, correct_ops, properties, rig_ops, scene_ops
 
-classes = properties.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes
+classes = properties.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
 
 
 def register():

@@ -64,6 +64,25 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     estimate_water: bpy.props.BoolProperty(name="Estimate Water Index", default=False)
     calibration_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//calibration",
                                               description="Folder for rig.json and the report")
+    # ---- correction and rectification
+    correct_set: bpy.props.StringProperty(name="Images", subtype='DIR_PATH',
+                                          description="Underwater stereo set to correct (left/, right/); empty: "
+                                                      "the calibration's underwater set")
+    correct_pair: bpy.props.StringProperty(name="Only Pair",
+                                           description="File name of one pair to correct (empty: the whole set)")
+    correct_near: bpy.props.FloatProperty(name="Near (m)", default=0.5, min=0.05, unit='LENGTH',
+                                          description="Nearest working distance the correction is balanced for")
+    correct_far: bpy.props.FloatProperty(name="Far (m)", default=4.0, min=0.05, unit='LENGTH',
+                                         description="Farthest working distance the correction is balanced for")
+    correct_centre: bpy.props.EnumProperty(
+        name="Virtual Centre", default='best-fit',
+        items=[('best-fit', "Best Fit", "Virtual pinhole at the point closest to the rays in water (smallest residuals)"),
+               ('camera', "Camera", "Virtual pinhole at the camera centre (seed 000's reference-distance correction)")])
+    correct_alpha: bpy.props.FloatProperty(name="Keep Borders", default=0.0, min=0.0, max=1.0,
+                                           description="0: only valid pixels in the rectified images; 1: every "
+                                                       "original pixel kept (black borders)")
+    corrected_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//rectified",
+                                            description="Folder for the rectified images (never an input folder)")
 
 
 classes = (UWSTEREO_PG_settings,)

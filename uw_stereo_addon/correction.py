@@ -116,21 +116,26 @@ class ViewMap:
     def maps(self, *, grid_px: int = MAP_GRID_PX) -> tuple[np.ndarray, np.ndarray]:
         """``cv2.remap`` maps (h, w) float32 x and y of the original pixel for every output pixel;
         -1 where there is none. Exact at nodes every ``grid_px`` px, Catmull-Rom cubic in between
-        (the map is smooth: :func:`map_interpolation_error` measures the difference). Memory: a few
-        full-size float arrays."""
+        (the map is smooth: :func:`map_interpolation_error` measures the difference)."""
         w, h, g = int(self.image_size[0]), int(self.image_size[1]), int(grid_px)
         Wx, kx = _catmull_rom(w, g)
         Wy, ky = _catmull_rom(h, g)
         nodes = self.to_original(np.stack(np.meshgrid(g * (kx - 1.0), g * (ky - 1.0)), axis=-1))
         bad = ~np.all(np.isfinite(nodes), axis=-1)
         nodes[bad] = 0.0
-        # an output pixel is invalid when any node it is interpolated from is
-        invalid = (abs(Wy) @ (abs(Wx) @ bad.T.astype(float)).T) > 0
-        out = []
-        for c in range(2):
-            m = (Wy @ (Wx @ nodes[..., c].T).T).astype(np.float32)
-            m[invalid] = -1.0
-            out.append(np.ascontiguousarray(m))
+        # interpolated along x first (ky rows of w), then along y in blocks of rows: memory stays
+        # at the two float32 outputs plus one block
+        rows = [np.ascontiguousarray((Wx @ nodes[..., c].T).T) for c in range(2)]
+        bad_rows = np.ascontiguousarray((abs(Wx) @ bad.T.astype(float)).T) if bad.any() else None
+        out = [np.empty((h, w), np.float32) for _ in range(2)]
+        for start in range(0, h, 256):
+            block = Wy[start:start + 256]
+            for c in range(2):
+                out[c][start:start + 256] = block @ rows[c]
+            if bad_rows is not None:  # an output pixel is invalid when any of its nodes is
+                invalid = (abs(block) @ bad_rows) > 0
+                for c in range(2):
+                    out[c][start:start + 256][invalid] = -1.0
         return out[0], out[1]
 
     def to_dict(self) -> dict:

@@ -75,3 +75,21 @@ def test_calibrate_rendered_sets(addon, tmp_path):
     stored = StereoRig.from_dict(json.loads(bpy.data.texts["UW Stereo Rig.json"].as_string()))
     assert stored.to_dict()["left"] == rig.to_dict()["left"] and stored.to_dict()["right"] == rig.to_dict()["right"]
     assert "Calibration report" in bpy.data.texts["UW Stereo Calibration.md"].as_string()
+
+    # correction of the underwater set with the calibrated rig: the operator and the CLI agree
+    s.corrected_dir = str(tmp_path / "rectified_op")
+    s.correct_near, s.correct_far = 2.0, 1.0
+    with pytest.raises(RuntimeError, match="Near .* must be less than Far"):
+        bpy.ops.uw_stereo.correct()
+    s.correct_near, s.correct_far = 0.5, 4.0
+    assert bpy.ops.uw_stereo.correct() == {'FINISHED'}
+    assert sorted(p.name for p in (tmp_path / "rectified_op" / "left").iterdir()) == sorted(
+        p.name for p in (water / "left").iterdir())
+    assert bpy.data.images["UW Stereo Rectified Preview"].size[0] == 2 * rig.left.image_size[0]
+    stored = json.loads(bpy.data.texts["UW Stereo Rectification.json"].as_string())
+    out = cli("correct", "--rig", tmp_path / "cal" / "rig.json", "--set", water, "--range", 0.5, 4,
+              "--out", tmp_path / "rectified_cli")
+    assert out.returncode == 0, out.stderr
+    assert json.loads((tmp_path / "rectified_cli" / "rectification.json").read_text()) == stored
+    with pytest.raises(RuntimeError, match="exist already"):
+        bpy.ops.uw_stereo.correct()

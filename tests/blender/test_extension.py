@@ -207,3 +207,18 @@ def test_calibrate_panel_draws_in_every_state(addon, tmp_path):
     assert ("operator", "uw_stereo.calibrate") in _draw(panel)
     with pytest.raises(RuntimeError, match="air"):  # the sets do not exist: the CLI's clear error
         bpy.ops.uw_stereo.calibrate()
+
+
+def test_correct_panel_draws_in_every_state(addon, tmp_path):
+    panel = bpy.types.UWSTEREO_PT_correct
+    assert ("label", "Calibrate or load a rig first", 'INFO') in _draw(panel)
+    assert not bpy.ops.uw_stereo.correct.poll()
+    bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
+    assert ("label", "Choose the underwater images", 'INFO') in _draw(panel)
+    s = bpy.context.scene.uw_stereo
+    s.correct_set, s.corrected_dir = str(tmp_path / "nowhere"), str(tmp_path / "out")
+    assert bpy.ops.uw_stereo.correct.poll()
+    assert ("operator", "uw_stereo.correct") in _draw(panel)
+    with pytest.raises(RuntimeError, match="nowhere"):  # no such set: the CLI's clear error, nothing written
+        bpy.ops.uw_stereo.correct()
+    assert not (tmp_path / "out").exists()

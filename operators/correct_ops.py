@@ -1,0 +1,88 @@
+"""The correction operator: rectified images of the scene's rig for a set or one pair, through
+``python -m uw_stereo_addon correct`` (:class:`cli_job.CliJobOperator`: progress, Esc cancels).
+On success the side-by-side preview with epipolar lines is loaded as the image
+"UW Stereo Rectified Preview" (shown in any open Image Editor) and the rectification (rig, virtual
+views, exact maps back to the original pixels) is kept in the text "UW Stereo Rectification.json"."""
+
+import json
+import tempfile
+from pathlib import Path
+
+import bpy
+
+from ..uw_stereo_addon import UWStereoError
+from .cli_job import CliJobOperator
+from .rig_store import load_stored_rig
+
+PREVIEW_IMAGE = "UW Stereo Rectified Preview"
+RECTIFICATION_TEXT = "UW Stereo Rectification.json"
+
+
+def images_folder(s) -> str:
+    return bpy.path.abspath(s.correct_set or s.water_set)
+
+
+class UWSTEREO_OT_correct(CliJobOperator, bpy.types.Operator):
+    """Write corrected and rectified images of the underwater set (or one pair) with the scene's rig (Esc cancels)"""
+
+    bl_idname = "uw_stereo.correct"
+    bl_label = "Correct && Rectify"
+    job_label = "correction"
+
+    overwrite: bpy.props.BoolProperty(name="Overwrite", default=False, description="Replace existing outputs")
+
+    @classmethod
+    def poll(cls, context):
+        s = context.scene.uw_stereo
+        return bool(s.correct_set or s.water_set) and s.rig_text in bpy.data.texts and not cls.job_running()
+
+    def command(self, context):
+        s = context.scene.uw_stereo
+        if not s.correct_near < s.correct_far:
+            self.report({'ERROR'}, f"Near ({s.correct_near:g} m) must be less than Far ({s.correct_far:g} m)")
+            return None
+        try:
+            rig = load_stored_rig(context.scene)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return None
+        # the CLI reads the rig from a file: a private temporary copy (the user's files are not touched)
+        rig_file = Path(tempfile.mkdtemp(prefix="uw_stereo_")) / "rig.json"
+        rig.save_json(rig_file)
+        folder = Path(images_folder(s))
+        if s.correct_pair:
+            images = ["--left", str(folder / "left" / s.correct_pair), "--right", str(folder / "right" / s.correct_pair)]
+        else:
+            images = ["--set", str(folder)]
+        return ["correct", "--rig", str(rig_file), *images, "--range", f"{s.correct_near:g}", f"{s.correct_far:g}",
+                "--centre", s.correct_centre, "--alpha", f"{s.correct_alpha:g}",
+                "--out", bpy.path.abspath(s.corrected_dir)] + (["--overwrite"] if self.overwrite else [])
+
+    def done(self, context, lines):
+        out = Path(bpy.path.abspath(context.scene.uw_stereo.corrected_dir))
+        try:
+            rectification = json.loads((out / "rectification.json").read_text(encoding="utf-8"))
+            summary = json.loads((out / "correction.json").read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as e:
+            self.report({'ERROR'}, f"the correction ran but its outputs cannot be read: {e}")
+            return {'CANCELLED'}
+        text = bpy.data.texts.get(RECTIFICATION_TEXT) or bpy.data.texts.new(RECTIFICATION_TEXT)
+        text.from_string(json.dumps(rectification, indent=1) + "\n")
+        image = bpy.data.images.get(PREVIEW_IMAGE)
+        if image is None:
+            image = bpy.data.images.load(str(out / "preview.png"))
+            image.name = PREVIEW_IMAGE
+        else:
+            image.filepath = str(out / "preview.png")
+            image.reload()
+        for window in context.window_manager.windows:
+            for area in window.screen.areas:
+                if area.type == 'IMAGE_EDITOR':
+                    area.spaces.active.image = image
+        worst = max(r["max_px"] for r in summary["residual_px"].values())
+        self.report({'INFO'}, f"Rectified {len(summary['pairs_written'])} pair(s) into {out}; residual over the "
+                              f"range up to {worst:.2f} px; preview in image '{PREVIEW_IMAGE}'")
+        return {'FINISHED'}
+
+
+classes = (UWSTEREO_OT_correct,)
