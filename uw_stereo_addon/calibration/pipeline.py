@@ -5,14 +5,15 @@ report. The CLI (``python -m uw_stereo_addon calibrate``) and the Blender operat
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import CalibrationError
-from ..imagesets import StereoSet
+from ..imagesets import StereoSet, load_grey
 from .air import AirCalibration, calibrate_air
 from .baselines import PinholeBaseline, pinhole_underwater
-from .observations import DetectionResult, detect_set
+from .observations import DetectionResult, detect_image, detect_set
 from .refractive import HousingFacts, RefractiveCalibration, calibrate_refractive
 from .report import write_report
 
@@ -40,12 +41,14 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
                                f"cameras at the same settings are needed for both")
     air_det = detect_set(air_set, air_target or target, processes=processes)
     water_det = detect_set(water_set, target, processes=processes)
-    for label, det in (("in-air", air_det), ("underwater", water_det)):
+    for label, det, images in (("in-air", air_det, air_set), ("underwater", water_det, water_set)):
         if all(s.status == "not found" for s in det.statuses):
-            raise CalibrationError(
-                f"the target {det.target.spec} was found in none of the {len(det.statuses)} {label} images: check the "
-                f"spec (chessboards count INNER corners: a board of 10 x 7 squares is chessboard:9x6:<square mm>) "
-                f"and that the images show the board whole")
+            swapped = _swapped_spec_found(det.target, images)
+            hint = (f"it IS found as {swapped}: the spec has columns and rows swapped" if swapped else
+                    "check the spec (chessboards count INNER corners: a board of 10 x 7 squares is "
+                    "chessboard:9x6:<square mm>) and that the images show the board whole")
+            raise CalibrationError(f"the target {det.target.spec} was found in none of the {len(det.statuses)} {label} "
+                                   f"images: {hint}")
     air = calibrate_air(air_det, dist_coeffs=dist_coeffs)
     views = list(water_det.stereo_views)
     refractive = calibrate_refractive(air.left, air.right, air.R, air.T, views, facts,
@@ -54,6 +57,18 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
     baseline = (pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
                 if len(views) >= 3 else None)  # a single-image calibration has no baseline (a)
     return CalibrationOutcome(air_det, water_det, air, refractive, baseline)
+
+
+def _swapped_spec_found(target, stereo_set: StereoSet, tries: int = 3) -> str | None:
+    """The spec with columns and rows swapped if that target is found in one of the first left
+    images (the commonest spec mistake), else None."""
+    if not (hasattr(target, "cols") and hasattr(target, "rows")) or target.cols == target.rows:
+        return None
+    swapped = dataclasses.replace(target, cols=target.rows, rows=target.cols)
+    for path in stereo_set.left_paths[:tries]:
+        if detect_image(load_grey(path), swapped).found:
+            return swapped.spec
+    return None
 
 
 def write_outcome(outcome: CalibrationOutcome, out_dir, facts, *, overwrite: bool = False) -> dict:
