@@ -5,7 +5,8 @@ For each housing (a thin port close to the lens, a thick port far from it): one 
 same cameras (boards at 0.5-1.2 m), an underwater board set (1-2.5 m) and a scale-bar set
 (0.8-3.5 m), rendered at 1600x1200 by scripts/render_stereo_set.py (skipped when the folders exist
 in --work). Calibrations compared: refractive joint (default), refractive two-step (seed 000),
-baseline (a) pinhole fitted underwater, baseline (b) in-air unchanged, and the true rig (what the
+baseline (a) pinhole fitted underwater, baseline (b) in-air unchanged, baseline (c) self-calibration
+(pycolmap) from a textured scene set (1-2.5 m) with the true baseline, and the true rig (what the
 bar-end localisation alone costs). The bar's two centres are triangulated with each rig from their
 exact projections (the calibration's error alone) and from "clicks" 1 px off the truth refined
 with cv2.cornerSubPix (what a user gets: detection noise added).
@@ -31,6 +32,7 @@ from uw_stereo_addon.calibration.air import calibrate_air  # noqa: E402
 from uw_stereo_addon.calibration.baselines import pinhole_underwater  # noqa: E402
 from uw_stereo_addon.calibration.observations import detect_set  # noqa: E402
 from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refractive  # noqa: E402
+from uw_stereo_addon.calibration.selfcal import self_calibrate  # noqa: E402
 from uw_stereo_addon.examples import example_rig  # noqa: E402
 from uw_stereo_addon.imagesets import load_grey, read_stereo_set  # noqa: E402
 from uw_stereo_addon.targets import parse_target  # noqa: E402
@@ -41,6 +43,7 @@ SETS = {  # name: (rig, target, poses, near, far, max tilt, seed)
     "air_boards": ("air", "chessboard:9x6:40", 40, 0.5, 1.2, 40, 1),
     "{h}_boards": ("{h}", "chessboard:9x6:40", 15, 1.0, 2.5, 40, 2),
     "{h}_bar": ("{h}", "scalebar:500", 12, 0.8, 3.5, 30, 3),
+    "{h}_scene": ("{h}", "surface:1200", 8, 1.0, 2.5, 40, 4),  # textured, for self-calibration (c)
 }
 
 
@@ -107,10 +110,12 @@ def evaluate(work: Path, housing: str) -> dict:
     # the same underwater detections with the TRUE intrinsics and extrinsics: what the housing step
     # achieves on its own, free of the in-air calibration's errors
     exact_air = calibrate_refractive(truth.left.pinhole, truth.right.pinhole, truth.R, truth.T, views, facts)
+    selfcal = self_calibrate(read_stereo_set(work / f"{housing}_scene"), truth.baseline_m)
     depths, ends = bar_ends(work / f"{housing}_bar")
     order = np.argsort(depths)
     rigs = {"refractive joint": joint.rig, "refractive two-step": two_step.rig,
             "pinhole underwater (a)": baseline.rig, "in air unchanged (b)": air.rig(),
+            "self-calibration (c)": selfcal.rig,
             "true rig (measurement floor)": truth}
     errors = {how: {name: length_errors_pct(rig, *pixels)[order] for name, rig in rigs.items()}
               for how, pixels in ends.items()}

@@ -110,14 +110,22 @@ def cmd_calibrate(args) -> int:
     air_set, water_set = _stereo_set(args.air, args.pattern), _stereo_set(args.water, args.pattern)
     print(f"in air: {len(air_set)} pairs, underwater: {len(water_set)} pairs, {air_set.image_size[0]}x"
           f"{air_set.image_size[1]} px, target {target.spec}, n_water {n_water:.5f}", flush=True)
+    if (args.scene is None) != (args.baseline_mm is None):
+        raise UWStereoError("baseline (c) needs both --scene (a stereo set of a textured scene) and --baseline-mm")
+    scene_set = _stereo_set(args.scene, args.pattern) if args.scene else None
     outcome = calibrate_sets(air_set, water_set, target, facts, air_target=air_target, estimate_water=args.estimate_water,
                              free_extrinsics=args.free_extrinsics, joint=not args.two_step,
-                             processes=args.processes)
+                             processes=args.processes, scene_set=scene_set,
+                             baseline_m=args.baseline_mm * 1e-3 if args.baseline_mm else None)
     write_outcome(outcome, args.out, facts, overwrite=args.overwrite)
     r, a = outcome.refractive, outcome.air
     print(f"in air: RMS {a.rms_left_px:.3f} / {a.rms_right_px:.3f} px (left / right), baseline {a.baseline_m * 1e3:.2f} mm")
     base = f"; pinhole baseline (a): RMS {outcome.baseline.rms_stereo_px:.3f} px" if outcome.baseline else ""
     print(f"underwater: RMS {r.rms_px:.3f} px{base}")
+    if outcome.selfcal is not None:
+        c = outcome.selfcal
+        print(f"self-calibration (c): {c.pairs_used} pairs, {c.points} scene points, RMS {c.rms_px:.3f} px, "
+              f"f {c.parameters['left.f']:.1f} / {c.parameters['right.f']:.1f} px")
     for side in ("left", "right"):
         d, sd = r.parameters[f"{side}.interface_distance_m"]
         tilt, st = r.parameters[f"{side}.tilt_deg"]
@@ -198,6 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--two-step", action="store_true",
                    help="keep the in-air calibration fixed underwater (seed 000's method); default: adjust "
                         "intrinsics, extrinsics and housings jointly from the in-air and underwater images")
+    p.add_argument("--scene", help="baseline (c): a stereo set of a textured scene underwater, for self-calibration "
+                                   "(with --baseline-mm)")
+    p.add_argument("--baseline-mm", type=float, help="baseline (c): the measured distance between the camera centres")
     p.add_argument("--processes", type=int, default=2, help="detection worker processes")
     p.add_argument("--out", required=True, help="output folder: rig.json, rig_opencv.yaml, report.*")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")

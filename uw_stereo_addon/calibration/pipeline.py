@@ -1,6 +1,6 @@
 """The whole calibration from two stereo image sets: detect the target in air and underwater,
-calibrate in air, calibrate the housings underwater, fit baseline (a), and write the rig and the
-report. The CLI (``python -m uw_stereo_addon calibrate``) and the Blender operator call this.
+calibrate in air, calibrate the housings underwater, fit baselines (a) and, given a scene set and the
+measured baseline, (c), and write the rig and the report. The CLI (``python -m uw_stereo_addon calibrate``) and the Blender operator call this.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from .air import AirCalibration, calibrate_air
 from .baselines import PinholeBaseline, pinhole_underwater
 from .observations import DetectionResult, detect_image, detect_set
 from .refractive import HousingFacts, RefractiveCalibration, calibrate_refractive
+from .selfcal import SelfCalibration, self_calibrate
 from .report import write_report
 
 
@@ -25,16 +26,21 @@ class CalibrationOutcome:
     air: AirCalibration
     refractive: RefractiveCalibration
     baseline: PinholeBaseline | None
+    selfcal: SelfCalibration | None = None
 
 
 def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tuple[HousingFacts, HousingFacts], *,
                    air_target=None, estimate_water: bool = False, free_extrinsics: bool = False, joint: bool = True,
-                   processes: int = 2, dist_coeffs: int = 5) -> CalibrationOutcome:
+                   processes: int = 2, dist_coeffs: int = 5, scene_set: StereoSet | None = None,
+                   baseline_m: float | None = None) -> CalibrationOutcome:
     """Run every step; raises CalibrationError (or ImageSetError) with what to do when a step cannot.
 
     ``joint``: adjust the intrinsics and extrinsics with the housings, from the in-air and the
     underwater views together (honest sigmas, better port distances); False: seed 000's two-step
-    method (in-air calibration kept fixed)."""
+    method (in-air calibration kept fixed). ``scene_set`` and ``baseline_m`` (both or neither): a
+    stereo set of a textured scene and the measured baseline for baseline (c), self-calibration."""
+    if (scene_set is None) != (baseline_m is None):
+        raise CalibrationError("self-calibration (baseline (c)) needs both a scene set and the measured baseline")
     if tuple(air_set.image_size) != tuple(water_set.image_size):
         raise CalibrationError(f"the in-air images are {air_set.image_size[0]}x{air_set.image_size[1]} px and the "
                                f"underwater ones {water_set.image_size[0]}x{water_set.image_size[1]} px: the same "
@@ -56,7 +62,8 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
                                       air_views=list(air_det.stereo_views) if joint else ())
     baseline = (pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
                 if len(views) >= 3 else None)  # a single-image calibration has no baseline (a)
-    return CalibrationOutcome(air_det, water_det, air, refractive, baseline)
+    selfcal = self_calibrate(scene_set, baseline_m) if scene_set is not None else None
+    return CalibrationOutcome(air_det, water_det, air, refractive, baseline, selfcal)
 
 
 def _swapped_spec_found(target, stereo_set: StereoSet, tries: int = 3) -> str | None:
@@ -72,7 +79,8 @@ def _swapped_spec_found(target, stereo_set: StereoSet, tries: int = 3) -> str | 
 
 
 def write_outcome(outcome: CalibrationOutcome, out_dir, facts, *, overwrite: bool = False) -> dict:
-    """rig.json (the refractive rig), rig_opencv.yaml, rig_pinhole_underwater.json and the report."""
+    """rig.json (the refractive rig), rig_opencv.yaml, rig_pinhole_underwater.json (a),
+    rig_selfcal.json (c) and the report."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rig = outcome.refractive.rig
@@ -80,8 +88,10 @@ def write_outcome(outcome: CalibrationOutcome, out_dir, facts, *, overwrite: boo
     rig.export_opencv_yaml(out / "rig_opencv.yaml", overwrite=overwrite)
     if outcome.baseline is not None:
         outcome.baseline.rig.save_json(out / "rig_pinhole_underwater.json", overwrite=overwrite)
+    if outcome.selfcal is not None:
+        outcome.selfcal.rig.save_json(out / "rig_selfcal.json", overwrite=overwrite)
     statuses = {"in_air": outcome.air_detections.statuses, "underwater": outcome.water_detections.statuses}
     return write_report(out, refractive=outcome.refractive, air=outcome.air, baseline=outcome.baseline,
                         views=list(outcome.water_detections.stereo_views),
                         image_size=outcome.water_detections.image_size, facts=facts, statuses=statuses,
-                        overwrite=overwrite)
+                        selfcal=outcome.selfcal, overwrite=overwrite)

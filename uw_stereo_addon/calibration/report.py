@@ -101,16 +101,19 @@ def _picture(image_size, points_by_view, residuals=None, path=None):
 
 
 def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts, statuses=None,
-                 overwrite: bool = False) -> dict:
+                 selfcal=None, overwrite: bool = False) -> dict:
     """Write report.json, report.md, coverage_*.png and residuals_*.png into ``out_dir``; returns
     the report dict. ``refractive``: RefractiveCalibration; ``air``: AirCalibration; ``baseline``:
     PinholeBaseline or None (fewer than 3 views); ``views``: the underwater stereo views;
-    ``statuses``: {set name: [ImageStatus, ...]}, the detection status of every image."""
+    ``statuses``: {set name: [ImageStatus, ...]}, the detection status of every image; ``selfcal``:
+    SelfCalibration (baseline (c)) or None."""
     out = Path(out_dir)
     res_l, res_r = residuals(refractive.rig, views)
     rigs = {"refractive": refractive.rig, "in air unchanged (b)": air.rig()}
     if baseline is not None:
         rigs["pinhole underwater (a)"] = baseline.rig
+    if selfcal is not None:
+        rigs["self-calibration (c)"] = selfcal.rig
     report = {
         "schema_version": 1,
         "kind": "uw_stereo.calibration_report",
@@ -124,6 +127,9 @@ def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts
         "baseline_pinhole": None if baseline is None else {
             "rms_px": {"left": baseline.rms_left_px, "right": baseline.rms_right_px, "stereo": baseline.rms_stereo_px},
             "water_air_focal_ratio": list(baseline.focal_ratio)},
+        "baseline_selfcal": None if selfcal is None else {
+            "rms_px": selfcal.rms_px, "pairs_used": selfcal.pairs_used, "points": selfcal.points,
+            "parameters": selfcal.parameters, "baseline_mm": selfcal.rig.baseline_m * 1e3},
         "per_view": reprojection_table(views, res_l, res_r),
         "board_reconstruction": {name: board_reconstruction(rig, views) for name, rig in rigs.items()},
         "detections": {name: [vars(s) for s in items] for name, items in (statuses or {}).items()},
@@ -157,6 +163,12 @@ def _markdown(r: dict) -> str:
         lines += ["", f"Baseline (a), pinhole fitted underwater: RMS stereo "
                       f"{r['baseline_pinhole']['rms_px']['stereo']:.3f} px, water/air focal ratio {ratio[0]:.4f} "
                       f"(left), {ratio[1]:.4f} (right)."]
+    if r.get("baseline_selfcal") is not None:
+        c = r["baseline_selfcal"]
+        lines += ["", f"Baseline (c), self-calibration from scene features with the known baseline "
+                      f"{c['baseline_mm']:.1f} mm: {c['pairs_used']} pairs, {c['points']} scene points, RMS "
+                      f"{c['rms_px']:.3f} px; f {c['parameters']['left.f']:.1f} / {c['parameters']['right.f']:.1f} px, "
+                      f"k1 {c['parameters']['left.k1']:.4f} / {c['parameters']['right.k1']:.4f} (left / right)."]
     lines += ["",
               "Board reconstruction (known vs triangulated points, after a rigid fit per view):", "",
               "| calibration | mean (mm) | max (mm) | min (mm) | sigma (mm) | scale error mean / max (%) |",
