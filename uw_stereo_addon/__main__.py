@@ -8,7 +8,9 @@ Commands:
 - ``export-yaml RIG.json OUT.yaml``: the pinhole parts as an OpenCV FileStorage YAML;
 - ``water-index``: refractive index of water from temperature, salinity and wavelength;
 - ``calibrate``: in-air and underwater refractive calibration from two stereo sets, with a report;
-- ``correct``: corrected and rectified images of one pair or a whole set, with the residual maps.
+- ``correct``: corrected and rectified images of one pair or a whole set, with the residual maps;
+- ``triangulate``: pixel pairs (CSV) -> 3-D points with sigma and quality (CSV);
+- ``measure``: pairs of points clicked in both images (CSV) -> lengths with sigma (CSV).
 
 Errors in the input are reported in one line on stderr with exit status 2.
 """
@@ -163,6 +165,60 @@ def cmd_correct(args) -> int:
     return 0
 
 
+PAIR_COLUMNS = ("xl", "yl", "xr", "yr")
+
+
+def cmd_triangulate(args) -> int:
+    from .tables import read_columns, write_table
+    from .triangulation import triangulate
+
+    rig = StereoRig.load_json(args.rig)
+    c = read_columns(args.pairs, PAIR_COLUMNS)
+    tri = triangulate(rig, np.column_stack([c["xl"], c["yl"]]), np.column_stack([c["xr"], c["yr"]]),
+                      pixel_sigma=args.pixel_sigma)
+    sig = np.sqrt(np.diagonal(tri.covariance, axis1=1, axis2=2))
+    out = dict(c)
+    out.update({"X_m": tri.points[:, 0], "Y_m": tri.points[:, 1], "Z_m": tri.points[:, 2],
+                "sigma_X_m": sig[:, 0], "sigma_Y_m": sig[:, 1], "sigma_Z_m": sig[:, 2],
+                "gap_mm": tri.gap * 1e3, "reprojection_px": tri.reprojection_px, "valid": tri.valid.astype(int)})
+    write_table(args.out, out, overwrite=args.overwrite)
+    print(f"{int(tri.valid.sum())} of {len(tri.valid)} pairs triangulated (left camera frame, m); wrote {args.out}")
+    if not tri.valid.all():
+        print(f"warning: {int((~tri.valid).sum())} pair(s) do not triangulate in front of both cameras (valid 0)")
+    return 0
+
+
+def cmd_measure(args) -> int:
+    from .measurement import MeasurementError, measure_polyline
+    from .tables import read_columns, write_table
+
+    rig = StereoRig.load_json(args.rig)
+    names = tuple(f"{k}{i}" for i in (1, 2) for k in PAIR_COLUMNS)
+    c = read_columns(args.points, names)
+    rows = {k: [] for k in ("length_mm", "sigma_mm", "sigma_pixels_mm", "sigma_calibration_mm", "range_m",
+                            "gap_mm", "reprojection_px")}
+    for i in range(len(c["xl1"])):
+        left = [[c["xl1"][i], c["yl1"][i]], [c["xl2"][i], c["yl2"][i]]]
+        right = [[c["xr1"][i], c["yr1"][i]], [c["xr2"][i], c["yr2"][i]]]
+        try:
+            m = measure_polyline(rig, left, right, pixel_sigma=args.pixel_sigma)
+        except MeasurementError as e:
+            raise MeasurementError(f"{args.points}: row {i + 1}: {e}") from None
+        for k, v in (("length_mm", m.length_m * 1e3), ("sigma_mm", m.sigma_m * 1e3),
+                     ("sigma_pixels_mm", m.sigma_pixels_m * 1e3),
+                     ("sigma_calibration_mm", np.nan if m.sigma_calibration_m is None else m.sigma_calibration_m * 1e3),
+                     ("range_m", float(np.mean(m.range_m))), ("gap_mm", m.max_gap_m * 1e3),
+                     ("reprojection_px", m.max_reprojection_px)):
+            rows[k].append(v)
+    out = dict(c)
+    out.update({k: np.array(v) for k, v in rows.items()})
+    write_table(args.out, out, overwrite=args.overwrite)
+    for i, (L, s, r) in enumerate(zip(rows["length_mm"], rows["sigma_mm"], rows["range_m"]), start=1):
+        print(f"{i}: {L:.2f} +- {s:.2f} mm at {r:.2f} m")
+    print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m uw_stereo_addon", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -230,6 +286,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder (not an input folder)")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.set_defaults(func=cmd_correct)
+
+    p = sub.add_parser("triangulate", help="pixel pairs (CSV xl,yl,xr,yr) -> X,Y,Z (m, left camera) with sigma")
+    p.add_argument("--rig", required=True, help="the underwater calibration (rig JSON)")
+    p.add_argument("--pairs", required=True, help="CSV with columns xl, yl, xr, yr: ORIGINAL pixels (OpenCV)")
+    p.add_argument("--pixel-sigma", type=float, default=0.3, help="pixel noise of the matches (px, default 0.3)")
+    p.add_argument("--out", required=True, help="output CSV")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    p.set_defaults(func=cmd_triangulate)
+
+    p = sub.add_parser("measure", help="point pairs clicked in both images (CSV) -> lengths (mm) with sigma")
+    p.add_argument("--rig", required=True, help="the underwater calibration (rig JSON)")
+    p.add_argument("--points", required=True,
+                   help="CSV with columns xl1, yl1, xr1, yr1, xl2, yl2, xr2, yr2 (the two ends, ORIGINAL pixels)")
+    p.add_argument("--pixel-sigma", type=float, default=0.3, help="pixel noise of the clicks (px, default 0.3)")
+    p.add_argument("--out", required=True, help="output CSV")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    p.set_defaults(func=cmd_measure)
 
     p = sub.add_parser("water-index", help="refractive index of water (Quan & Fry 1995)")
     p.add_argument("--temperature", type=float, default=20.0, help="degC (0-30)")

@@ -402,7 +402,11 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
             warnings.append(f"{side} port distance is poorly determined (sigma "
                             f"{params[f'{side}.interface_distance_m'][1] * 1e3:.1f} mm): add boards closer than 1 m "
                             f"and tilted boards")
-    rig = StereoRig(left=left, right=right, R=R, T=T, metadata={"calibration": "refractive bundle adjustment"})
+    # the globals' covariance travels with the rig, so measurements can carry the calibration's
+    # uncertainty (uw_stereo_addon.uncertainty)
+    metadata = {"calibration": "refractive bundle adjustment",
+                "parameter_covariance": {"names": list(problem.names), "matrix": cov[:n, :n].tolist()}}
+    rig = StereoRig(left=left, right=right, R=R, T=T, metadata=metadata)
     return RefractiveCalibration(rig=rig, rms_px=float(np.sqrt(np.mean(dist[inliers & water_rows] ** 2))),
                                  per_view_rms_px=per_view, parameters=params, correlations=correlations,
                                  warnings=warnings, iterations=sol.iterations, cost=sol.cost,

@@ -1,0 +1,166 @@
+"""Refined triangulation with covariance, lengths with sigma (pixel + calibration), epipolar curves,
+planes and heights, and the triangulate / measure commands."""
+
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from conftest import REPO
+
+from uw_stereo_addon.examples import example_rig
+from uw_stereo_addon.measurement import (MeasurementError, curve_distance_px, epipolar_curve, fit_plane, heights_above,
+                                         measure_polyline)
+from uw_stereo_addon.tables import TableError, read_columns, write_table
+from uw_stereo_addon.triangulation import triangulate
+from uw_stereo_addon.uncertainty import calibration_sigma, perturbed
+
+
+def project_pair(rig, X):
+    return rig.left.project(X).pixels, rig.right.project(rig.right_from_left(X)).pixels
+
+
+@pytest.mark.parametrize("housing", ["thin_close", "thick_far", "tilted"])
+def test_triangulation_is_exact_and_its_covariance_honest(housing, rng):
+    rig = example_rig(housing)
+    X = rng.uniform([-0.4, -0.3, 0.8], [0.4, 0.3, 4.0], (4000, 3))
+    pl, pr = project_pair(rig, X)
+    exact = triangulate(rig, pl, pr)
+    np.testing.assert_allclose(exact.points, X, atol=1e-9)
+    assert np.max(exact.reprojection_px) < 1e-6
+    sigma = 0.2
+    noisy = triangulate(rig, pl + rng.normal(0, sigma, pl.shape), pr + rng.normal(0, sigma, pr.shape), pixel_sigma=sigma)
+    e = noisy.points - X
+    chi2 = np.einsum("ni,nij,nj->n", e, np.linalg.inv(noisy.covariance), e)
+    assert np.mean(chi2) / 3 == pytest.approx(1.0, abs=0.08)  # standardised errors have unit spread
+
+
+def test_triangulation_flags_points_behind_the_cameras():
+    rig = example_rig("thick_far")
+    # rays that diverge (left pixel far left, right pixel far right), and rays that cross inside the
+    # housings (right in front of the glass: not in the water)
+    inside = project_pair(replace(rig, left=replace(rig.left, port=None), right=replace(rig.right, port=None)),
+                          np.array([[0.1, 0.0, 0.05]]))
+    tri = triangulate(rig, [[100.0, 600.0], [800.0, 600.0], inside[0][0]], [[1500.0, 600.0], [700.0, 600.0], inside[1][0]])
+    assert tri.valid.tolist() == [False, True, False]
+    assert np.all(np.isnan(tri.points[0]))
+
+
+def test_length_sigma_matches_monte_carlo(rng):
+    rig = example_rig("thick_far")
+    X = np.array([[0.1, 0.05, 2.0], [0.6, 0.05, 2.1]])
+    pl, pr = project_pair(rig, X)
+    m = measure_polyline(rig, pl, pr, pixel_sigma=0.2)
+    assert m.length_m == pytest.approx(np.linalg.norm(X[1] - X[0]), abs=1e-12)
+    assert m.sigma_calibration_m is None and m.sigma_m == m.sigma_pixels_m
+    lengths = [measure_polyline(rig, pl + rng.normal(0, 0.2, pl.shape), pr + rng.normal(0, 0.2, pr.shape)).length_m
+               for _ in range(400)]
+    assert np.std(lengths) == pytest.approx(m.sigma_m, rel=0.12)
+    poly = measure_polyline(rig, *project_pair(rig, np.array([X[0], [0.3, 0.2, 2.05], X[1]])))
+    assert poly.length_m > m.length_m
+
+
+def test_calibration_covariance_propagates(rng):
+    rig = example_rig("thick_far")
+    names = ["left.d_m", "right.d_m", "left.fx", "right.cx", "rig.tx_m", "n_water", "left.tilt_a"]
+    sig = np.array([1e-3, 1e-3, 0.5, 0.5, 2e-4, 2e-4, 1e-3])
+    cov = {"names": names, "matrix": np.diag(sig**2).tolist()}
+    rig_c = replace(rig, metadata={"parameter_covariance": cov})
+    X = np.array([[0.1, 0.05, 2.0], [0.6, 0.05, 2.1]])
+    pl, pr = project_pair(rig, X)
+    m = measure_polyline(rig_c, pl, pr, pixel_sigma=0.2)
+    assert m.sigma_calibration_m > 0 and m.sigma_m == pytest.approx(np.hypot(m.sigma_pixels_m, m.sigma_calibration_m))
+    # a Monte Carlo over calibrations drawn from the covariance gives the same spread
+    def length(r):
+        return np.linalg.norm(np.diff(triangulate(r, pl, pr).points, axis=0))
+    draws = []
+    for _ in range(300):
+        r = rig
+        for name, s in zip(names, sig):
+            r = perturbed(r, name, rng.normal(0, s))
+        draws.append(length(r))
+    assert np.std(draws) == pytest.approx(calibration_sigma(rig_c, length), rel=0.15)
+    for name in names:  # each parameter really moves the rig
+        assert not perturbed(rig, name, 1e-3).equals(rig)
+
+
+def test_epipolar_curve_passes_through_the_match():
+    rig = example_rig("thick_far")
+    X = np.array([[0.2, -0.1, 1.7]])
+    pl, pr = project_pair(rig, X)
+    curve = epipolar_curve(rig, pl[0], (0.5, 8.0), samples=400)
+    assert curve_distance_px(curve, pr[0]) < 0.01
+    assert curve_distance_px(curve, pr[0] + [0.0, 5.0]) == pytest.approx(5.0, abs=0.1)
+    assert np.ptp(curve[:, 1]) > 0.5  # a curve, not a row: the port bends it
+    with pytest.raises(MeasurementError, match="no ray"):
+        epipolar_curve(rig, [np.nan, 0.0])
+
+
+def test_plane_fit_and_heights(rng):
+    n = np.array([0.1, -0.2, -1.0])
+    n /= np.linalg.norm(n)
+    base = rng.uniform(-0.3, 0.3, (500, 3))
+    base -= np.outer(base @ n - (-2.0), n)  # on n . X = -2
+    noisy = base + rng.normal(0, 0.0005, (500, 1)) * n
+    plane = fit_plane(noisy)
+    assert abs(plane.normal @ n) == pytest.approx(1.0, abs=1e-4)
+    assert plane.rms_m == pytest.approx(0.0005, rel=0.1) and plane.count == 500
+    apex = base[0] + 0.025 * plane.normal
+    assert heights_above(plane, apex) == pytest.approx(0.025, abs=2e-4)
+    with pytest.raises(MeasurementError, match="3 or more"):
+        fit_plane(noisy[:2])
+    with pytest.raises(MeasurementError, match="on a line"):
+        fit_plane(np.outer(np.arange(5.0), [1.0, 2.0, 3.0]))
+
+
+def test_measure_needs_two_points_in_both_images():
+    rig = example_rig("thin_close")
+    with pytest.raises(MeasurementError, match="2 or more points"):
+        measure_polyline(rig, [[1.0, 2.0]], [[1.0, 2.0]])
+    with pytest.raises(MeasurementError, match="do not triangulate"):
+        measure_polyline(rig, [[100.0, 600.0], [800.0, 600.0]], [[1500.0, 600.0], [700.0, 600.0]])
+
+
+def test_tables(tmp_path):
+    p = write_table(tmp_path / "t.csv", {"a": np.array([1.5, 2.0]), "b": np.array([3, 4])})
+    assert read_columns(p, ("b", "a"))["a"].tolist() == [1.5, 2.0]
+    with pytest.raises(TableError, match="no column c"):
+        read_columns(p, ("a", "c"))
+    (tmp_path / "bad.csv").write_text("a,b\n1,x\n")
+    with pytest.raises(TableError, match="line 2, column b: not a number"):
+        read_columns(tmp_path / "bad.csv", ("a", "b"))
+    with pytest.raises(Exception, match="already exists"):
+        write_table(p, {"a": np.array([1.0])})
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "uw_stereo_addon", *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True)
+
+
+def test_cli_triangulate_and_measure_agree_with_the_core(tmp_path, rng):
+    rig = example_rig("thick_far")
+    rig_file = rig.save_json(tmp_path / "rig.json")
+    X = rng.uniform([-0.3, -0.2, 1.0], [0.3, 0.2, 3.0], (6, 3))
+    pl, pr = project_pair(rig, X)
+    write_table(tmp_path / "pairs.csv", {"xl": pl[:, 0], "yl": pl[:, 1], "xr": pr[:, 0], "yr": pr[:, 1]})
+    out = cli("triangulate", "--rig", rig_file, "--pairs", tmp_path / "pairs.csv", "--out", tmp_path / "xyz.csv")
+    assert out.returncode == 0, out.stderr
+    got = read_columns(tmp_path / "xyz.csv", ("X_m", "Y_m", "Z_m", "valid"))
+    np.testing.assert_allclose(np.column_stack([got["X_m"], got["Y_m"], got["Z_m"]]), X, atol=1e-8)
+    cols = {}
+    for i, k in ((1, 0), (2, 1)):
+        cols.update({f"xl{i}": pl[k::2, 0], f"yl{i}": pl[k::2, 1], f"xr{i}": pr[k::2, 0], f"yr{i}": pr[k::2, 1]})
+    write_table(tmp_path / "ends.csv", cols)
+    out = cli("measure", "--rig", rig_file, "--points", tmp_path / "ends.csv", "--pixel-sigma", 0.1,
+              "--out", tmp_path / "lengths.csv")
+    assert out.returncode == 0, out.stderr
+    lengths = read_columns(tmp_path / "lengths.csv", ("length_mm", "sigma_mm"))
+    for row, (a, b) in enumerate(zip(X[0::2], X[1::2])):
+        core = measure_polyline(rig, pl[2 * row:2 * row + 2], pr[2 * row:2 * row + 2], pixel_sigma=0.1)
+        assert lengths["length_mm"][row] == pytest.approx(np.linalg.norm(a - b) * 1e3, abs=1e-5)
+        assert lengths["sigma_mm"][row] == pytest.approx(core.sigma_m * 1e3, rel=1e-6)
+    bad = cli("measure", "--rig", rig_file, "--points", tmp_path / "pairs.csv", "--out", tmp_path / "x.csv")
+    assert bad.returncode == 2 and "no column xl1" in bad.stderr

@@ -1,0 +1,151 @@
+"""Measurements from stereo clicks and on point sets, with their uncertainty.
+
+From clicks (ORIGINAL pixels of both images): :func:`measure_polyline` (a length is a polyline of
+two points) triangulates exactly (triangulation.triangulate) and gives the length with its standard
+deviation from two sources: the pixel noise of the clicks (``pixel_sigma``, px, independent per
+coordinate) and the calibration's parameter covariance carried by the rig (uncertainty.py), added
+in quadrature. The right click of a point should lie on the left click's epipolar CURVE
+(:func:`epipolar_curve`, exact through the housings); :func:`curve_distance_px` says how far it is.
+
+On point sets (m, any common frame): :func:`fit_plane` (least squares, residual statistics) and
+:func:`heights_above` (signed distances to a plane).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .arrays import check_last_dim
+from .errors import UWStereoError
+from .rig import StereoRig
+from .triangulation import triangulate
+from .uncertainty import calibration_sigma
+
+
+class MeasurementError(UWStereoError, ValueError):
+    """A measurement that cannot be made from the points given."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """A polyline length (m) and its standard deviations (m): ``sigma_m`` in total, from the clicks'
+    pixel noise and from the calibration (None when the rig carries no covariance); the points
+    (N, 3) m in the left camera frame, their distance from the left camera (m), the largest ray
+    gap (m) and the largest reprojection RMS (px) of the points (quality figures)."""
+
+    length_m: float
+    sigma_m: float
+    sigma_pixels_m: float
+    sigma_calibration_m: float | None
+    points: np.ndarray
+    range_m: np.ndarray
+    max_gap_m: float
+    max_reprojection_px: float
+
+    @property
+    def relative_sigma(self) -> float:
+        return self.sigma_m / self.length_m if self.length_m > 0 else float("inf")
+
+
+def polyline_length(points: np.ndarray) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+
+
+def measure_polyline(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3) -> Measurement:
+    """Length of the polyline through the clicked points (N >= 2; left_px, right_px (N, 2))."""
+    ql = check_last_dim(left_px, 2, "left_px").reshape(-1, 2)
+    qr = check_last_dim(right_px, 2, "right_px").reshape(-1, 2)
+    if len(ql) < 2 or len(ql) != len(qr):
+        raise MeasurementError(f"a length needs 2 or more points clicked in both images, got {len(ql)} left and "
+                               f"{len(qr)} right")
+    tri = triangulate(rig, ql, qr, pixel_sigma=pixel_sigma)
+    if not tri.valid.all():
+        bad = ", ".join(str(i + 1) for i in np.flatnonzero(~tri.valid))
+        raise MeasurementError(f"point(s) {bad} do not triangulate (rays that do not meet in front of both "
+                               f"cameras): check that the right click is the same feature as the left one")
+    X = tri.points
+    length = polyline_length(X)
+    # pixel part: the gradient of the length with respect to each point, through its covariance
+    seg = np.diff(X, axis=0)
+    unit = seg / np.linalg.norm(seg, axis=1, keepdims=True)
+    grad = np.zeros_like(X)
+    grad[:-1] -= unit
+    grad[1:] += unit
+    var_pixels = float(np.einsum("ni,nij,nj->", grad, tri.covariance, grad))
+    sigma_cal = calibration_sigma(rig, lambda r: polyline_length(triangulate(r, ql, qr).points))
+    var_cal = 0.0 if sigma_cal is None else float(sigma_cal) ** 2
+    return Measurement(length_m=length, sigma_m=float(np.sqrt(var_pixels + var_cal)),
+                       sigma_pixels_m=float(np.sqrt(var_pixels)),
+                       sigma_calibration_m=None if sigma_cal is None else float(sigma_cal),
+                       points=X, range_m=np.linalg.norm(X, axis=1), max_gap_m=float(np.max(tri.gap)),
+                       max_reprojection_px=float(np.max(tri.reprojection_px)))
+
+
+def epipolar_curve(rig: StereoRig, left_px, depth_range_m=(0.3, 10.0), samples: int = 128) -> np.ndarray:
+    """Right-image pixels (samples, 2) of the points along the left pixel's ray in water from
+    ``depth_range_m`` (near, far) m from the left camera, evenly in inverse depth (NaN where the
+    right camera cannot image them). Exact: a flat port bends the epipolar line into this curve."""
+    q = check_last_dim(left_px, 2, "left_px").reshape(2)
+    rays = rig.left.backproject(q)
+    if not rays.valid:
+        raise MeasurementError(f"left pixel ({q[0]:.1f}, {q[1]:.1f}) has no ray into the water")
+    near, far = depth_range_m
+    z = 1.0 / np.linspace(1.0 / near, 1.0 / far, samples)
+    s = (z - rays.origins[2]) / rays.directions[2]
+    X = rays.origins + s[:, None] * rays.directions
+    proj = rig.right.project(rig.right_from_left(X))
+    return np.where(proj.valid[:, None], proj.pixels, np.nan)
+
+
+def curve_distance_px(curve: np.ndarray, px) -> float:
+    """Distance (px) from ``px`` (2,) to the polyline ``curve`` (M, 2) (NaN vertices skipped)."""
+    c = curve[np.all(np.isfinite(curve), axis=1)]
+    p = np.asarray(px, dtype=float).reshape(2)
+    if len(c) == 0:
+        return float("inf")
+    if len(c) == 1:
+        return float(np.linalg.norm(c[0] - p))
+    a, b = c[:-1], c[1:]
+    ab = b - a
+    t = np.clip(np.einsum("ni,ni->n", p - a, ab) / np.maximum(np.einsum("ni,ni->n", ab, ab), 1e-300), 0, 1)
+    return float(np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
+
+
+@dataclass(frozen=True)
+class Plane:
+    """n . X = d with unit normal ``normal`` (3,) and offset ``d`` (m); residual statistics (m) of the
+    points it was fitted to: RMS, mean absolute, max absolute, and their count."""
+
+    normal: np.ndarray
+    d: float
+    rms_m: float
+    mean_abs_m: float
+    max_abs_m: float
+    count: int
+
+
+def fit_plane(points) -> Plane:
+    """Least-squares plane through ``points`` (N >= 3, 3) m (the normal points towards the origin's
+    side, i.e. the camera when the points are in a camera frame)."""
+    X = check_last_dim(points, 3, "points").reshape(-1, 3)
+    X = X[np.all(np.isfinite(X), axis=1)]
+    if len(X) < 3:
+        raise MeasurementError(f"a plane needs 3 or more points, got {len(X)}")
+    centre = X.mean(axis=0)
+    _, sv, Vt = np.linalg.svd(X - centre)
+    if sv[1] < 1e-9 * max(sv[0], 1e-300):
+        raise MeasurementError("the points lie on a line: a plane needs points spread in two directions")
+    n = Vt[2]
+    d = float(n @ centre)
+    if d > 0:  # normal towards the origin
+        n, d = -n, -d
+    r = X @ n - d
+    return Plane(normal=n, d=d, rms_m=float(np.sqrt(np.mean(r**2))), mean_abs_m=float(np.mean(np.abs(r))),
+                 max_abs_m=float(np.max(np.abs(r))), count=len(X))
+
+
+def heights_above(plane: Plane, points) -> np.ndarray:
+    """Signed distances (m) of ``points`` (..., 3) from ``plane``, positive on the normal's side."""
+    return check_last_dim(points, 3, "points") @ plane.normal - plane.d
