@@ -106,6 +106,7 @@ def evaluate(work: Path, housing: str) -> dict:
     t0 = time.perf_counter()
     joint = calibrate_refractive(air.left, air.right, air.R, air.T, views, facts, air_views=list(air_det.stereo_views))
     t_joint = time.perf_counter() - t0
+    joint.rig.save_json(work / f"{housing}_joint_rig.json", overwrite=True)  # for benchmarks/measurement.py
     baseline = pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
     # the same underwater detections with the TRUE intrinsics and extrinsics: what the housing step
     # achieves on its own, free of the in-air calibration's errors
