@@ -43,7 +43,7 @@ SETS = {  # name: (rig, target, poses, near, far, max tilt, seed)
     "air_boards": ("air", "chessboard:9x6:40", 40, 0.5, 1.2, 40, 1),
     "{h}_boards": ("{h}", "chessboard:9x6:40", 15, 1.0, 2.5, 40, 2),
     "{h}_bar": ("{h}", "scalebar:500", 12, 0.8, 3.5, 30, 3),
-    "{h}_scene": ("{h}", "surface:1200", 8, 1.0, 2.5, 40, 4),  # textured, for self-calibration (c)
+    "{h}_scene": ("{h}", "surface:500", 8, 1.2, 2.5, 40, 4),  # textured, for self-calibration (c)
 }
 
 

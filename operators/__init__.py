@@ -2,18 +2,21 @@
 
 import bpy
 
-from . import calibrate_ops, correct_ops, properties, rig_ops, scene_ops
+from . import calibrate_ops, correct_ops, measure_ops, overlay, properties, rig_ops, scene_ops
 
-classes = properties.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
+classes = (properties.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
+           + measure_ops.classes)
 
 
 def register():
     for cls in classes:
         bpy.utils.register_class(cls)
     properties.register_scene_settings()
+    overlay.register()
 
 
 def unregister():
+    overlay.unregister()
     properties.unregister_scene_settings()
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)

@@ -3,6 +3,27 @@
 import bpy
 
 
+class UWSTEREO_PG_measurement(bpy.types.PropertyGroup):
+    """One measurement, kept in the .blend with everything needed to check or redo it."""
+
+    label: bpy.props.StringProperty(name="Label")
+    uid: bpy.props.StringProperty(description="Identifier shared with the measurement's 3-D polyline object")
+    kind: bpy.props.EnumProperty(name="Kind", items=[('LENGTH', "Length", "Polyline length between clicked points"),
+                                                     ('HEIGHT', "Height", "Height of a point above a base plane")])
+    left_image: bpy.props.StringProperty(name="Left Image", subtype='FILE_PATH')
+    right_image: bpy.props.StringProperty(name="Right Image", subtype='FILE_PATH')
+    pixels_json: bpy.props.StringProperty(description="[[xl, yl, xr, yr], ...] ORIGINAL pixels")
+    points_json: bpy.props.StringProperty(description="[[X, Y, Z], ...] m, left camera frame")
+    value_mm: bpy.props.FloatProperty(name="Value (mm)")
+    sigma_mm: bpy.props.FloatProperty(name="Sigma (mm)")
+    sigma_pixels_mm: bpy.props.FloatProperty()
+    sigma_calibration_mm: bpy.props.FloatProperty(description="-1: the rig carries no calibration covariance")
+    range_m: bpy.props.FloatProperty(name="Range (m)")
+    gap_mm: bpy.props.FloatProperty(name="Ray Gap (mm)")
+    reprojection_px: bpy.props.FloatProperty()
+    rig_digest: bpy.props.StringProperty(description="SHA-1 of the rig the measurement was made with")
+
+
 class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     """Per-scene settings of UW Stereo (stored in the .blend)."""
 
@@ -83,9 +104,20 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
                                                        "original pixel kept (black borders)")
     corrected_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//rectified",
                                             description="Folder for the rectified images (never an input folder)")
+    # ---- measurement
+    measurements: bpy.props.CollectionProperty(type=UWSTEREO_PG_measurement)
+    active_measurement: bpy.props.IntProperty(default=0, min=0)
+    pixel_sigma: bpy.props.FloatProperty(name="Click Sigma (px)", default=0.3, min=0.01, max=10.0,
+                                         description="Pixel noise of a click (0.3 for careful clicks on sharp points)")
+    max_gap_mm: bpy.props.FloatProperty(name="Max Ray Gap (mm)", default=5.0, min=0.0,
+                                        description="Reject a point whose two rays pass farther apart (0: off)")
+    max_sigma_pct: bpy.props.FloatProperty(name="Max Sigma (%)", default=2.0, min=0.0,
+                                           description="Reject a length whose sigma is a larger share of it (0: off)")
+    max_curve_px: bpy.props.FloatProperty(name="Epipolar Warning (px)", default=3.0, min=0.0,
+                                          description="Warn when a right click is farther from the epipolar curve")
 
 
-classes = (UWSTEREO_PG_settings,)
+classes = (UWSTEREO_PG_measurement, UWSTEREO_PG_settings)
 
 
 def register_scene_settings():

@@ -149,3 +149,36 @@ def fit_plane(points) -> Plane:
 def heights_above(plane: Plane, points) -> np.ndarray:
     """Signed distances (m) of ``points`` (..., 3) from ``plane``, positive on the normal's side."""
     return check_last_dim(points, 3, "points") @ plane.normal - plane.d
+
+
+def check_clicks(rig: StereoRig, left_px, right_px, *, max_curve_px: float = 3.0,
+                 depth_range_m=(0.3, 10.0)) -> list[str]:
+    """Clicks (N, 2) in both images: a MeasurementError if one lies outside its image; warnings
+    (returned) for each right click farther than ``max_curve_px`` from its left click's epipolar
+    curve (with the distance: a click on another feature, or a pair from different moments)."""
+    ql = check_last_dim(left_px, 2, "left_px").reshape(-1, 2)
+    qr = check_last_dim(right_px, 2, "right_px").reshape(-1, 2)
+    for side, q, cam in (("left", ql, rig.left), ("right", qr, rig.right)):
+        inside = cam.pinhole.in_image(q)
+        if not inside.all():
+            k = int(np.flatnonzero(~inside)[0])
+            w, h = cam.image_size
+            raise MeasurementError(f"{side} click {k + 1} at ({q[k, 0]:.1f}, {q[k, 1]:.1f}) px is outside the "
+                                   f"{w}x{h} image")
+    warnings = []
+    for k, (a, b) in enumerate(zip(ql, qr)):
+        distance = curve_distance_px(epipolar_curve(rig, a, depth_range_m), b)
+        if distance > max_curve_px:
+            warnings.append(f"point {k + 1}: the right click is {distance:.1f} px from the epipolar curve of the left "
+                            f"click (more than {max_curve_px:g} px): not the same feature?")
+    return warnings
+
+
+def quality_problems(m: Measurement, *, max_gap_mm: float = 0.0, max_sigma_pct: float = 0.0) -> list[str]:
+    """Why ``m`` fails the quality filters (0 switches a filter off); empty when it passes."""
+    problems = []
+    if max_gap_mm > 0 and m.max_gap_m * 1e3 > max_gap_mm:
+        problems.append(f"the rays of a point pass {m.max_gap_m * 1e3:.1f} mm apart (filter: {max_gap_mm:g} mm)")
+    if max_sigma_pct > 0 and m.relative_sigma * 100 > max_sigma_pct:
+        problems.append(f"sigma is {m.relative_sigma * 100:.2f} % of the length (filter: {max_sigma_pct:g} %)")
+    return problems

@@ -20,8 +20,9 @@ views); a robust Levenberg-Marquardt on the small normal equations does the rest
 ill-conditioned, d trades against the board distances: exact steps matter, iterative sparse solvers
 stall here). Detection accuracy varies from image to image (foreshortened boards, blur), so after a
 first solution every image is weighted by its own robustly estimated noise level and the problem
-is solved again (twice). Standard deviations come from (J^T J)^-1 of the weighted problem scaled by
-its residual variance at the solution.
+is solved again (twice). Standard deviations: per parameter the larger of the classical estimate
+((J^T J)^-1 of the weighted problem times its residual variance) and the cluster-robust one with the
+views as clusters, which stays honest when detection errors are correlated within an image.
 
 Single-image mode (seed 000's Tsai-style step): one stereo view of a 3-D target (two-plane) is
 enough, since its depth range separates the port distance from the board distance.
@@ -338,6 +339,27 @@ def levenberg_marquardt(residuals, jacobian, p0, *, f_scale: float, max_iteratio
     return Solution(p, c, max_iterations, False)
 
 
+def _covariance(J: np.ndarray, r: np.ndarray, view_of_row: np.ndarray, n_params: int) -> np.ndarray:
+    """Parameter covariance: the larger (per parameter) of the classical (J^T J)^-1 s^2 and the
+    cluster-robust (sandwich) estimate with the views as clusters. Detection errors are correlated
+    within an image (a slightly mis-modelled blur, a board's foreshortening), which the classical
+    estimate, assuming independent points, misses: on renders it made port distances look 2-3x more
+    certain than they were. The sandwich B (sum_v s_v s_v^T) B, B = (J^T J)^-1, s_v = J_v^T r_v,
+    makes no assumption about the errors within a view (small-sample factor V / (V - 1))."""
+    dof = max(len(r) - n_params, 1)
+    bread = np.linalg.pinv(J.T @ J)  # pinv: an undetermined direction gets sigma 0, flagged by the caller
+    classical = bread * (float(r @ r) / dof)
+    views = np.unique(view_of_row)
+    if len(views) < 8:  # too few clusters for the sandwich to mean anything
+        return classical
+    scores = np.zeros((len(views), J.shape[1]))
+    np.add.at(scores, np.searchsorted(views, view_of_row), J * r[:, None])
+    robust = bread @ (scores.T @ scores) @ bread * (len(views) / (len(views) - 1))
+    # per parameter the larger variance, keeping the classical correlations
+    scale = np.sqrt(np.maximum(np.diag(robust), np.diag(classical)) / np.maximum(np.diag(classical), 1e-300))
+    return classical * np.outer(scale, scale)
+
+
 def _result(problem: _Problem, sol) -> RefractiveCalibration:
     left, right, R, T = problem.cameras(sol.x)
     res = problem.residuals(sol.x)  # weighted: the covariance is that of the weighted problem
@@ -347,10 +369,9 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
     inliers = weighted_dist < outlier_px  # the robust loss ignored the rest
     J = problem.jacobian(sol.x)
     keep = np.repeat(inliers, 2)
+    view_of_row = np.repeat(np.arange(len(problem.views)), [4 * n for n in problem.counts])[keep]
     J, r = J[keep], res[keep]
-    dof = max(len(r) - len(sol.x), 1)
-    sigma2 = float(r @ r) / dof
-    cov = np.linalg.pinv(J.T @ J) * sigma2  # pinv: an undetermined direction gets sigma 0, flagged below
+    cov = _covariance(J, r, view_of_row, len(sol.x))
     sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     params, g = {}, sol.x
     for i, side in enumerate(("left", "right")):

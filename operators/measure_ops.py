@@ -1,0 +1,240 @@
+"""Measurement operators: lengths and heights from points clicked in both images of a pair (each
+operator also runs headless with its inputs as properties), the measurement list kept in the
+.blend, CSV export, and a 3-D polyline per measurement in the collection "UW Measurements" (placed
+in the left camera's frame "UW Left Frame" when the rig is built)."""
+
+import hashlib
+import json
+import uuid
+from pathlib import Path
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+from ..uw_stereo_addon import UWStereoError
+from ..uw_stereo_addon.imagesets import single_pair
+from ..uw_stereo_addon.measurement import (check_clicks, fit_plane, heights_above, measure_polyline,
+                                           quality_problems)
+from ..uw_stereo_addon.tables import write_table
+from ..uw_stereo_addon.triangulation import triangulate
+from .rig_store import load_stored_rig, stored_rig_text
+
+COLLECTION = "UW Measurements"
+CSV_COLUMNS = ("label", "kind", "left_image", "right_image", "value_mm", "sigma_mm", "sigma_pixels_mm",
+               "sigma_calibration_mm", "range_m", "gap_mm", "reprojection_px", "pixels", "points_m")
+
+
+def rig_digest(scene) -> str:
+    text = stored_rig_text(scene)
+    return hashlib.sha1(text.as_string().encode()).hexdigest() if text else ""
+
+
+def parse_points(text: str) -> np.ndarray:
+    """'xl yl xr yr; xl yl xr yr; ...' -> (N, 4) pixels."""
+    try:
+        rows = [[float(v) for v in part.replace(",", " ").split()] for part in text.split(";") if part.strip()]
+    except ValueError:
+        raise UWStereoError(f"points: '{text}' is not 'xl yl xr yr; ...' (numbers, px)") from None
+    if not rows or any(len(r) != 4 for r in rows):
+        raise UWStereoError("points: give each point as four numbers 'xl yl xr yr', points separated by ';'")
+    return np.array(rows)
+
+
+def measurement_problems(scene, item) -> list[str]:
+    """What makes a stored measurement stale: a replaced calibration, images that are gone."""
+    problems = []
+    if item.rig_digest != rig_digest(scene):
+        problems.append("made with another calibration (the scene's rig was replaced)")
+    for side in ("left_image", "right_image"):
+        path = getattr(item, side)
+        if path and not Path(bpy.path.abspath(path)).is_file():
+            problems.append(f"{side.replace('_', ' ')} {Path(path).name} is missing")
+    return problems
+
+
+def _show(item, points: np.ndarray) -> None:
+    """The measurement as a polyline object in COLLECTION, in the left camera's frame."""
+    coll = bpy.data.collections.get(COLLECTION)
+    if coll is None:
+        coll = bpy.data.collections.new(COLLECTION)
+        bpy.context.scene.collection.children.link(coll)
+    mesh = bpy.data.meshes.new(item.label)
+    mesh.from_pydata([tuple(map(float, p)) for p in points], [(i, i + 1) for i in range(len(points) - 1)], [])
+    obj = bpy.data.objects.new(item.label, mesh)
+    coll.objects.link(obj)
+    frame = bpy.data.objects.get("UW Left Frame")
+    if frame is not None:
+        obj.parent = frame
+        obj.matrix_parent_inverse = Matrix.Identity(4)
+    obj["uw_stereo_measurement"] = item.uid
+
+
+class _ClickInputs:
+    """The inputs every click measurement takes (operator properties, so it also runs headless)."""
+
+    left_image: bpy.props.StringProperty(name="Left Image", subtype='FILE_PATH')
+    right_image: bpy.props.StringProperty(name="Right Image", subtype='FILE_PATH')
+    points: bpy.props.StringProperty(name="Points", description="'xl yl xr yr; ...' ORIGINAL pixels of each point")
+    label: bpy.props.StringProperty(name="Label", default="")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene.uw_stereo.rig_text in bpy.data.texts
+
+    def _inputs(self, context):
+        """(rig, left px, right px, warnings); raises UWStereoError with the reason."""
+        rig = load_stored_rig(context.scene)
+        if self.left_image or self.right_image:
+            pair = single_pair(bpy.path.abspath(self.left_image), bpy.path.abspath(self.right_image))
+            if tuple(pair.image_size) != tuple(rig.left.image_size):
+                raise UWStereoError(f"the images are {pair.image_size[0]}x{pair.image_size[1]} px, the calibration "
+                                    f"is for {rig.left.image_size[0]}x{rig.left.image_size[1]} px")
+        q = parse_points(self.points)
+        s = context.scene.uw_stereo
+        warnings = check_clicks(rig, q[:, :2], q[:, 2:], max_curve_px=s.max_curve_px)
+        return rig, q, warnings
+
+    def _store(self, context, kind, value_m, sigma_m, sigma_pixels_m, sigma_cal_m, q, points, gap_m, reproj_px):
+        s = context.scene.uw_stereo
+        item = s.measurements.add()
+        item.label = self.label or f"{kind.title()} {len(s.measurements)}"
+        item.uid = uuid.uuid4().hex
+        item.kind, item.left_image, item.right_image = kind, self.left_image, self.right_image
+        item.pixels_json, item.points_json = json.dumps(q.tolist()), json.dumps(np.asarray(points).tolist())
+        item.value_mm, item.sigma_mm, item.sigma_pixels_mm = value_m * 1e3, sigma_m * 1e3, sigma_pixels_m * 1e3
+        item.sigma_calibration_mm = -1.0 if sigma_cal_m is None else sigma_cal_m * 1e3
+        item.range_m = float(np.mean(np.linalg.norm(points, axis=1)))
+        item.gap_mm, item.reprojection_px, item.rig_digest = gap_m * 1e3, reproj_px, rig_digest(context.scene)
+        s.active_measurement = len(s.measurements) - 1
+        _show(item, np.asarray(points))
+        return item
+
+
+class UWSTEREO_OT_measure_length(_ClickInputs, bpy.types.Operator):
+    """Length (mm +- sigma) of the polyline through points clicked in both images"""
+
+    bl_idname = "uw_stereo.measure_length"
+    bl_label = "Measure Length"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        s = context.scene.uw_stereo
+        try:
+            rig, q, warnings = self._inputs(context)
+            m = measure_polyline(rig, q[:, :2], q[:, 2:], pixel_sigma=s.pixel_sigma)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        for w in warnings:
+            self.report({'WARNING'}, w)
+        problems = quality_problems(m, max_gap_mm=s.max_gap_mm, max_sigma_pct=s.max_sigma_pct)
+        if problems:
+            self.report({'ERROR'}, "Rejected by the quality filter: " + "; ".join(problems) + " (nothing stored)")
+            return {'CANCELLED'}
+        item = self._store(context, 'LENGTH', m.length_m, m.sigma_m, m.sigma_pixels_m, m.sigma_calibration_m, q,
+                           m.points, m.max_gap_m, m.max_reprojection_px)
+        self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} +- {item.sigma_mm:.2f} mm at {item.range_m:.2f} m")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_measure_height(_ClickInputs, bpy.types.Operator):
+    """Height (mm +- sigma) of the first clicked point above the plane through the others (3 or more)"""
+
+    bl_idname = "uw_stereo.measure_height"
+    bl_label = "Measure Height"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        s = context.scene.uw_stereo
+        try:
+            rig, q, warnings = self._inputs(context)
+            if len(q) < 4:
+                raise UWStereoError(f"a height needs the top point and 3 or more base points, got {len(q)} point(s)")
+            tri = triangulate(rig, q[:, :2], q[:, 2:], pixel_sigma=s.pixel_sigma)
+            if not tri.valid.all():
+                raise UWStereoError("point(s) " + ", ".join(str(i + 1) for i in np.flatnonzero(~tri.valid))
+                                    + " do not triangulate in the water: check the clicks")
+            plane = fit_plane(tri.points[1:])
+            height = float(heights_above(plane, tri.points[0]))
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        for w in warnings:
+            self.report({'WARNING'}, w)
+        # pixel noise of the top point along the normal, and of the plane's offset (mean of the base)
+        n = plane.normal
+        var = n @ tri.covariance[0] @ n + np.mean([n @ c @ n for c in tri.covariance[1:]]) / (len(q) - 1)
+        sigma = float(np.sqrt(var))
+        foot = tri.points[0] - height * n
+        item = self._store(context, 'HEIGHT', abs(height), sigma, sigma, None, q, np.array([tri.points[0], foot]),
+                           float(np.max(tri.gap)), float(np.max(tri.reprojection_px)))
+        self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} +- {item.sigma_mm:.2f} mm above a base plane "
+                              f"(residual RMS {plane.rms_m * 1e3:.2f} mm)")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_remove_measurement(bpy.types.Operator):
+    """Remove the active measurement from the list (and its 3-D polyline)"""
+
+    bl_idname = "uw_stereo.remove_measurement"
+    bl_label = "Remove Measurement"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        s = context.scene.uw_stereo
+        return 0 <= s.active_measurement < len(s.measurements)
+
+    def execute(self, context):
+        s = context.scene.uw_stereo
+        uid = s.measurements[s.active_measurement].uid
+        for obj in [o for o in bpy.data.objects if o.get("uw_stereo_measurement") == uid]:
+            bpy.data.objects.remove(obj)
+        s.measurements.remove(s.active_measurement)
+        s.active_measurement = max(0, min(s.active_measurement, len(s.measurements) - 1))
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_export_measurements(bpy.types.Operator):
+    """Export the measurement list as CSV"""
+
+    bl_idname = "uw_stereo.export_measurements"
+    bl_label = "Export Measurements (CSV)"
+
+    filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH')
+    filter_glob: bpy.props.StringProperty(default="*.csv", options={'HIDDEN'})
+    overwrite: bpy.props.BoolProperty(name="Overwrite", default=False)
+
+    @classmethod
+    def poll(cls, context):
+        return len(context.scene.uw_stereo.measurements) > 0
+
+    def invoke(self, context, event):
+        self.filepath = self.filepath or "measurements.csv"
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        items = list(context.scene.uw_stereo.measurements)
+        columns = {c: [] for c in CSV_COLUMNS}
+        for item in items:
+            for c in CSV_COLUMNS:
+                if c == "pixels":
+                    columns[c].append(item.pixels_json)
+                elif c == "points_m":
+                    columns[c].append(item.points_json)
+                else:
+                    columns[c].append(getattr(item, c))
+        try:
+            write_table(bpy.path.abspath(self.filepath), {c: np.array(v, dtype=object) for c, v in columns.items()},
+                        overwrite=self.overwrite)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Wrote {len(items)} measurement(s) to {self.filepath}")
+        return {'FINISHED'}
+
+
+classes = (UWSTEREO_OT_measure_length, UWSTEREO_OT_measure_height, UWSTEREO_OT_remove_measurement,
+           UWSTEREO_OT_export_measurements)
