@@ -2,9 +2,10 @@
 
 import bpy
 
-from . import calibrate_panel, correct_panel, render_panel, rig_panel
+from . import calibrate_panel, correct_panel, measure_panel, render_panel, rig_panel
 
-classes = rig_panel.classes + calibrate_panel.classes + correct_panel.classes + render_panel.classes
+classes = (rig_panel.classes + calibrate_panel.classes + correct_panel.classes + render_panel.classes
+           + measure_panel.classes)
 
 
 def register():

@@ -176,6 +176,11 @@ class _Layout:
         assert name in data.bl_rna.properties, name
         self.log.append(("prop", name))
 
+    def template_list(self, list_type, list_id, data, collection, active_data, active_name, **kwargs):
+        assert hasattr(bpy.types, list_type), list_type
+        assert collection in data.bl_rna.properties and active_name in active_data.bl_rna.properties
+        self.log.append(("list", collection))
+
 
 def _draw(panel_cls):
     log = []

@@ -1,0 +1,55 @@
+"""Sidebar panel "Measure": lengths and heights from clicks, the measurement list, quality filters."""
+
+import bpy
+
+from .sidebar import SidebarPanel
+
+
+class UWSTEREO_UL_measurements(bpy.types.UIList):
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        from ..operators.measure_ops import measurement_problems
+
+        problems = measurement_problems(context.scene, item)
+        row = layout.row()
+        row.label(text=item.label, icon='ERROR' if problems else ('DRIVER_DISTANCE' if item.kind == 'LENGTH' else 'EMPTY_SINGLE_ARROW'))
+        row.label(text=f"{item.value_mm:.2f} ± {item.sigma_mm:.2f} mm")
+
+
+class UWSTEREO_PT_measure(SidebarPanel, bpy.types.Panel):
+    bl_label = "Measure"
+    bl_idname = "UWSTEREO_PT_measure"
+
+    def draw(self, context):
+        from ..operators.measure_ops import measurement_problems
+
+        layout = self.layout
+        s = context.scene.uw_stereo
+        if s.rig_text not in bpy.data.texts:
+            layout.label(text="Calibrate or load a rig first", icon='INFO')
+        col = layout.column(align=True)
+        col.prop(s, "pixel_sigma")
+        col.prop(s, "max_gap_mm")
+        col.prop(s, "max_sigma_pct")
+        col.prop(s, "max_curve_px")
+        row = layout.row(align=True)
+        row.operator("uw_stereo.measure_length", icon='DRIVER_DISTANCE')
+        row.operator("uw_stereo.measure_height", icon='EMPTY_SINGLE_ARROW')
+        if not s.measurements:
+            layout.label(text="No measurements yet", icon='INFO')
+            return
+        layout.template_list("UWSTEREO_UL_measurements", "", s, "measurements", s, "active_measurement", rows=4)
+        row = layout.row(align=True)
+        row.operator("uw_stereo.remove_measurement", icon='REMOVE')
+        row.operator("uw_stereo.export_measurements", icon='EXPORT')
+        if 0 <= s.active_measurement < len(s.measurements):
+            item = s.measurements[s.active_measurement]
+            box = layout.box()
+            box.label(text=f"{item.label}: {item.value_mm:.2f} ± {item.sigma_mm:.2f} mm at {item.range_m:.2f} m")
+            cal = "n/a" if item.sigma_calibration_mm < 0 else f"{item.sigma_calibration_mm:.2f}"
+            box.label(text=f"sigma clicks {item.sigma_pixels_mm:.2f} mm, calibration {cal} mm")
+            box.label(text=f"ray gap {item.gap_mm:.2f} mm, reprojection {item.reprojection_px:.2f} px")
+            for problem in measurement_problems(context.scene, item):
+                box.label(text=problem, icon='ERROR')
+
+
+classes = (UWSTEREO_UL_measurements, UWSTEREO_PT_measure)
