@@ -14,14 +14,12 @@ from mathutils import Matrix
 
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.imagesets import single_pair
-from ..uw_stereo_addon.measurement import (check_clicks, fit_plane, heights_above, measure_polyline,
-                                           quality_problems)
+from ..uw_stereo_addon.measurement import check_clicks, fit_plane, measure_height, measure_polyline, quality_problems
 from ..uw_stereo_addon.tables import write_table
-from ..uw_stereo_addon.triangulation import triangulate
 from .rig_store import load_stored_rig, stored_rig_text
 
 COLLECTION = "UW Measurements"
-CSV_COLUMNS = ("label", "kind", "left_image", "right_image", "value_mm", "sigma_mm", "sigma_pixels_mm",
+CSV_COLUMNS = ("label", "kind", "source", "left_image", "right_image", "value_mm", "sigma_mm", "sigma_pixels_mm",
                "sigma_calibration_mm", "range_m", "gap_mm", "reprojection_px", "pixels", "points_m")
 
 
@@ -50,6 +48,9 @@ def measurement_problems(scene, item) -> list[str]:
         path = getattr(item, side)
         if path and not Path(bpy.path.abspath(path)).is_file():
             problems.append(f"{side.replace('_', ' ')} {Path(path).name} is missing")
+    on_model = not item.left_image and item.source not in ("", "clicks")
+    if on_model and item.source not in bpy.data.objects:
+        problems.append(f"object {item.source} was deleted (the values are kept)")
     return problems
 
 
@@ -101,6 +102,7 @@ class _ClickInputs:
         item.label = self.label or f"{kind.title()} {len(s.measurements)}"
         item.uid = uuid.uuid4().hex
         item.kind, item.left_image, item.right_image = kind, self.left_image, self.right_image
+        item.source = f"{Path(self.left_image).name} / {Path(self.right_image).name}" if self.left_image else "clicks"
         item.pixels_json, item.points_json = json.dumps(q.tolist()), json.dumps(np.asarray(points).tolist())
         item.value_mm, item.sigma_mm, item.sigma_pixels_mm = value_m * 1e3, sigma_m * 1e3, sigma_pixels_m * 1e3
         item.sigma_calibration_mm = -1.0 if sigma_cal_m is None else sigma_cal_m * 1e3
@@ -149,28 +151,16 @@ class UWSTEREO_OT_measure_height(_ClickInputs, bpy.types.Operator):
         s = context.scene.uw_stereo
         try:
             rig, q, warnings = self._inputs(context)
-            if len(q) < 4:
-                raise UWStereoError(f"a height needs the top point and 3 or more base points, got {len(q)} point(s)")
-            tri = triangulate(rig, q[:, :2], q[:, 2:], pixel_sigma=s.pixel_sigma)
-            if not tri.valid.all():
-                raise UWStereoError("point(s) " + ", ".join(str(i + 1) for i in np.flatnonzero(~tri.valid))
-                                    + " do not triangulate in the water: check the clicks")
-            plane = fit_plane(tri.points[1:])
-            height = float(heights_above(plane, tri.points[0]))
+            h = measure_height(rig, q[:, :2], q[:, 2:], pixel_sigma=s.pixel_sigma)
         except UWStereoError as e:
             self.report({'ERROR'}, str(e))
             return {'CANCELLED'}
         for w in warnings:
             self.report({'WARNING'}, w)
-        # pixel noise of the top point along the normal, and of the plane's offset (mean of the base)
-        n = plane.normal
-        var = n @ tri.covariance[0] @ n + np.mean([n @ c @ n for c in tri.covariance[1:]]) / (len(q) - 1)
-        sigma = float(np.sqrt(var))
-        foot = tri.points[0] - height * n
-        item = self._store(context, 'HEIGHT', abs(height), sigma, sigma, None, q, np.array([tri.points[0], foot]),
-                           float(np.max(tri.gap)), float(np.max(tri.reprojection_px)))
+        item = self._store(context, 'HEIGHT', abs(h.height_m), h.sigma_m, h.sigma_m, None, q, np.array([h.top, h.foot]),
+                           h.max_gap_m, h.max_reprojection_px)
         self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} +- {item.sigma_mm:.2f} mm above a base plane "
-                              f"(residual RMS {plane.rms_m * 1e3:.2f} mm)")
+                              f"(residual RMS {h.plane.rms_m * 1e3:.2f} mm)")
         return {'FINISHED'}
 
 
@@ -238,3 +228,111 @@ class UWSTEREO_OT_export_measurements(bpy.types.Operator):
 
 classes = (UWSTEREO_OT_measure_length, UWSTEREO_OT_measure_height, UWSTEREO_OT_remove_measurement,
            UWSTEREO_OT_export_measurements)
+
+
+# ---------------------------------------------------------------------- on the model
+def selected_points(context) -> tuple[object, np.ndarray]:
+    """The active mesh object and its selected vertices (N, 3) in its own frame (m), in the order
+    they were selected where Blender knows it (edit mode), else by index."""
+    import bmesh
+
+    obj = context.active_object
+    if obj is None or obj.type != 'MESH':
+        raise UWStereoError("select a mesh (recovered points or a stereo mesh) and its vertices to measure on")
+    if obj.mode == 'EDIT':
+        bm = bmesh.from_edit_mesh(obj.data)
+        ordered = [v for v in bm.select_history if isinstance(v, bmesh.types.BMVert)]
+        rest = [v for v in bm.verts if v.select and v not in ordered]
+        pts = np.array([tuple(v.co) for v in ordered + rest])
+    else:
+        pts = np.array([tuple(v.co) for v in obj.data.vertices if v.select])
+    return obj, pts.reshape(-1, 3)
+
+
+def _store_model(context, kind, label, obj, value_m, points) -> object:
+    s = context.scene.uw_stereo
+    item = s.measurements.add()
+    item.label, item.kind, item.uid, item.source = label, kind, uuid.uuid4().hex, obj.name
+    item.value_mm, item.sigma_mm, item.sigma_pixels_mm, item.sigma_calibration_mm = value_m * 1e3, 0.0, 0.0, -1.0
+    item.points_json = json.dumps(np.asarray(points).tolist())
+    item.range_m = float(np.mean(np.linalg.norm(points, axis=1)))
+    item.rig_digest = rig_digest(context.scene)
+    s.active_measurement = len(s.measurements) - 1
+    return item
+
+
+class UWSTEREO_OT_model_length(bpy.types.Operator):
+    """Length of the polyline through the selected vertices of the active mesh (selection order)"""
+
+    bl_idname = "uw_stereo.model_length"
+    bl_label = "Length on Model"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        try:
+            obj, pts = selected_points(context)
+            if len(pts) < 2:
+                raise UWStereoError(f"select 2 or more vertices, got {len(pts)}")
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+        item = _store_model(context, 'LENGTH', f"Model length {len(context.scene.uw_stereo.measurements) + 1}",
+                            obj, length, pts)
+        self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} mm through {len(pts)} vertices of {obj.name}")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_model_plane(bpy.types.Operator):
+    """Fit a plane to the selected vertices (residual statistics); it becomes the base plane for heights"""
+
+    bl_idname = "uw_stereo.model_plane"
+    bl_label = "Fit Base Plane"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        try:
+            obj, pts = selected_points(context)
+            plane = fit_plane(pts)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        s = context.scene.uw_stereo
+        s.base_plane, s.base_plane_object = (*plane.normal, plane.d), obj.name
+        item = _store_model(context, 'PLANE', f"Plane {len(s.measurements) + 1}", obj, plane.rms_m, pts)
+        self.report({'INFO'}, f"{item.label}: {plane.count} points, residual RMS {plane.rms_m * 1e3:.3f} mm, mean "
+                              f"{plane.mean_abs_m * 1e3:.3f} mm, max {plane.max_abs_m * 1e3:.3f} mm")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_model_heights(bpy.types.Operator):
+    """Heights of the selected vertices above the base plane (fitted before on the same object)"""
+
+    bl_idname = "uw_stereo.model_heights"
+    bl_label = "Heights Above Plane"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        s = context.scene.uw_stereo
+        try:
+            obj, pts = selected_points(context)
+            if not s.base_plane_object or not any(s.base_plane[:3]):
+                raise UWStereoError("fit a base plane first (select base vertices, Fit Base Plane)")
+            if s.base_plane_object != obj.name:
+                raise UWStereoError(f"the base plane was fitted on '{s.base_plane_object}', not on '{obj.name}'")
+            if len(pts) == 0:
+                raise UWStereoError("select the vertices whose heights to measure")
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return {'CANCELLED'}
+        n, d = np.array(s.base_plane[:3]), s.base_plane[3]
+        h = pts @ n - d
+        top = int(np.argmax(np.abs(h)))
+        item = _store_model(context, 'HEIGHT', f"Model height {len(s.measurements) + 1}", obj, abs(float(h[top])),
+                            np.array([pts[top], pts[top] - h[top] * n]))
+        self.report({'INFO'}, f"{item.label}: highest {item.value_mm:.2f} mm, mean {np.mean(np.abs(h)) * 1e3:.2f} mm "
+                              f"over {len(pts)} vertices")
+        return {'FINISHED'}
+
+
+classes += (UWSTEREO_OT_model_length, UWSTEREO_OT_model_plane, UWSTEREO_OT_model_heights)

@@ -27,7 +27,8 @@ def _draw():
             continue
         blf.color(font, 1.0, 0.9, 0.2, 1.0)
         blf.position(font, xy.x + 6, xy.y + 6, 0)
-        blf.draw(font, f"{item.label}: {item.value_mm:.1f} ± {item.sigma_mm:.1f} mm")
+        sigma = f" ± {item.sigma_mm:.1f}" if item.sigma_mm > 0 else ""
+        blf.draw(font, f"{item.label}: {item.value_mm:.1f}{sigma} mm")
 
 
 def register():

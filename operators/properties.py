@@ -9,7 +9,9 @@ class UWSTEREO_PG_measurement(bpy.types.PropertyGroup):
     label: bpy.props.StringProperty(name="Label")
     uid: bpy.props.StringProperty(description="Identifier shared with the measurement's 3-D polyline object")
     kind: bpy.props.EnumProperty(name="Kind", items=[('LENGTH', "Length", "Polyline length between clicked points"),
-                                                     ('HEIGHT', "Height", "Height of a point above a base plane")])
+                                                     ('HEIGHT', "Height", "Height of a point above a base plane"),
+                                                     ('PLANE', "Plane", "Plane fitted to model points (value: RMS)")])
+    source: bpy.props.StringProperty(name="Source", description="The images, or the mesh object measured on")
     left_image: bpy.props.StringProperty(name="Left Image", subtype='FILE_PATH')
     right_image: bpy.props.StringProperty(name="Right Image", subtype='FILE_PATH')
     pixels_json: bpy.props.StringProperty(description="[[xl, yl, xr, yr], ...] ORIGINAL pixels")
@@ -113,6 +115,9 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
                                         description="Reject a point whose two rays pass farther apart (0: off)")
     max_sigma_pct: bpy.props.FloatProperty(name="Max Sigma (%)", default=2.0, min=0.0,
                                            description="Reject a length whose sigma is a larger share of it (0: off)")
+    base_plane: bpy.props.FloatVectorProperty(name="Base Plane", size=4, default=(0.0, 0.0, 0.0, 0.0),
+                                              description="n_x, n_y, n_z, d (object frame, m) of the last fitted plane")
+    base_plane_object: bpy.props.StringProperty(description="The object the base plane was fitted on")
     max_curve_px: bpy.props.FloatProperty(name="Epipolar Warning (px)", default=3.0, min=0.0,
                                           description="Warn when a right click is farther from the epipolar curve")
 

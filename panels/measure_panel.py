@@ -12,7 +12,8 @@ class UWSTEREO_UL_measurements(bpy.types.UIList):
         problems = measurement_problems(context.scene, item)
         row = layout.row()
         row.label(text=item.label, icon='ERROR' if problems else ('DRIVER_DISTANCE' if item.kind == 'LENGTH' else 'EMPTY_SINGLE_ARROW'))
-        row.label(text=f"{item.value_mm:.2f} ± {item.sigma_mm:.2f} mm")
+        sigma = f" ± {item.sigma_mm:.2f}" if item.sigma_mm > 0 else ""
+        row.label(text=f"{item.value_mm:.2f}{sigma} mm" + (" RMS" if item.kind == 'PLANE' else ""))
 
 
 class UWSTEREO_PT_measure(SidebarPanel, bpy.types.Panel):
@@ -34,6 +35,11 @@ class UWSTEREO_PT_measure(SidebarPanel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("uw_stereo.measure_length", icon='DRIVER_DISTANCE')
         row.operator("uw_stereo.measure_height", icon='EMPTY_SINGLE_ARROW')
+        layout.label(text="On the model (selected vertices):")
+        row = layout.row(align=True)
+        row.operator("uw_stereo.model_length")
+        row.operator("uw_stereo.model_plane")
+        row.operator("uw_stereo.model_heights")
         if not s.measurements:
             layout.label(text="No measurements yet", icon='INFO')
             return
@@ -44,10 +50,11 @@ class UWSTEREO_PT_measure(SidebarPanel, bpy.types.Panel):
         if 0 <= s.active_measurement < len(s.measurements):
             item = s.measurements[s.active_measurement]
             box = layout.box()
-            box.label(text=f"{item.label}: {item.value_mm:.2f} ± {item.sigma_mm:.2f} mm at {item.range_m:.2f} m")
-            cal = "n/a" if item.sigma_calibration_mm < 0 else f"{item.sigma_calibration_mm:.2f}"
-            box.label(text=f"sigma clicks {item.sigma_pixels_mm:.2f} mm, calibration {cal} mm")
-            box.label(text=f"ray gap {item.gap_mm:.2f} mm, reprojection {item.reprojection_px:.2f} px")
+            box.label(text=f"{item.label} ({item.source}): {item.value_mm:.2f} mm at {item.range_m:.2f} m")
+            if item.sigma_mm > 0:
+                cal = "n/a" if item.sigma_calibration_mm < 0 else f"{item.sigma_calibration_mm:.2f}"
+                box.label(text=f"sigma {item.sigma_mm:.2f} mm: clicks {item.sigma_pixels_mm:.2f}, calibration {cal}")
+                box.label(text=f"ray gap {item.gap_mm:.2f} mm, reprojection {item.reprojection_px:.2f} px")
             for problem in measurement_problems(context.scene, item):
                 box.label(text=problem, icon='ERROR')
 

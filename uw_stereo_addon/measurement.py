@@ -182,3 +182,38 @@ def quality_problems(m: Measurement, *, max_gap_mm: float = 0.0, max_sigma_pct: 
     if max_sigma_pct > 0 and m.relative_sigma * 100 > max_sigma_pct:
         problems.append(f"sigma is {m.relative_sigma * 100:.2f} % of the length (filter: {max_sigma_pct:g} %)")
     return problems
+
+
+@dataclass(frozen=True)
+class Height:
+    """Height (m) of a top point above the plane through base points, its standard deviation (m)
+    from the clicks' pixel noise (the top point along the normal and the plane's offset), the
+    plane (with its residual statistics), the top point and its foot on the plane (left frame, m)."""
+
+    height_m: float
+    sigma_m: float
+    plane: Plane
+    top: np.ndarray
+    foot: np.ndarray
+    max_gap_m: float
+    max_reprojection_px: float
+
+
+def measure_height(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3) -> Height:
+    """Height of the FIRST clicked point above the plane through the others (3 or more base points);
+    left_px, right_px (N, 2) ORIGINAL pixels. Positive towards the cameras' side of the plane."""
+    ql = check_last_dim(left_px, 2, "left_px").reshape(-1, 2)
+    qr = check_last_dim(right_px, 2, "right_px").reshape(-1, 2)
+    if len(ql) < 4 or len(ql) != len(qr):
+        raise MeasurementError(f"a height needs the top point and 3 or more base points, got {len(ql)} point(s)")
+    tri = triangulate(rig, ql, qr, pixel_sigma=pixel_sigma)
+    if not tri.valid.all():
+        raise MeasurementError("point(s) " + ", ".join(str(i + 1) for i in np.flatnonzero(~tri.valid))
+                               + " do not triangulate in the water: check the clicks")
+    plane = fit_plane(tri.points[1:])
+    height = float(heights_above(plane, tri.points[0]))
+    n = plane.normal
+    base_var = np.mean([n @ c @ n for c in tri.covariance[1:]]) / (len(ql) - 1)
+    sigma = float(np.sqrt(n @ tri.covariance[0] @ n + base_var))
+    return Height(height_m=height, sigma_m=sigma, plane=plane, top=tri.points[0], foot=tri.points[0] - height * n,
+                  max_gap_m=float(np.max(tri.gap)), max_reprojection_px=float(np.max(tri.reprojection_px)))

@@ -123,3 +123,32 @@ def test_height_list_export_staleness_and_reload(scene, tmp_path):
     assert s.measurements[0].value_mm == pytest.approx(35.0, abs=1e-3)
     assert bpy.ops.uw_stereo.remove_measurement() == {'FINISHED'}
     assert len(s.measurements) == 0 and not [o for o in bpy.data.objects if o.get("uw_stereo_measurement")]
+
+
+def test_measurements_on_a_model(addon):
+    s = bpy.context.scene.uw_stereo
+    rng = np.random.default_rng(2)
+    base = np.column_stack([rng.uniform(0, 0.3, 40), rng.uniform(0, 0.2, 40), np.zeros(40)])
+    verts = np.vstack([base, [[0.1, 0.1, 0.025], [0.2, 0.1, 0.040]]])
+    mesh = bpy.data.meshes.new("recovered")
+    mesh.from_pydata([tuple(v) for v in verts], [], [])
+    obj = bpy.data.objects.new("recovered", mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    with pytest.raises(RuntimeError, match="fit a base plane first"):
+        bpy.ops.uw_stereo.model_heights()
+    for i, v in enumerate(mesh.vertices):
+        v.select = i < 40
+    assert bpy.ops.uw_stereo.model_plane() == {'FINISHED'}
+    assert s.measurements[-1].kind == 'PLANE' and s.measurements[-1].value_mm < 1e-6
+    for i, v in enumerate(mesh.vertices):
+        v.select = i >= 40
+    assert bpy.ops.uw_stereo.model_heights() == {'FINISHED'}
+    assert s.measurements[-1].value_mm == pytest.approx(40.0, abs=1e-4)
+    assert bpy.ops.uw_stereo.model_length() == {'FINISHED'}
+    assert s.measurements[-1].value_mm == pytest.approx(np.linalg.norm(verts[41] - verts[40]) * 1e3, abs=1e-4)
+    bpy.data.objects.remove(obj)
+    labels = [e[1] for e in _draw(bpy.types.UWSTEREO_PT_measure) if e[0] == "label" and e[2] == 'ERROR']
+    assert "object recovered was deleted (the values are kept)" in labels
+    with pytest.raises(RuntimeError, match="select a mesh"):
+        bpy.ops.uw_stereo.model_length()
