@@ -1,0 +1,68 @@
+"""Triangulation speed: 100k exact refractive pixel pairs, midpoint and refined (with covariance),
+against OpenCV's linear pinhole triangulation (cv2.triangulatePoints) of the same count measured in
+the same run, and the accuracy of the refined points on noisy pixels (standardised error spread).
+
+    python benchmarks/triangulation_speed.py
+
+Writes benchmarks/results/triangulation_speed.md.
+"""
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from uw_stereo_addon.examples import example_rig  # noqa: E402
+from uw_stereo_addon.triangulation import triangulate, triangulate_midpoint  # noqa: E402
+
+
+def best_of(fn, repeats=3):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main():
+    import cv2
+
+    cv2.setNumThreads(1)
+    rig = example_rig("thick_far")
+    rng = np.random.default_rng(0)
+    n = 100_000
+    X = rng.uniform([-0.5, -0.4, 0.8], [0.5, 0.4, 4.0], (n, 3))
+    pl, pr = rig.left.project(X).pixels, rig.right.project(rig.right_from_left(X)).pixels
+    ok = np.all(np.isfinite(pl), 1) & np.all(np.isfinite(pr), 1)
+    pl, pr, X = pl[ok], pr[ok], X[ok]
+    sigma = 0.3
+    nl, nr = pl + rng.normal(0, sigma, pl.shape), pr + rng.normal(0, sigma, pr.shape)
+    P1 = rig.left.pinhole.K @ np.eye(3, 4)
+    P2 = rig.right.pinhole.K @ np.column_stack([rig.R, rig.T])
+    t_cv = best_of(lambda: cv2.triangulatePoints(P1, P2, nl.T.copy(), nr.T.copy()))
+    t_mid = best_of(lambda: triangulate_midpoint(rig, nl, nr))
+    t_ref = best_of(lambda: triangulate(rig, nl, nr, pixel_sigma=sigma))
+    tri = triangulate(rig, nl, nr, pixel_sigma=sigma)
+    e = tri.points - X
+    z = np.einsum("ni,nij,nj->n", e, np.linalg.inv(tri.covariance), e)
+    lines = [f"| method ({len(X)} pairs, thick far port, one thread) | time (s) | vs cv2.triangulatePoints (pinhole) |",
+             "|---|---:|---:|",
+             f"| cv2.triangulatePoints, pinhole model (reference, wrong underwater) | {t_cv:.3f} | 1.0x |",
+             f"| triangulate_midpoint, exact refractive rays | {t_mid:.3f} | {t_mid / t_cv:.1f}x |",
+             f"| triangulate: midpoint + exact reprojection step + covariance | {t_ref:.3f} | {t_ref / t_cv:.1f}x |",
+             "", f"Refined points on pixels with {sigma} px noise: standardised error spread sqrt(mean chi2 / 3) = "
+             f"{np.sqrt(np.mean(z) / 3):.3f} (1 = honest covariance); exact pixels give the points back to "
+             f"{np.max(np.abs(triangulate(rig, pl[:1000], pr[:1000]).points - X[:1000])):.1e} m."]
+    text = "\n".join(lines)
+    (REPO / "benchmarks" / "results" / "triangulation_speed.md").write_text(
+        text + "\n\nMeasured by `python benchmarks/triangulation_speed.py` (numpy, one OpenCV thread).\n")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
