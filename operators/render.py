@@ -10,14 +10,12 @@ frame with its exact projections).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import bpy
 
 from ..uw_stereo_addon import StereoRig, UWStereoError
-from ..uw_stereo_addon.files import OutputExistsError, atomic_write_text
+from ..uw_stereo_addon.files import OutputExistsError, atomic_output_path, atomic_write_text
 from ..uw_stereo_addon.synthetic import Pose, distortion_canvas
 from .node_trees import node_tree
 from .rig_builder import SIDES, apply_render_settings, blender_intrinsics
@@ -106,29 +104,26 @@ def render_view(scene, side: str, pinhole, path: Path) -> None:
     saved_hide = [o.hide_render for o in other]
     cam = cam_obj.data
     saved_cam = (cam.lens, cam.shift_x, cam.shift_y)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp)
     try:
         for o in other:
             o.hide_render = True
         scene.camera = cam_obj
-        if pinhole.has_distortion:
-            canvas, map_x, map_y = distortion_canvas(pinhole)
-            settings = blender_intrinsics(pinhole, canvas)
-            cam.lens, cam.shift_x, cam.shift_y = settings["lens"], settings["shift_x"], settings["shift_y"]
-            apply_render_settings(scene, settings)
-            _render_to(scene, tmp)
-            image = cv2.imread(str(tmp), cv2.IMREAD_UNCHANGED)
-            distorted = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-            if not cv2.imwrite(str(tmp), distorted):
-                raise UWStereoError(f"could not write {tmp}")
-        else:
-            apply_render_settings(scene, blender_intrinsics(pinhole))
-            _render_to(scene, tmp)
-        os.replace(tmp, path)
+        # the caller decided about existing files; atomic: a cancelled render leaves no half image
+        with atomic_output_path(path, overwrite=True) as tmp:
+            if pinhole.has_distortion:
+                canvas, map_x, map_y = distortion_canvas(pinhole)
+                settings = blender_intrinsics(pinhole, canvas)
+                cam.lens, cam.shift_x, cam.shift_y = settings["lens"], settings["shift_x"], settings["shift_y"]
+                apply_render_settings(scene, settings)
+                _render_to(scene, tmp)
+                image = cv2.imread(str(tmp), cv2.IMREAD_UNCHANGED)
+                distorted = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+                if not cv2.imwrite(str(tmp), distorted):
+                    raise UWStereoError(f"could not write {tmp}")
+            else:
+                apply_render_settings(scene, blender_intrinsics(pinhole))
+                _render_to(scene, tmp)
     finally:
-        tmp.unlink(missing_ok=True)
         for o, h in zip(other, saved_hide):
             o.hide_render = h
         cam.lens, cam.shift_x, cam.shift_y = saved_cam
