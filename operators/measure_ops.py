@@ -13,8 +13,9 @@ import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.imagesets import single_pair
-from ..uw_stereo_addon.measurement import check_clicks, fit_plane, measure_height, measure_polyline, quality_problems
+from ..uw_stereo_addon.imagesets import load_grey, single_pair
+from ..uw_stereo_addon.measurement import (check_clicks, epipolar_curve, fit_plane, measure_height, measure_polyline,
+                                           quality_problems, refine_along_curve)
 from ..uw_stereo_addon.tables import write_table
 from .rig_store import load_stored_rig, stored_rig_text
 
@@ -78,6 +79,9 @@ class _ClickInputs:
     right_image: bpy.props.StringProperty(name="Right Image", subtype='FILE_PATH')
     points: bpy.props.StringProperty(name="Points", description="'xl yl xr yr; ...' ORIGINAL pixels of each point")
     label: bpy.props.StringProperty(name="Label", default="")
+    refine: bpy.props.BoolProperty(name="Refine Right Clicks", default=False,
+                                   description="Move each right click to the best template match along the epipolar "
+                                               "curve of its left click (needs the images)")
 
     @classmethod
     def poll(cls, context):
@@ -94,6 +98,17 @@ class _ClickInputs:
         q = parse_points(self.points)
         s = context.scene.uw_stereo
         warnings = check_clicks(rig, q[:, :2], q[:, 2:], max_curve_px=s.max_curve_px)
+        if self.refine:
+            if not (self.left_image and self.right_image):
+                raise UWStereoError("refining the right clicks needs the left and right images")
+            left, right = load_grey(bpy.path.abspath(self.left_image)), load_grey(bpy.path.abspath(self.right_image))
+            for k in range(len(q)):
+                curve = epipolar_curve(rig, q[k, :2])
+                found, score = refine_along_curve(left, right, q[k, :2], curve, q[k, 2:])
+                if score < 0.7:
+                    warnings.append(f"point {k + 1}: the best match along the curve correlates only {score:.2f}; "
+                                    f"check the right click")
+                q[k, 2:] = found
         return rig, q, warnings
 
     def _store(self, context, kind, value_m, sigma_m, sigma_pixels_m, sigma_cal_m, q, points, gap_m, reproj_px):

@@ -217,3 +217,35 @@ def measure_height(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.
     sigma = float(np.sqrt(n @ tri.covariance[0] @ n + base_var))
     return Height(height_m=height, sigma_m=sigma, plane=plane, top=tri.points[0], foot=tri.points[0] - height * n,
                   max_gap_m=float(np.max(tri.gap)), max_reprojection_px=float(np.max(tri.reprojection_px)))
+
+
+def refine_along_curve(left_image: np.ndarray, right_image: np.ndarray, left_px, curve: np.ndarray, right_guess, *,
+                       half: int = 10, search_px: float = 30.0) -> tuple[np.ndarray, float]:
+    """The right-image match of ``left_px`` on its epipolar ``curve`` (M, 2), near ``right_guess``:
+    the patch of (2 half + 1)^2 px around the left point compared (normalised cross-correlation)
+    with patches centred on the curve, resampled every 0.25 px within ``search_px`` of the guess.
+    Returns (right px (2,), correlation). Grey uint8 or float images (H, W)."""
+    import cv2
+
+    c = curve[np.all(np.isfinite(curve), axis=1)]
+    if len(c) < 2:
+        raise MeasurementError("the epipolar curve of this point is not in the right image")
+    seg = np.linalg.norm(np.diff(c, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    fine = np.arange(0.0, arc[-1], 0.25)
+    pts = np.column_stack([np.interp(fine, arc, c[:, 0]), np.interp(fine, arc, c[:, 1])])
+    pts = pts[np.linalg.norm(pts - np.asarray(right_guess, float), axis=1) <= search_px]
+    if len(pts) == 0:
+        raise MeasurementError(f"the right click is more than {search_px:g} px from the epipolar curve")
+    size = (2 * half + 1, 2 * half + 1)
+    template = cv2.getRectSubPix(np.ascontiguousarray(left_image, np.float32), size,
+                                 tuple(float(v) for v in left_px)).ravel()
+    template = template - template.mean()
+    right = np.ascontiguousarray(right_image, np.float32)
+    scores = np.empty(len(pts))
+    for k, p in enumerate(pts):  # a few hundred patches along a curve, not pixels of an image
+        patch = cv2.getRectSubPix(right, size, (float(p[0]), float(p[1]))).ravel()
+        patch = patch - patch.mean()
+        scores[k] = float(template @ patch) / max(np.linalg.norm(template) * np.linalg.norm(patch), 1e-12)
+    best = int(np.argmax(scores))
+    return pts[best], float(scores[best])

@@ -152,3 +152,10 @@ def test_measurements_on_a_model(addon):
     assert "object recovered was deleted (the values are kept)" in labels
     with pytest.raises(RuntimeError, match="select a mesh"):
         bpy.ops.uw_stereo.model_length()
+
+
+def test_refine_needs_the_images(scene):
+    rig, _, _ = scene
+    _, _, text = clicks(rig, np.array([[0.1, 0.05, 2.0], [0.6, 0.05, 2.1]]))
+    with pytest.raises(RuntimeError, match="needs the left and right images"):
+        bpy.ops.uw_stereo.measure_length(points=text, refine=True)

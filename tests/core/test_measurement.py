@@ -12,7 +12,7 @@ from conftest import REPO
 
 from uw_stereo_addon.examples import example_rig
 from uw_stereo_addon.measurement import (MeasurementError, curve_distance_px, epipolar_curve, fit_plane, heights_above,
-                                         measure_polyline)
+                                         measure_polyline, refine_along_curve)
 from uw_stereo_addon.tables import TableError, read_columns, write_table
 from uw_stereo_addon.triangulation import triangulate
 from uw_stereo_addon.uncertainty import calibration_sigma, perturbed
@@ -164,3 +164,34 @@ def test_cli_triangulate_and_measure_agree_with_the_core(tmp_path, rng):
         assert lengths["sigma_mm"][row] == pytest.approx(core.sigma_m * 1e3, rel=1e-6)
     bad = cli("measure", "--rig", rig_file, "--points", tmp_path / "pairs.csv", "--out", tmp_path / "x.csv")
     assert bad.returncode == 2 and "no column xl1" in bad.stderr
+
+
+def test_template_refinement_finds_the_match_on_the_curve(rng):
+    """A textured plane imaged by both cameras through the ports (exact projections via remap):
+    a right click 4 px off along the curve is brought back to within 0.3 px."""
+    import cv2
+
+    rig = example_rig("thick_far").scaled(0.5)
+    w, h = rig.left.image_size
+    texture = cv2.GaussianBlur((rng.random((600, 600)) * 255).astype(np.float32), (0, 0), 2.0)
+    # the image of the plane z = 1.5 m, texel (u, v) at X = ((u - 300) / 400, (v - 300) / 400, 1.5) m
+    def render(cam, to_cam):
+        px = np.stack(np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float)), axis=-1).reshape(-1, 2)
+        rays = cam.backproject(px)
+        o, d = to_cam(rays.origins, rays.directions)
+        s = (1.5 - o[:, 2]) / d[:, 2]
+        X = o + s[:, None] * d
+        mx = (X[:, 0] * 400 + 300).reshape(h, w).astype(np.float32)
+        my = (X[:, 1] * 400 + 300).reshape(h, w).astype(np.float32)
+        return cv2.remap(texture, mx, my, cv2.INTER_CUBIC)
+    left = render(rig.left, lambda o, d: (o, d))
+    right = render(rig.right, lambda o, d: (rig.left_from_right(o), d @ rig.R))
+    X = np.array([[0.05, -0.03, 1.5]])
+    pl, pr = project_pair(rig, X)
+    curve = epipolar_curve(rig, pl[0], (0.5, 6.0), samples=400)
+    direction = np.diff(curve[~np.isnan(curve[:, 0])], axis=0).mean(axis=0)
+    guess = pr[0] + 4.0 * direction / np.linalg.norm(direction)
+    found, score = refine_along_curve(left, right, pl[0], curve, guess)
+    assert np.linalg.norm(found - pr[0]) < 0.3 and score > 0.9
+    with pytest.raises(MeasurementError, match="more than 30 px"):
+        refine_along_curve(left, right, pl[0], curve, pr[0] + [0.0, 200.0])
