@@ -1,8 +1,9 @@
 """Correction and rectification (issue 5): accuracy on Cycles renders, speed and memory at 20 MP.
 
-Accuracy: for each housing (thin port at the lens, thick tilted port far from it) a chessboard set
-at 0.5-4 m is rendered at 1600x1200 by scripts/render_stereo_set.py (skipped when the folder exists
-in --work). The board corners are detected in the ORIGINAL images and mapped exactly into the
+Accuracy: for each housing (thin port at the lens, thick tilted port far from it) two chessboard
+sets are rendered at 1600x1200 by scripts/render_stereo_set.py (skipped when the folder exists in
+--work): 40 mm squares over 0.5-4 m (whole boards in both views only fit from about 1.9 m) and 20 mm
+squares over 0.5-1.5 m, so the whole range is covered. The board corners are detected in the ORIGINAL images and mapped exactly into the
 rectified images; their vertical disparity (|y_left - y_right|, px) is the figure. Rectifications:
 corrected with the best-fit virtual centre (default), corrected with the camera centre (seed 000's
 reference-distance method), and the in-air pinhole model used unchanged (uncorrected; seed 000 Fig.
@@ -42,20 +43,23 @@ from uw_stereo_addon.targets import parse_target  # noqa: E402
 
 HOUSINGS = ("thin_close", "thick_far")
 RANGE_M = (0.5, 4.0)
-TARGET = "chessboard:9x6:40"
-BINS_M = ((0.5, 1.0), (1.0, 2.0), (2.0, 4.0))
+SETS = {"range": ("chessboard:9x6:40", 14, 0.5, 4.0, 5), "near": ("chessboard:9x6:20", 10, 0.5, 1.5, 6)}
+BINS_M = ((0.5, 1.0), (1.0, 2.0), (2.0, 4.1))
 
 
-def render_missing(work: Path, housing: str, samples: int) -> Path:
-    folder = work / f"{housing}_range"
-    if not (folder / "ground_truth.json").is_file():
-        rig_file = work / f"{housing}.json"
-        example_rig(housing).save_json(rig_file, overwrite=True)
-        subprocess.run([sys.executable, str(REPO / "scripts" / "render_stereo_set.py"), "--rig", str(rig_file),
-                        "--target", TARGET, "--poses", "14", "--near", str(RANGE_M[0]), "--far", str(RANGE_M[1]),
-                        "--max-tilt", "30", "--seed", "5", "--samples", str(samples), "--out", str(folder),
-                        "--overwrite"], check=True, capture_output=True)
-    return folder
+def render_missing(work: Path, housing: str, samples: int) -> list[Path]:
+    folders = []
+    for name, (target, poses, near, far, seed) in SETS.items():
+        folder = work / f"{housing}_{name}"
+        if not (folder / "ground_truth.json").is_file():
+            rig_file = work / f"{housing}.json"
+            example_rig(housing).save_json(rig_file, overwrite=True)
+            subprocess.run([sys.executable, str(REPO / "scripts" / "render_stereo_set.py"), "--rig", str(rig_file),
+                            "--target", target, "--poses", str(poses), "--near", str(near), "--far", str(far),
+                            "--max-tilt", "30", "--seed", str(seed), "--samples", str(samples), "--out", str(folder),
+                            "--overwrite"], check=True, capture_output=True)
+        folders.append(folder)
+    return folders
 
 
 def in_air(rig: StereoRig) -> StereoRig:
@@ -65,8 +69,9 @@ def in_air(rig: StereoRig) -> StereoRig:
 
 def corners(folder: Path):
     """Matched corners of every stereo view: (left px, right px, exact left, exact right, depth m)."""
-    gt = {im["name"]: im for im in json.loads((folder / "ground_truth.json").read_text())["images"]}
-    det = detect_set(read_stereo_set(folder), parse_target(TARGET))
+    data = json.loads((folder / "ground_truth.json").read_text())
+    gt = {im["name"]: im for im in data["images"]}
+    det = detect_set(read_stereo_set(folder), parse_target(data["target"]["spec"]))
     rows = {k: [] for k in ("left", "right", "exact_left", "exact_right", "depth")}
     for v in det.stereo_views:
         im = gt[v.name]
@@ -83,9 +88,10 @@ def vertical_disparity(rect, left, right) -> np.ndarray:
 
 
 def accuracy(work: Path, housing: str, samples: int) -> dict:
-    folder = render_missing(work, housing, samples)
-    rig = StereoRig.from_dict(json.loads((folder / "ground_truth.json").read_text())["rig"])
-    c = corners(folder)
+    folders = render_missing(work, housing, samples)
+    rig = StereoRig.from_dict(json.loads((folders[0] / "ground_truth.json").read_text())["rig"])
+    sets = [corners(f) for f in folders]
+    c = {k: np.concatenate([s[k] for s in sets]) for k in sets[0]}
     methods = {"corrected, best-fit centre": rectify(rig, RANGE_M),
                "corrected, camera centre (seed 000)": rectify(rig, RANGE_M, centre="camera"),
                "in-air pinhole model (uncorrected)": rectify(in_air(rig), RANGE_M, require_housings=False)}
@@ -176,7 +182,8 @@ def main():
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     if not args.render:
-        missing = [h for h in args.housings if not (work / f"{h}_range" / "ground_truth.json").is_file()]
+        missing = [h for h in args.housings for name in SETS
+                   if not (work / f"{h}_{name}" / "ground_truth.json").is_file()]
         if missing:
             parser.error(f"no rendered sets for {', '.join(missing)} in {work}; pass --render")
     results = [accuracy(work, h, args.samples) for h in args.housings]
