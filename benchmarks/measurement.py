@@ -6,7 +6,8 @@ covariance) measures
 
 - the 500 mm scale bar in every rendered pose (0.8-3.5 m): its ends clicked 1 px off and refined with
   cv2.cornerSubPix in the ORIGINAL images, triangulated exactly; the error against 500 mm, the
-  reported sigma (clicks at ``--bar-sigma`` px plus the calibration covariance), and the spread of
+  reported sigma (clicks at ``--bar-sigma`` px, by default the refined ends' own RMS offset from their
+  exact projections, plus the calibration covariance), and the spread of
   the standardised errors error / sigma (near 1 when the sigma is honest);
 - specimen heights (seed 002's plate: cones 25 mm, domes 25 / 35 / 40 mm) in 40 plate poses at
   0.6-1.5 m drawn by the renders' pose sampler: apex and 8 points on the plate's border "clicked"
@@ -38,16 +39,20 @@ from uw_stereo_addon.targets import Specimens  # noqa: E402
 BINS_M = ((0.8, 1.5), (1.5, 2.5), (2.5, 3.6))
 
 
-def bar(work: Path, housing: str, rig: StereoRig, pixel_sigma: float) -> dict:
+def bar(work: Path, housing: str, rig: StereoRig, pixel_sigma: float | None) -> dict:
     depths, ends = bar_ends(work / f"{housing}_bar")
     lefts, rights = ends["clicked"]
+    # the click noise: given, or that of the refined clicks against the exact projections (what a
+    # user would find by clicking targets of known position, e.g. the calibration board's corners)
+    offsets = np.concatenate([(lefts - ends["exact"][0]).ravel(), (rights - ends["exact"][1]).ravel()])
+    pixel_sigma = pixel_sigma or float(np.sqrt(np.mean(offsets**2)))
     rows = []
     for depth, l, r in zip(depths, lefts, rights):
         m = measure_polyline(rig, l, r, pixel_sigma=pixel_sigma)
-        rows.append((depth, (m.length_m - 0.5) * 1e3, m.sigma_m * 1e3, m.sigma_calibration_m * 1e3))
+        rows.append((depth, (m.length_m - 0.5) * 1e3, m.sigma_m * 1e3, (m.sigma_calibration_m or 0.0) * 1e3))
     d, err, sig, sig_cal = (np.array(v) for v in zip(*sorted(rows)))
     z = err / sig
-    return {"depth_m": d.tolist(), "error_mm": err.tolist(), "sigma_mm": sig.tolist(),
+    return {"pixel_sigma_px": pixel_sigma, "depth_m": d.tolist(), "error_mm": err.tolist(), "sigma_mm": sig.tolist(),
             "sigma_calibration_mm": sig_cal.tolist(), "z": z.tolist(),
             "mean_abs_pct": float(np.mean(np.abs(err)) / 5), "max_abs_pct": float(np.max(np.abs(err)) / 5),
             "z_spread": float(np.sqrt(np.mean(z**2))),
@@ -85,9 +90,11 @@ def specimens(housing: str, truth: StereoRig, rig: StereoRig, click_sigma: float
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--work", required=True, help="the calibration benchmark's folder (renders and rigs)")
-    parser.add_argument("--bar-sigma", type=float, default=0.05,
-                        help="pixel sigma of a refined bar-end click (px; the render oracle's detection RMS)")
-    parser.add_argument("--click-sigma", type=float, nargs="+", default=[0.1, 0.3], help="specimen click noise (px)")
+    parser.add_argument("--bar-sigma", type=float,
+                        help="pixel sigma of a refined bar-end click (px; default: the RMS of the refined ends "
+                             "against their exact projections)")
+    parser.add_argument("--click-sigma", type=float, nargs="+", default=[0.05, 0.1, 0.3],
+                        help="specimen click noise (px)")
     parser.add_argument("--housings", nargs="+", default=list(HOUSINGS), choices=HOUSINGS)
     args = parser.parse_args()
     work = Path(args.work)
@@ -97,12 +104,13 @@ def main():
         truth = StereoRig.from_dict(json.loads((work / f"{housing}_bar" / "ground_truth.json").read_text())["rig"])
         results.append({"housing": housing, "bar": bar(work, housing, rig, args.bar_sigma),
                         "specimens": [specimens(housing, truth, rig, s) for s in args.click_sigma]})
-    lines = ["| housing | 500 mm bar: mean abs / max error (%) | by distance: mean abs / max / mean sigma (%) "
-             "| error / sigma spread (1 = honest) |", "|---|---|---|---:|"]
+    lines = ["| housing | click sigma (px) | 500 mm bar: mean abs / max error (%) | by distance: mean abs / max / "
+             "mean sigma (%) | error / sigma spread (1 = honest) |", "|---|---:|---|---|---:|"]
     for r in results:
         b = r["bar"]
         bins = ", ".join(f"{k}: {v[0]:.3f} / {v[1]:.3f} / {v[2]:.3f}" for k, v in b["bins"].items())
-        lines.append(f"| {r['housing']} | {b['mean_abs_pct']:.3f} / {b['max_abs_pct']:.3f} | {bins} | {b['z_spread']:.2f} |")
+        lines.append(f"| {r['housing']} | {b['pixel_sigma_px']:.3f} | {b['mean_abs_pct']:.3f} / {b['max_abs_pct']:.3f} "
+                     f"| {bins} | {b['z_spread']:.2f} |")
     lines += ["", "| housing | click noise (px) | specimen heights | error mean abs / max / RMS (mm) | within 0.5 mm "
               "| mean sigma (mm) | error / sigma spread |", "|---|---:|---:|---|---:|---:|---:|"]
     for r in results:
