@@ -2,10 +2,10 @@
 
 import bpy
 
-from . import calibrate_ops, correct_ops, measure_ops, overlay, properties, rig_ops, scene_ops
+from . import calibrate_ops, click_tool, correct_ops, measure_ops, overlay, properties, rig_ops, scene_ops
 
 classes = (properties.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
-           + measure_ops.classes)
+           + measure_ops.classes + click_tool.classes)
 
 
 def register():

@@ -115,6 +115,12 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
                                         description="Reject a point whose two rays pass farther apart (0: off)")
     max_sigma_pct: bpy.props.FloatProperty(name="Max Sigma (%)", default=2.0, min=0.0,
                                            description="Reject a length whose sigma is a larger share of it (0: off)")
+    click_left_image: bpy.props.StringProperty(name="Left Image", subtype='FILE_PATH',
+                                               description="Left image of the pair to click in (Image Editor)")
+    click_right_image: bpy.props.StringProperty(name="Right Image", subtype='FILE_PATH',
+                                                description="Right image of the pair to click in")
+    click_refine: bpy.props.BoolProperty(name="Refine Right Clicks", default=True,
+                                         description="Template matching along the epipolar curve")
     base_plane: bpy.props.FloatVectorProperty(name="Base Plane", size=4, default=(0.0, 0.0, 0.0, 0.0),
                                               description="n_x, n_y, n_z, d (object frame, m) of the last fitted plane")
     base_plane_object: bpy.props.StringProperty(description="The object the base plane was fitted on")

@@ -32,6 +32,11 @@ class UWSTEREO_PT_measure(SidebarPanel, bpy.types.Panel):
         col.prop(s, "max_gap_mm")
         col.prop(s, "max_sigma_pct")
         col.prop(s, "max_curve_px")
+        col = layout.column(align=True)
+        col.prop(s, "click_left_image")
+        col.prop(s, "click_right_image")
+        col.prop(s, "click_refine")
+        layout.label(text="In an Image Editor: sidebar > UW Stereo > Click Points", icon='RESTRICT_SELECT_OFF')
         row = layout.row(align=True)
         row.operator("uw_stereo.measure_length", icon='DRIVER_DISTANCE')
         row.operator("uw_stereo.measure_height", icon='EMPTY_SINGLE_ARROW')
@@ -59,4 +64,25 @@ class UWSTEREO_PT_measure(SidebarPanel, bpy.types.Panel):
                 box.label(text=problem, icon='ERROR')
 
 
-classes = (UWSTEREO_UL_measurements, UWSTEREO_PT_measure)
+class UWSTEREO_PT_click(bpy.types.Panel):
+    """The Image Editor's UW Stereo tab: where clicking starts."""
+
+    bl_label = "UW Stereo"
+    bl_idname = "UWSTEREO_PT_click"
+    bl_space_type = 'IMAGE_EDITOR'
+    bl_region_type = 'UI'
+    bl_category = "UW Stereo"
+
+    def draw(self, context):
+        layout = self.layout
+        s = context.scene.uw_stereo
+        col = layout.column(align=True)
+        col.prop(s, "click_left_image")
+        col.prop(s, "click_right_image")
+        col.prop(s, "click_refine")
+        layout.operator("uw_stereo.click_points", icon='RESTRICT_SELECT_OFF')
+        if s.rig_text not in bpy.data.texts:
+            layout.label(text="Calibrate or load a rig first", icon='INFO')
+
+
+classes = (UWSTEREO_UL_measurements, UWSTEREO_PT_measure, UWSTEREO_PT_click)

@@ -159,3 +159,22 @@ def test_refine_needs_the_images(scene):
     _, _, text = clicks(rig, np.array([[0.1, 0.05, 2.0], [0.6, 0.05, 2.1]]))
     with pytest.raises(RuntimeError, match="needs the left and right images"):
         bpy.ops.uw_stereo.measure_length(points=text, refine=True)
+
+
+def test_click_tool_coordinates_and_panel(scene, tmp_path):
+    from importlib import import_module
+
+    from conftest import ADDON
+
+    tool = import_module(f"{ADDON}.operators.click_tool")
+    px = np.array([[0.0, 0.0], [1599.0, 1199.0], [799.5, 599.5]])
+    uv = tool.image_to_view(px, (1600, 1200))
+    np.testing.assert_allclose(uv[2], [0.5, 0.5])
+    np.testing.assert_allclose(uv[0], [0.5 / 1600, 1 - 0.5 / 1200])
+    np.testing.assert_allclose(tool.view_to_image(uv, (1600, 1200)), px, atol=1e-9)
+    assert not bpy.ops.uw_stereo.click_points.poll()  # needs an Image Editor and both images
+    s = bpy.context.scene.uw_stereo
+    _, _, (left, right) = scene
+    s.click_left_image, s.click_right_image = str(left), str(right)
+    drawn = _draw(bpy.types.UWSTEREO_PT_click)
+    assert ("operator", "uw_stereo.click_points") in drawn
