@@ -26,6 +26,14 @@ class UWSTEREO_PG_measurement(bpy.types.PropertyGroup):
     rig_digest: bpy.props.StringProperty(description="SHA-1 of the rig the measurement was made with")
 
 
+class UWSTEREO_PG_pair(bpy.types.PropertyGroup):
+    """One imported stereo pair: its key and the two image files (image datablocks of the same paths)."""
+
+    name: bpy.props.StringProperty(name="Pair")
+    left: bpy.props.StringProperty(name="Left", subtype='FILE_PATH')
+    right: bpy.props.StringProperty(name="Right", subtype='FILE_PATH')
+
+
 class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     """Per-scene settings of UW Stereo (stored in the .blend)."""
 
@@ -73,6 +81,32 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
                                      default=0, min=0, max=200000)
     output_dir: bpy.props.StringProperty(name="Output", description="Stereo-set folder to write (left/, right/)",
                                          subtype='DIR_PATH', default="//stereo_set")
+    # ---- import
+    import_mode: bpy.props.EnumProperty(
+        name="Pairing", default='FOLDERS',
+        items=[('FOLDERS', "left/ and right/", "One folder holding left/ and right/ with the same file names"),
+               ('PATTERN', "Name Patterns", "One folder; left and right told apart by name patterns"),
+               ('INDEX', "By Index", "Two folders; the k-th image of each (natural name order)"),
+               ('TIME', "By EXIF Time", "Two folders of JPEGs; by capture time (clock offset found)"),
+               ('VIDEO', "Two Videos", "Frame pairs of two videos (frame offset given or found from a flash)")])
+    import_folder: bpy.props.StringProperty(name="Folder", subtype='DIR_PATH')
+    import_pattern: bpy.props.StringProperty(name="Patterns", default="left*,right*",
+                                             description="Left and right name globs, comma separated")
+    import_left: bpy.props.StringProperty(name="Left", subtype='FILE_PATH', description="Left folder or video")
+    import_right: bpy.props.StringProperty(name="Right", subtype='FILE_PATH', description="Right folder or video")
+    import_tolerance_s: bpy.props.FloatProperty(name="Tolerance (s)", default=0.2, min=0.0,
+                                                description="Largest capture-time difference of a pair")
+    video_offset: bpy.props.IntProperty(name="Frame Offset", default=0,
+                                        description="Right frame number minus left frame number of the same moment")
+    video_find_offset: bpy.props.BoolProperty(name="Find Offset From a Flash", default=False)
+    video_step: bpy.props.IntProperty(name="Every Nth Frame", default=25, min=1)
+    video_out: bpy.props.StringProperty(name="Frames Folder", subtype='DIR_PATH', default="//frames",
+                                        description="Where the frame pairs are written (left/, right/)")
+    import_pack: bpy.props.BoolProperty(name="Pack Pixels", default=False,
+                                        description="Store the images' pixels in the .blend (large files)")
+    pairs: bpy.props.CollectionProperty(type=UWSTEREO_PG_pair)
+    active_pair: bpy.props.IntProperty(default=0, min=0)
+    import_report: bpy.props.StringProperty(description="What the last import paired and left out")
     # ---- calibration
     air_set: bpy.props.StringProperty(name="In Air", subtype='DIR_PATH',
                                       description="In-air stereo set (a folder with left/ and right/)")
@@ -128,7 +162,7 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
                                           description="Warn when a right click is farther from the epipolar curve")
 
 
-classes = (UWSTEREO_PG_measurement, UWSTEREO_PG_settings)
+classes = (UWSTEREO_PG_measurement, UWSTEREO_PG_pair, UWSTEREO_PG_settings)
 
 
 def register_scene_settings():

@@ -2,9 +2,9 @@
 
 import bpy
 
-from . import calibrate_panel, correct_panel, measure_panel, render_panel, rig_panel
+from . import calibrate_panel, correct_panel, import_panel, measure_panel, render_panel, rig_panel
 
-classes = (rig_panel.classes + calibrate_panel.classes + correct_panel.classes + render_panel.classes
+classes = (import_panel.classes + rig_panel.classes + calibrate_panel.classes + correct_panel.classes + render_panel.classes
            + measure_panel.classes)
 
 

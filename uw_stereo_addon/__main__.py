@@ -10,7 +10,8 @@ Commands:
 - ``calibrate``: in-air and underwater refractive calibration from two stereo sets, with a report;
 - ``correct``: corrected and rectified images of one pair or a whole set, with the residual maps;
 - ``triangulate``: pixel pairs (CSV) -> 3-D points with sigma and quality (CSV);
-- ``measure``: pairs of points clicked in both images (CSV) -> lengths with sigma (CSV).
+- ``measure``: pairs of points clicked in both images (CSV) -> lengths with sigma (CSV);
+- ``video-frames``: frame pairs of two videos (offset given or found from a flash) -> a stereo set.
 
 Errors in the input are reported in one line on stderr with exit status 2.
 """
@@ -219,6 +220,17 @@ def cmd_measure(args) -> int:
     return 0
 
 
+def cmd_video_frames(args) -> int:
+    from .video import extract_pairs, flash_offset
+
+    offset = flash_offset(args.left, args.right) if args.flash else args.offset
+    print(f"frame offset {offset:+d}" + (" (found from the flash)" if args.flash else ""), flush=True)
+    names = extract_pairs(args.left, args.right, args.out, offset=offset, step=args.step, max_pairs=args.max_pairs,
+                          overwrite=args.overwrite)
+    print(f"wrote {len(names)} frame pairs to {Path(args.out) / 'left'} and {Path(args.out) / 'right'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m uw_stereo_addon", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -303,6 +315,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_measure)
+
+    p = sub.add_parser("video-frames", help="frame pairs of two synchronised videos -> a stereo set folder")
+    p.add_argument("--left", required=True, help="left video file")
+    p.add_argument("--right", required=True, help="right video file")
+    p.add_argument("--offset", type=int, default=0, help="right frame number minus left frame number (default 0)")
+    p.add_argument("--flash", action="store_true", help="find the offset from a flash both cameras saw")
+    p.add_argument("--step", type=int, default=25, help="every Nth frame (default 25)")
+    p.add_argument("--max-pairs", type=int, help="stop after this many pairs")
+    p.add_argument("--out", required=True, help="output stereo set folder (left/, right/)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing frames")
+    p.set_defaults(func=cmd_video_frames)
 
     p = sub.add_parser("water-index", help="refractive index of water (Quan & Fry 1995)")
     p.add_argument("--temperature", type=float, default=20.0, help="degC (0-30)")

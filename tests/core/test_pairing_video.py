@@ -118,3 +118,20 @@ def test_video_pairs_with_flash_offset(tmp_path):
     dark = write_video(tmp_path / "dark.avi", flash_at=100)
     with pytest.raises(VideoError, match="no flash found"):
         flash_offset(dark, right)
+
+
+def test_cli_video_frames(tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    left = write_video(tmp_path / "left.avi", flash_at=8)
+    right = write_video(tmp_path / "right.avi", flash_at=6)
+    run = [sys.executable, "-m", "uw_stereo_addon", "video-frames", "--left", str(left), "--right", str(right),
+           "--flash", "--step", "10", "--out", str(tmp_path / "set")]
+    out = subprocess.run(run, cwd=REPO, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "frame offset -2" in out.stdout and len(read_stereo_set(tmp_path / "set")) == 3
+    again = subprocess.run(run, cwd=REPO, capture_output=True, text=True)
+    assert again.returncode == 2 and "already exists" in again.stderr
