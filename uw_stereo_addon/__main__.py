@@ -172,18 +172,26 @@ PAIR_COLUMNS = ("xl", "yl", "xr", "yr")
 def cmd_triangulate(args) -> int:
     from .tables import read_columns, write_table
     from .triangulation import triangulate
+    from .uncertainty import calibration_sigma
 
     rig = StereoRig.load_json(args.rig)
     c = read_columns(args.pairs, PAIR_COLUMNS)
     tri = triangulate(rig, np.column_stack([c["xl"], c["yl"]]), np.column_stack([c["xr"], c["yr"]]),
                       pixel_sigma=args.pixel_sigma)
     sig = np.sqrt(np.diagonal(tri.covariance, axis1=1, axis2=2))
+    # the calibration's share, where the rig carries its covariance (per coordinate, added in quadrature)
+    left_px, right_px = np.column_stack([c["xl"], c["yl"]]), np.column_stack([c["xr"], c["yr"]])
+    sig_cal = calibration_sigma(rig, lambda r: triangulate(r, left_px, right_px).points)
+    if sig_cal is not None:
+        sig = np.sqrt(sig**2 + sig_cal**2)
     out = dict(c)
     out.update({"X_m": tri.points[:, 0], "Y_m": tri.points[:, 1], "Z_m": tri.points[:, 2],
                 "sigma_X_m": sig[:, 0], "sigma_Y_m": sig[:, 1], "sigma_Z_m": sig[:, 2],
                 "gap_mm": tri.gap * 1e3, "reprojection_px": tri.reprojection_px, "valid": tri.valid.astype(int)})
     write_table(args.out, out, overwrite=args.overwrite)
-    print(f"{int(tri.valid.sum())} of {len(tri.valid)} pairs triangulated (left camera frame, m); wrote {args.out}")
+    share = "pixel noise and calibration" if sig_cal is not None else "pixel noise only (the rig has no covariance)"
+    print(f"{int(tri.valid.sum())} of {len(tri.valid)} pairs triangulated (left camera frame, m; sigmas: {share}); "
+          f"wrote {args.out}")
     if not tri.valid.all():
         print(f"warning: {int((~tri.valid).sum())} pair(s) do not triangulate in front of both cameras (valid 0)")
     return 0
@@ -299,7 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.set_defaults(func=cmd_correct)
 
-    p = sub.add_parser("triangulate", help="pixel pairs (CSV xl,yl,xr,yr) -> X,Y,Z (m, left camera) with sigma")
+    p = sub.add_parser("triangulate", help="pixel pairs (CSV xl,yl,xr,yr) -> X,Y,Z (m, left camera) with sigma "
+                                          "(pixel noise + the calibration's covariance)")
     p.add_argument("--rig", required=True, help="the underwater calibration (rig JSON)")
     p.add_argument("--pairs", required=True, help="CSV with columns xl, yl, xr, yr: ORIGINAL pixels (OpenCV)")
     p.add_argument("--pixel-sigma", type=float, default=0.3, help="pixel noise of the matches (px, default 0.3)")

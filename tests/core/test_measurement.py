@@ -195,3 +195,19 @@ def test_template_refinement_finds_the_match_on_the_curve(rng):
     assert np.linalg.norm(found - pr[0]) < 0.3 and score > 0.9
     with pytest.raises(MeasurementError, match="more than 30 px"):
         refine_along_curve(left, right, pl[0], curve, pr[0] + [0.0, 200.0])
+
+
+def test_cli_triangulate_adds_the_calibration_share(tmp_path):
+    rig = replace(example_rig("thick_far"), metadata={"parameter_covariance": {
+        "names": ["left.d_m", "left.fx"], "matrix": np.diag([4e-6, 1.0]).tolist()}})
+    rig_file = rig.save_json(tmp_path / "rig.json")
+    X = np.array([[0.1, 0.0, 1.5], [-0.2, 0.1, 2.5]])
+    pl, pr = project_pair(rig, X)
+    write_table(tmp_path / "pairs.csv", {"xl": pl[:, 0], "yl": pl[:, 1], "xr": pr[:, 0], "yr": pr[:, 1]})
+    out = cli("triangulate", "--rig", rig_file, "--pairs", tmp_path / "pairs.csv", "--out", tmp_path / "xyz.csv")
+    assert out.returncode == 0 and "pixel noise and calibration" in out.stdout
+    with_cal = read_columns(tmp_path / "xyz.csv", ("sigma_Z_m",))["sigma_Z_m"]
+    pixel_only = np.sqrt(triangulate(rig, pl, pr).covariance[:, 2, 2])
+    cal = calibration_sigma(rig, lambda r: triangulate(r, pl, pr).points)[:, 2]
+    assert np.all(cal > 0) and np.all(with_cal > pixel_only)
+    np.testing.assert_allclose(with_cal, np.hypot(pixel_only, cal), rtol=1e-6)
