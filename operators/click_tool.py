@@ -101,8 +101,14 @@ class UWSTEREO_OT_click_points(bpy.types.Operator):
         if event.type in ('RET', 'NUMPAD_ENTER') and event.value == 'PRESS':
             return self._measure(context)
         if event.type == 'LEFTMOUSE' and event.value == 'PRESS':
-            uv = context.region.view2d.region_to_view(event.mouse_region_x, event.mouse_region_y)
+            region = context.region
+            if not (0 <= event.mouse_region_x < region.width and 0 <= event.mouse_region_y < region.height):
+                return {'PASS_THROUGH'}  # a click on the header, the sidebar or another editor
+            uv = region.view2d.region_to_view(event.mouse_region_x, event.mouse_region_y)
             px = view_to_image(uv, self.rig.left.image_size)
+            if not self.rig.left.pinhole.in_image(px):
+                self.report({'WARNING'}, "click inside the image")
+                return {'RUNNING_MODAL'}
             if len(self.left) == len(self.right):
                 self.left.append(px)
                 try:

@@ -40,8 +40,10 @@ def pair_images(s) -> tuple[object, list[str], str]:
     if mode == 'TIME':
         stereo_set, unpaired = pair_by_time(left, right, tolerance_s=s.import_tolerance_s)
         return stereo_set, unpaired, ""
-    offset = flash_offset(left, right) if s.video_find_offset else s.video_offset
+    if s.video_out.startswith("//") and not bpy.data.filepath:
+        raise UWStereoError("save the .blend first (the frames folder is relative to it) or give an absolute folder")
     out = Path(bpy.path.abspath(s.video_out))
+    offset = flash_offset(left, right) if s.video_find_offset else s.video_offset
     extract_pairs(left, right, out, offset=offset, step=s.video_step, overwrite=False)
     return read_stereo_set(out), [], f"frame offset {offset:+d}" + (" (from a flash)" if s.video_find_offset else "")
 
@@ -60,12 +62,17 @@ class UWSTEREO_OT_import_set(bpy.types.Operator):
         except UWStereoError as e:
             self.report({'ERROR'}, str(e))
             return {'CANCELLED'}
+        try:  # every image first: an unreadable one leaves the previous import as it was
+            for left, right in zip(stereo_set.left_paths, stereo_set.right_paths):
+                _load_image(left, s.import_pack)
+                _load_image(right, s.import_pack)
+        except RuntimeError as e:
+            self.report({'ERROR'}, f"Blender cannot load an image of the set: {str(e).strip()}")
+            return {'CANCELLED'}
         s.pairs.clear()
         for name, left, right in zip(stereo_set.names, stereo_set.left_paths, stereo_set.right_paths):
             pair = s.pairs.add()
             pair.name, pair.left, pair.right = name, str(left), str(right)
-            _load_image(left, s.import_pack)
-            _load_image(right, s.import_pack)
         w, h = stereo_set.image_size
         parts = [f"{len(stereo_set)} pairs, {w}x{h} px"] + ([note] if note else [])
         if unpaired:

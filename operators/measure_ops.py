@@ -20,6 +20,7 @@ from ..uw_stereo_addon.tables import write_table
 from .rig_store import load_stored_rig, stored_rig_text
 
 COLLECTION = "UW Measurements"
+CURVE_RANGE_M = (0.1, 30.0)  # where a clicked point may be: the epipolar curve is searched over it
 CSV_COLUMNS = ("label", "kind", "source", "left_image", "right_image", "value_mm", "sigma_mm", "sigma_pixels_mm",
                "sigma_calibration_mm", "range_m", "gap_mm", "reprojection_px", "pixels", "points_m")
 
@@ -97,19 +98,20 @@ class _ClickInputs:
                                     f"is for {rig.left.image_size[0]}x{rig.left.image_size[1]} px")
         q = parse_points(self.points)
         s = context.scene.uw_stereo
-        warnings = check_clicks(rig, q[:, :2], q[:, 2:], max_curve_px=s.max_curve_px)
+        warnings = []
         if self.refine:
             if not (self.left_image and self.right_image):
                 raise UWStereoError("refining the right clicks needs the left and right images")
             left, right = load_grey(bpy.path.abspath(self.left_image)), load_grey(bpy.path.abspath(self.right_image))
             for k in range(len(q)):
-                curve = epipolar_curve(rig, q[k, :2])
+                curve = epipolar_curve(rig, q[k, :2], CURVE_RANGE_M)
                 found, score = refine_along_curve(left, right, q[k, :2], curve, q[k, 2:])
                 if score < 0.7:
                     warnings.append(f"point {k + 1}: the best match along the curve correlates only {score:.2f}; "
                                     f"check the right click")
                 q[k, 2:] = found
-        return rig, q, warnings
+        return rig, q, warnings + check_clicks(rig, q[:, :2], q[:, 2:], max_curve_px=s.max_curve_px,
+                                               depth_range_m=CURVE_RANGE_M)
 
     def _store(self, context, kind, value_m, sigma_m, sigma_pixels_m, sigma_cal_m, q, points, gap_m, reproj_px):
         s = context.scene.uw_stereo
@@ -247,7 +249,7 @@ classes = (UWSTEREO_OT_measure_length, UWSTEREO_OT_measure_height, UWSTEREO_OT_r
 
 # ---------------------------------------------------------------------- on the model
 def selected_points(context) -> tuple[object, np.ndarray]:
-    """The active mesh object and its selected vertices (N, 3) in its own frame (m), in the order
+    """The active mesh object and its selected vertices (N, 3) in world coordinates (m), in the order
     they were selected where Blender knows it (edit mode), else by index."""
     import bmesh
 
@@ -258,10 +260,11 @@ def selected_points(context) -> tuple[object, np.ndarray]:
         bm = bmesh.from_edit_mesh(obj.data)
         ordered = [v for v in bm.select_history if isinstance(v, bmesh.types.BMVert)]
         rest = [v for v in bm.verts if v.select and v not in ordered]
-        pts = np.array([tuple(v.co) for v in ordered + rest])
+        cos = [v.co for v in ordered + rest]
     else:
-        pts = np.array([tuple(v.co) for v in obj.data.vertices if v.select])
-    return obj, pts.reshape(-1, 3)
+        cos = [v.co for v in obj.data.vertices if v.select]
+    # world coordinates (the object's scale and parents applied), metres as Blender's units are
+    return obj, np.array([tuple(obj.matrix_world @ co) for co in cos]).reshape(-1, 3)
 
 
 def _store_model(context, kind, label, obj, value_m, points) -> object:

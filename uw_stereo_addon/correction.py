@@ -97,7 +97,11 @@ class ViewMap:
         with np.errstate(divide="ignore", invalid="ignore"):
             s = (self.reference_depth_m - origins[..., 2]) / d[..., 2]
         X = origins + np.where(s > 0, s, np.nan)[..., None] * d
-        return self.camera.project(X).pixels
+        # outside the lens's field of view the distortion polynomial folds back onto the sensor:
+        # no original pixel there (beyond the sensor edge is fine: remap's border handles it)
+        v = self.camera.air_directions(X)
+        px = self.camera.pinhole.project(v)
+        return np.where(self.camera.pinhole.in_view(v)[..., None], px, np.nan)
 
     def from_original(self, pixels) -> np.ndarray:
         """Original pixels (..., 2) -> output pixels (..., 2), exact inverse of :meth:`to_original`."""
@@ -283,6 +287,7 @@ def residual_map(view: ViewMap, depth_range_m, *, grid_px: int = 8, depths: int 
     for z in 1.0 / np.linspace(1.0 / near, 1.0 / far, depths):
         with np.errstate(divide="ignore", invalid="ignore"):
             s = (z - rays.origins[..., 2]) / rays.directions[..., 2]
+        s = np.where(s > 0, s, np.nan)  # that depth is not in the water along this ray (tilted port edges)
         seen = view.project(rays.origins + s[..., None] * rays.directions)
         worst = np.fmax(worst, np.linalg.norm(seen - mapped, axis=-1))
     worst[~np.all(np.isfinite(mapped), axis=-1)] = np.nan

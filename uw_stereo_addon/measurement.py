@@ -66,6 +66,8 @@ def measure_polyline(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 
         raise MeasurementError(f"point(s) {bad} do not triangulate (rays that do not meet in front of both "
                                f"cameras): check that the right click is the same feature as the left one")
     X = tri.points
+    if np.any(np.linalg.norm(np.diff(X, axis=0), axis=1) < 1e-9):
+        raise MeasurementError("two consecutive points are the same point: click each point once")
     length = polyline_length(X)
     # pixel part: the gradient of the length with respect to each point, through its covariance
     seg = np.diff(X, axis=0)

@@ -109,12 +109,17 @@ def triangulate(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3, 
         step = np.linalg.solve(JtJ, np.einsum("nki,nk->ni", J, r)[..., None])[..., 0]
         X_new = Xv - step
         r_new = _residuals(rig, X_new, lv, rv)
-        better = np.nansum(r_new**2, axis=-1) < np.nansum(r**2, axis=-1)
+        with np.errstate(invalid="ignore"):  # a step to where a camera cannot image the point is never better
+            better = np.where(np.all(np.isfinite(r_new), axis=-1), np.sum(r_new**2, axis=-1), np.inf) < np.sum(r**2, axis=-1)
         Xv = np.where(better[:, None], X_new, Xv)
         r = np.where(better[:, None], r_new, r)
     cov = np.full((len(ql), 3, 3), np.nan)
     cov[idx] = np.linalg.inv(JtJ) * pixel_sigma**2
     X[idx] = Xv
+    good = np.all(np.isfinite(X), axis=-1)
+    good[good] &= in_water(rig, X[good])
+    valid &= good
+    X[~valid] = np.nan
     rms = np.full(len(ql), np.nan)
     rms[idx] = np.sqrt(np.mean(r**2, axis=-1))
     return Triangulation(X, cov, gap, rms, valid)

@@ -1,7 +1,7 @@
 """Stereo video: frame pairs from two video files, with a frame offset for synchronisation.
 
-:func:`flash_offset` finds the offset automatically from a flash (or any sudden change of light)
-that both cameras saw: the frame with the largest jump of mean brightness in each video.
+:func:`flash_offset` finds the offset automatically from a flash (or any sudden brightening) that
+both cameras saw: the frame with the largest rise of mean brightness in each video.
 :func:`extract_pairs` writes every ``step``-th left frame k and right frame k + offset as PNGs into
 ``out/left`` and ``out/right`` (names ``frame_000123.png`` after the LEFT frame number), which is a
 stereo set for imagesets.read_stereo_set.
@@ -60,7 +60,7 @@ def brightness(path, max_frames: int = 3000) -> np.ndarray:
 
 def flash_offset(left_video, right_video, *, max_frames: int = 3000) -> int:
     """Right frame index minus left frame index of the same moment, from the largest brightness
-    jump in each video (a flash, a light switched on)."""
+    rise in each video (a flash, a light switched on)."""
     jumps = []
     for path in (left_video, right_video):
         b = brightness(path, max_frames)

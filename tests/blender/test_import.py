@@ -54,6 +54,9 @@ def test_import_by_index_and_errors(addon, tmp_path):
         bpy.ops.uw_stereo.import_set()
     s.import_mode = 'VIDEO'
     s.import_left, s.import_right = str(tmp_path / "l.avi"), str(tmp_path / "r.avi")
+    with pytest.raises(RuntimeError, match="save the .blend first"):  # //frames of an unsaved file
+        bpy.ops.uw_stereo.import_set()
+    s.video_out = str(tmp_path / "frames")
     with pytest.raises(RuntimeError, match="cannot open it as a video"):
         bpy.ops.uw_stereo.import_set()
     s.import_pack = True

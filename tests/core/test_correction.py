@@ -106,10 +106,13 @@ def test_remapped_image_samples_the_original_at_the_mapped_pixels(rng):
     yy, xx = np.mgrid[0:h, 0:w]
     image = (xx * 0.5 + yy * 0.25).astype(np.float32)  # linear: bilinear sampling is exact
     out = StereoMaps(rect).remap("left", image)
+    mx, _ = rect.left.maps()
     px = rng.uniform([20, 20], [w - 20, h - 20], (300, 2))
     ij = np.round(px).astype(int)
     src = rect.left.to_original(ij.astype(float))
-    inside = np.all((src > 1) & (src < [w - 2, h - 2]), axis=-1)
+    mapped = mx[ij[:, 1], ij[:, 0]] >= 0  # the map leaves out a band next to where the lens sees nothing
+    assert mapped.mean() > 0.9
+    inside = np.all((src > 1) & (src < [w - 2, h - 2]), axis=-1) & mapped
     expected = src[inside, 0] * 0.5 + src[inside, 1] * 0.25
     np.testing.assert_allclose(out[ij[inside, 1], ij[inside, 0]], expected, atol=0.75 / 32 + 1e-3)
 

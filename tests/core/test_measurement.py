@@ -211,3 +211,10 @@ def test_cli_triangulate_adds_the_calibration_share(tmp_path):
     cal = calibration_sigma(rig, lambda r: triangulate(r, pl, pr).points)[:, 2]
     assert np.all(cal > 0) and np.all(with_cal > pixel_only)
     np.testing.assert_allclose(with_cal, np.hypot(pixel_only, cal), rtol=1e-6)
+
+
+def test_repeated_point_is_refused():
+    rig = example_rig("thin_close")
+    pl, pr = project_pair(rig, np.array([[0.1, 0.0, 1.5], [0.1, 0.0, 1.5], [0.3, 0.0, 1.5]]))
+    with pytest.raises(MeasurementError, match="same point"):
+        measure_polyline(rig, pl, pr)
