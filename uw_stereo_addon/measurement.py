@@ -188,17 +188,24 @@ def quality_problems(m: Measurement, *, max_gap_mm: float = 0.0, max_sigma_pct: 
 
 @dataclass(frozen=True)
 class Height:
-    """Height (m) of a top point above the plane through base points, its standard deviation (m)
-    from the clicks' pixel noise (the top point along the normal and the plane's offset), the
-    plane (with its residual statistics), the top point and its foot on the plane (left frame, m)."""
+    """Height (m) of a top point above the plane through base points and its standard deviations
+    (m): in total, from the clicks' pixel noise (all points, the plane's tilt included) and from the
+    calibration (None when the rig carries no covariance); the plane (with its residual statistics),
+    the top point and its foot on the plane (left frame, m), quality figures."""
 
     height_m: float
     sigma_m: float
+    sigma_pixels_m: float
+    sigma_calibration_m: float | None
     plane: Plane
     top: np.ndarray
     foot: np.ndarray
     max_gap_m: float
     max_reprojection_px: float
+
+
+def _height(points: np.ndarray) -> float:
+    return float(heights_above(fit_plane(points[1:]), points[0]))
 
 
 def measure_height(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3) -> Height:
@@ -212,13 +219,25 @@ def measure_height(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.
     if not tri.valid.all():
         raise MeasurementError("point(s) " + ", ".join(str(i + 1) for i in np.flatnonzero(~tri.valid))
                                + " do not triangulate in the water: check the clicks")
-    plane = fit_plane(tri.points[1:])
-    height = float(heights_above(plane, tri.points[0]))
-    n = plane.normal
-    base_var = np.mean([n @ c @ n for c in tri.covariance[1:]]) / (len(ql) - 1)
-    sigma = float(np.sqrt(n @ tri.covariance[0] @ n + base_var))
-    return Height(height_m=height, sigma_m=sigma, plane=plane, top=tri.points[0], foot=tri.points[0] - height * n,
-                  max_gap_m=float(np.max(tri.gap)), max_reprojection_px=float(np.max(tri.reprojection_px)))
+    X = tri.points
+    plane = fit_plane(X[1:])
+    height = _height(X)
+    # pixel part: the height's gradient with respect to every point (top and base: the plane's
+    # offset and tilt), by central differences, through each point's covariance
+    grad = np.zeros_like(X)
+    h = 1e-6
+    for i in range(len(X)):
+        for k in range(3):
+            d = np.zeros_like(X)
+            d[i, k] = h
+            grad[i, k] = (_height(X + d) - _height(X - d)) / (2 * h)
+    var_pixels = float(np.einsum("ni,nij,nj->", grad, tri.covariance, grad))
+    sigma_cal = calibration_sigma(rig, lambda r: _height(triangulate(r, ql, qr).points))
+    var_cal = 0.0 if sigma_cal is None else float(sigma_cal) ** 2
+    return Height(height_m=height, sigma_m=float(np.sqrt(var_pixels + var_cal)), sigma_pixels_m=float(np.sqrt(var_pixels)),
+                  sigma_calibration_m=None if sigma_cal is None else float(sigma_cal), plane=plane, top=X[0],
+                  foot=X[0] - height * plane.normal, max_gap_m=float(np.max(tri.gap)),
+                  max_reprojection_px=float(np.max(tri.reprojection_px)))
 
 
 def refine_along_curve(left_image: np.ndarray, right_image: np.ndarray, left_px, curve: np.ndarray, right_guess, *,

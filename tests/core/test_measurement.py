@@ -218,3 +218,20 @@ def test_repeated_point_is_refused():
     pl, pr = project_pair(rig, np.array([[0.1, 0.0, 1.5], [0.1, 0.0, 1.5], [0.3, 0.0, 1.5]]))
     with pytest.raises(MeasurementError, match="same point"):
         measure_polyline(rig, pl, pr)
+
+
+def test_height_sigma_matches_monte_carlo(rng):
+    from uw_stereo_addon.measurement import measure_height
+
+    rig = example_rig("thin_close")
+    base = np.array([[0.0, 0.0, 1.0], [0.2, 0.0, 1.05], [0.0, 0.15, 1.0], [0.2, 0.15, 1.05]])
+    n = np.cross(base[1] - base[0], base[2] - base[0])
+    n /= np.linalg.norm(n)
+    on_plane = base[0] + 1.5 * (base[1] - base[0]) + 1.3 * (base[2] - base[0])  # outside the base: tilt matters
+    top = on_plane - 0.03 * n * np.sign(n[2])
+    pl, pr = project_pair(rig, np.vstack([top, base]))
+    m = measure_height(rig, pl, pr, pixel_sigma=0.2)
+    assert m.height_m == pytest.approx(0.03, abs=1e-9) and m.sigma_calibration_m is None
+    draws = [measure_height(rig, pl + rng.normal(0, 0.2, pl.shape), pr + rng.normal(0, 0.2, pr.shape)).height_m
+             for _ in range(300)]
+    assert np.std(draws) == pytest.approx(m.sigma_m, rel=0.15)
