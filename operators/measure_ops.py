@@ -231,6 +231,8 @@ class UWSTEREO_OT_export_measurements(bpy.types.Operator):
                     columns[c].append(item.pixels_json)
                 elif c == "points_m":
                     columns[c].append(item.points_json)
+                elif c in ("sigma_mm", "sigma_pixels_mm", "sigma_calibration_mm") and getattr(item, c) <= 0:
+                    columns[c].append("")  # not known (a model measurement, or a rig without covariance)
                 else:
                     columns[c].append(getattr(item, c))
         try:

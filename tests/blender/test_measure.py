@@ -178,3 +178,21 @@ def test_click_tool_coordinates_and_panel(scene, tmp_path):
     s.click_left_image, s.click_right_image = str(left), str(right)
     drawn = _draw(bpy.types.UWSTEREO_PT_click)
     assert ("operator", "uw_stereo.click_points") in drawn
+
+
+def test_export_leaves_unknown_sigmas_empty(addon, tmp_path):
+    import csv
+
+    s = bpy.context.scene.uw_stereo
+    mesh = bpy.data.meshes.new("m")
+    mesh.from_pydata([(0.0, 0.0, 0.0), (0.3, 0.4, 0.0)], [], [])
+    obj = bpy.data.objects.new("m", mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    for v in mesh.vertices:
+        v.select = True
+    assert bpy.ops.uw_stereo.model_length() == {'FINISHED'}
+    assert bpy.ops.uw_stereo.export_measurements(filepath=str(tmp_path / "m.csv")) == {'FINISHED'}
+    row = next(csv.DictReader(open(tmp_path / "m.csv")))
+    assert float(row["value_mm"]) == pytest.approx(500.0) and row["sigma_mm"] == "" and row["source"] == "m"
+    assert len(s.measurements) == 1
