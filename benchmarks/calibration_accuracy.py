@@ -167,13 +167,18 @@ def plot(results: list, path: Path) -> None:
     cv2.imwrite(str(path), np.vstack(panels))
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def render_arguments(description: str) -> argparse.ArgumentParser:
+    """The arguments of the benchmarks that render their sets: --work, --render, --samples, --housings."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--work", required=True, help="folder for the rendered sets (reused when present)")
     parser.add_argument("--render", action="store_true", help="render the sets that are missing")
     parser.add_argument("--samples", type=int, default=16)
     parser.add_argument("--housings", nargs="+", default=list(HOUSINGS), choices=HOUSINGS)
-    args = parser.parse_args()
+    return parser
+
+
+def main():
+    args = render_arguments(__doc__.split("\n\n")[0]).parse_args()
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     if args.render:

@@ -19,7 +19,6 @@ against a bare cv2.remap of the same image and maps in the same run (median of 5
 Writes benchmarks/results/correction.{md,json}.
 """
 
-import argparse
 import json
 import subprocess
 import sys
@@ -31,6 +30,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from calibration_accuracy import HOUSINGS, render_arguments  # noqa: E402
 
 from uw_stereo_addon.calibration.observations import detect_set  # noqa: E402
 from uw_stereo_addon.correction import rectify  # noqa: E402
@@ -41,7 +43,6 @@ from uw_stereo_addon.refractive import RefractiveCamera  # noqa: E402
 from uw_stereo_addon.rig import StereoRig  # noqa: E402
 from uw_stereo_addon.targets import parse_target  # noqa: E402
 
-HOUSINGS = ("thin_close", "thick_far")
 RANGE_M = (0.5, 4.0)
 SETS = {"range": ("chessboard:9x6:40", 14, 0.5, 4.0, 5), "near": ("chessboard:9x6:20", 10, 0.5, 1.5, 6)}
 BINS_M = ((0.5, 1.0), (1.0, 2.0), (2.0, 4.1))
@@ -173,11 +174,7 @@ def table(results: list, sp: dict) -> str:
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--work", required=True, help="folder for the rendered sets (reused when present)")
-    parser.add_argument("--render", action="store_true", help="render the sets that are missing")
-    parser.add_argument("--samples", type=int, default=16)
-    parser.add_argument("--housings", nargs="+", default=list(HOUSINGS), choices=HOUSINGS)
+    parser = render_arguments(__doc__.split("\n\n")[0])
     args = parser.parse_args()
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)

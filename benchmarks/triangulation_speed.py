@@ -8,25 +8,18 @@ Writes benchmarks/results/triangulation_speed.md.
 """
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from projection_throughput import best_time  # noqa: E402
 
 from uw_stereo_addon.examples import example_rig  # noqa: E402
 from uw_stereo_addon.triangulation import triangulate, triangulate_midpoint  # noqa: E402
-
-
-def best_of(fn, repeats=3):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main():
@@ -44,9 +37,9 @@ def main():
     nl, nr = pl + rng.normal(0, sigma, pl.shape), pr + rng.normal(0, sigma, pr.shape)
     P1 = rig.left.pinhole.K @ np.eye(3, 4)
     P2 = rig.right.pinhole.K @ np.column_stack([rig.R, rig.T])
-    t_cv = best_of(lambda: cv2.triangulatePoints(P1, P2, nl.T.copy(), nr.T.copy()))
-    t_mid = best_of(lambda: triangulate_midpoint(rig, nl, nr))
-    t_ref = best_of(lambda: triangulate(rig, nl, nr, pixel_sigma=sigma))
+    t_cv = best_time(lambda: cv2.triangulatePoints(P1, P2, nl.T.copy(), nr.T.copy()), 3)
+    t_mid = best_time(lambda: triangulate_midpoint(rig, nl, nr), 3)
+    t_ref = best_time(lambda: triangulate(rig, nl, nr, pixel_sigma=sigma), 3)
     tri = triangulate(rig, nl, nr, pixel_sigma=sigma)
     e = tri.points - X
     z = np.einsum("ni,nij,nj->n", e, np.linalg.inv(tri.covariance), e)
