@@ -3,9 +3,9 @@
 - :func:`pair_by_index`: the k-th left image (natural order of the names) with the k-th right one,
   for cameras whose counters differ but that were triggered together;
 - :func:`pair_by_time`: by the EXIF capture time (DateTimeOriginal + SubSecTimeOriginal) of JPEGs,
-  after removing a constant clock offset between the cameras (the median of the nearest-neighbour
-  differences, or one the user gives); pairs farther apart than ``tolerance_s`` are left unpaired
-  and listed.
+  after removing a constant clock offset between the cameras (the offset that pairs the most
+  images, or one the user gives); the closest pairs are made first, each image in one pair;
+  images with no partner within ``tolerance_s`` are left unpaired and listed.
 
 The EXIF reader is a small TIFF-in-APP1 parser (no extra dependency): it reads the tags it needs and
 nothing else.
@@ -129,18 +129,25 @@ def pair_by_time(left_folder, right_folder, *, tolerance_s: float = 0.2,
     tr = np.array([t for t, _ in sides[1]])
     if clock_offset_s is None:
         clock_offset_s = _clock_offset(tl, tr, tolerance_s)
-    left, right, unpaired, used = {}, {}, [], set()
-    for t, p in sides[0]:
-        k = int(np.abs(tr - clock_offset_s - t).argmin())
-        gap = abs(tr[k] - clock_offset_s - t)
-        if gap <= tolerance_s and k not in used:
-            used.add(k)
+    # the closest pairs first, each image in one pair at most (near-optimal for times on a line)
+    gaps = np.abs(tr[None, :] - clock_offset_s - tl[:, None])
+    candidates = np.argwhere(gaps <= tolerance_s)
+    taken_l, taken_r = {}, set()
+    for i, j in candidates[np.argsort(gaps[candidates[:, 0], candidates[:, 1]], kind="stable")]:
+        if i not in taken_l and j not in taken_r:
+            taken_l[int(i)] = int(j)
+            taken_r.add(int(j))
+    left, right, unpaired = {}, {}, []
+    for i, (_, p) in enumerate(sides[0]):
+        if i in taken_l:
             key = f"{len(left) + 1:05d}"
-            left[key], right[key] = p, sides[1][k][1]
+            left[key], right[key] = p, sides[1][taken_l[i]][1]
         else:
-            unpaired.append(f"{p.name} (left: nearest right image {gap:.2f} s away)")
-    unpaired += [f"{p.name} (right: no left image within {tolerance_s:g} s)" for k, (_, p) in enumerate(sides[1])
-                 if k not in used]
+            near = float(gaps[i].min())
+            why = "its nearest right image is paired closer" if near <= tolerance_s else f"nearest right image {near:.2f} s away"
+            unpaired.append(f"{p.name} (left: {why})")
+    unpaired += [f"{p.name} (right: no left image within {tolerance_s:g} s)" for j, (_, p) in enumerate(sides[1])
+                 if j not in taken_r]
     if not left:
         raise ImageSetError(f"no image pairs within {tolerance_s:g} s of each other (clock offset "
                             f"{clock_offset_s:+.2f} s); check the cameras' clocks or pass the offset")

@@ -94,24 +94,32 @@ def extract_pairs(left_video, right_video, out, *, offset: int = 0, step: int = 
     caps = [_open(left_video), _open(right_video)]
     names = []
     try:
+        # skipped by decoding (grab), not by seeking: seeking is only approximate with many codecs
+        # and variable frame rates, and a pair must be the same moment
         for cap, k0 in zip(caps, (first, first + offset)):
-            cap.set(cv2.CAP_PROP_POS_FRAMES, k0)
+            for _ in range(k0):
+                if not cap.grab():
+                    raise VideoError("a video ended before the first frame pair")
         k = first
         wanted = range(first, last, step)
         total = len(wanted) if max_pairs is None else min(len(wanted), max_pairs)
         while k < last and len(names) < total:
+            if (k - first) % step != 0:
+                if not all(cap.grab() for cap in caps):
+                    break
+                k += 1
+                continue
             frames = [cap.read() for cap in caps]
             if not all(ok for ok, _ in frames):
                 break
-            if (k - first) % step == 0:
-                name = f"frame_{k:06d}.png"
-                for side, (_, frame) in zip(("left", "right"), frames):
-                    ok, data = cv2.imencode(".png", frame)
-                    with atomic_output_path(out / side / name, overwrite=overwrite) as tmp:
-                        data.tofile(str(tmp))
-                names.append(name)
-                if progress is not None:
-                    progress(len(names), total, name)
+            name = f"frame_{k:06d}.png"
+            for side, (_, frame) in zip(("left", "right"), frames):
+                ok, data = cv2.imencode(".png", frame)
+                with atomic_output_path(out / side / name, overwrite=overwrite) as tmp:
+                    data.tofile(str(tmp))
+            names.append(name)
+            if progress is not None:
+                progress(len(names), total, name)
             k += 1
     finally:
         for cap in caps:

@@ -135,3 +135,18 @@ def test_cli_video_frames(tmp_path):
     assert "frame offset -2" in out.stdout and len(read_stereo_set(tmp_path / "set")) == 3
     again = subprocess.run(run, cwd=REPO, capture_output=True, text=True)
     assert again.returncode == 2 and "already exists" in again.stderr
+
+
+def test_pair_by_time_assigns_the_closest_pairs_first(tmp_path):
+    t0 = time.mktime((2026, 7, 1, 10, 0, 0, 0, 0, -1))
+    (tmp_path / "L").mkdir()
+    (tmp_path / "R").mkdir()
+    # left a (t0 + 0.15) comes first by name but its nearest right image belongs to b (t0 + 0.01)
+    jpeg_with_time(tmp_path / "L" / "a.jpg", t0 + 0.15)
+    jpeg_with_time(tmp_path / "L" / "b.jpg", t0 + 0.01)
+    jpeg_with_time(tmp_path / "R" / "r1.jpg", t0 + 0.0)
+    jpeg_with_time(tmp_path / "R" / "r2.jpg", t0 + 0.3)
+    pairs, unpaired = pair_by_time(tmp_path / "L", tmp_path / "R", tolerance_s=0.2, clock_offset_s=0.0)
+    assert {(a.name, b.name) for a, b in zip(pairs.left_paths, pairs.right_paths)} == {("a.jpg", "r2.jpg"),
+                                                                                        ("b.jpg", "r1.jpg")}
+    assert unpaired == []
