@@ -129,7 +129,7 @@ def speed(repeats: int = 5) -> dict:
     residual_stats(rect)
     t_residuals = time.perf_counter() - t0
     image = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
-    fixed = maps._maps["left"]
+    fixed = maps.fixed_point("left")
     floats = rect.left.maps()
     timings = {"ours (cached fixed-point maps)": [], "bare cv2.remap, same fixed-point maps": [],
                "bare cv2.remap, float32 maps": []}

@@ -113,6 +113,19 @@ class _ClickInputs:
         return rig, q, warnings + check_clicks(rig, q[:, :2], q[:, 2:], max_curve_px=s.max_curve_px,
                                                depth_range_m=CURVE_RANGE_M)
 
+    def _measured(self, context, measure):
+        """(clicks (N, 4), measure(rig, left px, right px, pixel_sigma=...)), the warnings reported;
+        (None, None) after reporting the error."""
+        try:
+            rig, q, warnings = self._inputs(context)
+            result = measure(rig, q[:, :2], q[:, 2:], pixel_sigma=context.scene.uw_stereo.pixel_sigma)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return None, None
+        for w in warnings:
+            self.report({'WARNING'}, w)
+        return q, result
+
     def _store(self, context, kind, value_m, sigma_m, sigma_pixels_m, sigma_cal_m, q, points, gap_m, reproj_px):
         s = context.scene.uw_stereo
         item = s.measurements.add()
@@ -139,14 +152,9 @@ class UWSTEREO_OT_measure_length(_ClickInputs, bpy.types.Operator):
 
     def execute(self, context):
         s = context.scene.uw_stereo
-        try:
-            rig, q, warnings = self._inputs(context)
-            m = measure_polyline(rig, q[:, :2], q[:, 2:], pixel_sigma=s.pixel_sigma)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
+        q, m = self._measured(context, measure_polyline)
+        if m is None:
             return {'CANCELLED'}
-        for w in warnings:
-            self.report({'WARNING'}, w)
         problems = quality_problems(m, max_gap_mm=s.max_gap_mm, max_sigma_pct=s.max_sigma_pct)
         if problems:
             self.report({'ERROR'}, "Rejected by the quality filter: " + "; ".join(problems) + " (nothing stored)")
@@ -165,15 +173,9 @@ class UWSTEREO_OT_measure_height(_ClickInputs, bpy.types.Operator):
     bl_options = {'REGISTER', 'UNDO'}
 
     def execute(self, context):
-        s = context.scene.uw_stereo
-        try:
-            rig, q, warnings = self._inputs(context)
-            h = measure_height(rig, q[:, :2], q[:, 2:], pixel_sigma=s.pixel_sigma)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
+        q, h = self._measured(context, measure_height)
+        if h is None:
             return {'CANCELLED'}
-        for w in warnings:
-            self.report({'WARNING'}, w)
         item = self._store(context, 'HEIGHT', abs(h.height_m), h.sigma_m, h.sigma_pixels_m, h.sigma_calibration_m, q,
                            np.array([h.top, h.foot]), h.max_gap_m, h.max_reprojection_px)
         self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} +- {item.sigma_mm:.2f} mm above a base plane "

@@ -41,6 +41,10 @@ class StereoMaps:
             mx, my = rectification.view(side).maps(grid_px=grid_px)
             self._maps[side] = cv2.convertMaps(mx, my, cv2.CV_16SC2)
 
+    def fixed_point(self, side: str) -> tuple[np.ndarray, np.ndarray]:
+        """The cached cv2.remap tables of ``side`` (CV_16SC2 positions, CV_16UC1 interpolation)."""
+        return self._maps[side]
+
     def remap(self, side: str, image: np.ndarray) -> np.ndarray:
         """The rectified image of ``side`` from its original ``image`` (bilinear, black outside)."""
         import cv2
@@ -49,7 +53,7 @@ class StereoMaps:
         if (image.shape[1], image.shape[0]) != tuple(size):
             raise CorrectionError(f"{side} image is {image.shape[1]}x{image.shape[0]} px, the calibration is for "
                                   f"{size[0]}x{size[1]} px: use images from the calibrated cameras at that resolution")
-        m1, m2 = self._maps[side]
+        m1, m2 = self.fixed_point(side)
         return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
 
