@@ -2,10 +2,11 @@
 
 import bpy
 
-from . import calibrate_ops, click_tool, correct_ops, import_ops, measure_ops, overlay, properties, rig_ops, scene_ops
+from . import (calibrate_ops, click_tool, correct_ops, import_ops, measure_ops, overlay, preferences, properties, rig_ops,
+               scene_ops)
 
 classes = (properties.classes + import_ops.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
-           + measure_ops.classes + click_tool.classes)
+           + measure_ops.classes + click_tool.classes + preferences.classes)
 
 
 def register():
@@ -13,9 +14,11 @@ def register():
         bpy.utils.register_class(cls)
     properties.register_scene_settings()
     overlay.register()
+    preferences.register()
 
 
 def unregister():
+    preferences.unregister()
     overlay.unregister()
     properties.unregister_scene_settings()
     for cls in reversed(classes):

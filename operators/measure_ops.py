@@ -80,6 +80,9 @@ class _ClickInputs:
     right_image: bpy.props.StringProperty(name="Right Image", subtype='FILE_PATH')
     points: bpy.props.StringProperty(name="Points", description="'xl yl xr yr; ...' ORIGINAL pixels of each point")
     label: bpy.props.StringProperty(name="Label", default="")
+    point_sigmas: bpy.props.StringProperty(name="Point Sigmas",
+                                           description="Pixel noise of each point (px, space separated); empty: "
+                                                       "the scene's Click Sigma for every point")
     refine: bpy.props.BoolProperty(name="Refine Right Clicks", default=False,
                                    description="Move each right click to the best template match along the epipolar "
                                                "curve of its left click (needs the images)")
@@ -113,12 +116,23 @@ class _ClickInputs:
         return rig, q, warnings + check_clicks(rig, q[:, :2], q[:, 2:], max_curve_px=s.max_curve_px,
                                                depth_range_m=CURVE_RANGE_M)
 
+    def _sigmas(self, context, n: int):
+        if not self.point_sigmas.strip():
+            return context.scene.uw_stereo.pixel_sigma
+        try:
+            sigmas = np.array([float(v) for v in self.point_sigmas.replace(",", " ").split()])
+        except ValueError:
+            raise UWStereoError(f"point sigmas: '{self.point_sigmas}' is not a list of numbers (px)") from None
+        if len(sigmas) != n or not np.all(sigmas > 0):
+            raise UWStereoError(f"point sigmas: give one positive value (px) per point, {n} in all")
+        return sigmas
+
     def _measured(self, context, measure):
         """(clicks (N, 4), measure(rig, left px, right px, pixel_sigma=...)), the warnings reported;
         (None, None) after reporting the error."""
         try:
             rig, q, warnings = self._inputs(context)
-            result = measure(rig, q[:, :2], q[:, 2:], pixel_sigma=context.scene.uw_stereo.pixel_sigma)
+            result = measure(rig, q[:, :2], q[:, 2:], pixel_sigma=self._sigmas(context, len(q)))
         except UWStereoError as e:
             self.report({'ERROR'}, str(e))
             return None, None

@@ -37,6 +37,8 @@ class UWSTEREO_PG_pair(bpy.types.PropertyGroup):
 class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     """Per-scene settings of UW Stereo (stored in the .blend)."""
 
+    defaults_applied: bpy.props.BoolProperty(
+        description="The extension's preference defaults were copied into these settings (new files only)")
     rig_text: bpy.props.StringProperty(
         name="Rig Text",
         description="Text datablock holding the scene's stereo rig as JSON (survives save and reload)",

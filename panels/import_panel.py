@@ -45,6 +45,7 @@ class UWSTEREO_PT_import(SidebarPanel, bpy.types.Panel):
             layout.label(text=s.import_report, icon='CHECKMARK')
         if s.pairs:
             layout.template_list("UWSTEREO_UL_pairs", "", s, "pairs", s, "active_pair", rows=3)
+        layout.operator("uw_stereo.apply_defaults", icon='PREFERENCES')
 
 
 classes = (UWSTEREO_UL_pairs, UWSTEREO_PT_import)

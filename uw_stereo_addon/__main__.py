@@ -2,8 +2,8 @@
 
 Commands:
 
-- ``run PROJECT``: the main job on a project folder (for now: load its rig, check the camera models
-  and print how far refraction moves image points, over distance);
+- ``run PROJECT``: the main job on a project folder: calibrate, correct, measure the clicked
+  lengths and heights, print the table (against ground truth where the project has it);
 - ``refraction-table RIG.json``: that table for any rig file;
 - ``export-yaml RIG.json OUT.yaml``: the pinhole parts as an OpenCV FileStorage YAML;
 - ``water-index``: refractive index of water from temperature, salinity and wavelength;
@@ -54,22 +54,27 @@ def _print_tables(rig: StereoRig, distances, reference_m: float) -> None:
 
 
 def cmd_run(args) -> int:
-    project = Path(args.project)
-    rig_path = project / "rig.json"
-    if not rig_path.is_file():
-        raise UWStereoError(f"{project}: not a uw-stereo project (no rig.json in it)")
-    rig = StereoRig.load_json(rig_path)
-    print(f"project {project}: rig {rig_path.name}, baseline {rig.baseline_m * 1e3:.1f} mm")
-    for name, cam in (("left", rig.left), ("right", rig.right)):
-        print("  " + describe_camera(name, cam))
-        print(f"    exact model round trip project(backproject(px)) over the image at 0.2-20 m: "
-              f"max {_round_trip_px(cam):.2e} px")
-    _print_tables(rig, DEFAULT_DISTANCES_M, args.reference)
+    from .project import load_project, run_project
+
+    project = load_project(args.project)
+    out = Path(args.out) if args.out else Path("runs") / project.name
+    print(f"project {project.name} ({project.folder}) -> {out}", flush=True)
+    result = run_project(project, out, overwrite=args.overwrite, processes=args.processes,
+                         progress=lambda msg: print(msg, flush=True))
+    print()
+    print(result["table"])
+    print(f"\nwrote {out}/calibration (rig.json, report.md), {out}/rectified, {out}/measurements.csv and "
+          f"{out}/summary.md")
     return 0
 
 
 def cmd_refraction_table(args) -> int:
     rig = StereoRig.load_json(args.rig)
+    print(f"rig {args.rig}: baseline {rig.baseline_m * 1e3:.1f} mm")
+    for name, cam in (("left", rig.left), ("right", rig.right)):
+        print("  " + describe_camera(name, cam))
+        print(f"    exact model round trip project(backproject(px)) over the image at 0.2-20 m: "
+              f"max {_round_trip_px(cam):.2e} px")
     _print_tables(rig, args.distances, args.reference)
     return 0
 
@@ -243,9 +248,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m uw_stereo_addon", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("run", help="run the main job on a project folder (holding rig.json)")
+    p = sub.add_parser("run", help="the main job on a project folder (project.json): calibrate, correct, measure")
     p.add_argument("project", help="project folder, e.g. sample_projects/flat_port_pair")
-    p.add_argument("--reference", type=float, default=1.5, help="distance (m) of the absorbing-pinhole fit")
+    p.add_argument("--out", help="output folder (default runs/<project name>)")
+    p.add_argument("--processes", type=int, default=2, help="detection worker processes")
+    p.add_argument("--overwrite", action="store_true", help="replace the outputs of an earlier run")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("refraction-table", help="image displacement by the ports over distance")

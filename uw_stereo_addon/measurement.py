@@ -244,8 +244,8 @@ def refine_along_curve(left_image: np.ndarray, right_image: np.ndarray, left_px,
                        half: int = 10, search_px: float = 30.0) -> tuple[np.ndarray, float]:
     """The right-image match of ``left_px`` on its epipolar ``curve`` (M, 2), near ``right_guess``:
     the patch of (2 half + 1)^2 px around the left point compared (normalised cross-correlation)
-    with patches centred on the curve, resampled every 0.25 px within ``search_px`` of the guess.
-    Returns (right px (2,), correlation). Grey uint8 or float images (H, W)."""
+    with patches centred on the curve, resampled every 0.25 px within ``search_px`` of the guess; the
+    peak is interpolated by a parabola. Returns (right px (2,), correlation). Grey uint8 or float images (H, W)."""
     import cv2
 
     c = curve[np.all(np.isfinite(curve), axis=1)]
@@ -269,4 +269,10 @@ def refine_along_curve(left_image: np.ndarray, right_image: np.ndarray, left_px,
         patch = patch - patch.mean()
         scores[k] = float(template @ patch) / max(np.linalg.norm(template) * np.linalg.norm(patch), 1e-12)
     best = int(np.argmax(scores))
+    if 0 < best < len(pts) - 1:  # the parabola through the peak and its neighbours: below the 0.25 px step
+        a, b, c = scores[best - 1:best + 2]
+        denom = a - 2 * b + c
+        shift = 0.5 * (a - c) / denom if denom < 0 else 0.0
+        neighbour = pts[best + 1] if shift > 0 else pts[best - 1]
+        return pts[best] + abs(shift) * (neighbour - pts[best]), float(scores[best])
     return pts[best], float(scores[best])

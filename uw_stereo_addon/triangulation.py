@@ -89,8 +89,8 @@ def triangulate(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3, 
     """ORIGINAL pixel pairs (N, 2) -> :class:`Triangulation`: the midpoint of the exact rays, then
     Gauss-Newton on the exact reprojection error of both images (``iterations`` steps; the midpoint
     is so close to the optimum that one step lands within a thousandth of the point's sigma), and the
-    covariance of each point for an isotropic pixel noise ``pixel_sigma`` (px) in every image
-    coordinate (from the last step's Jacobian)."""
+    covariance of each point for an isotropic pixel noise ``pixel_sigma`` (px; one for all points or
+    one per point) in every image coordinate (from the last step's Jacobian)."""
     ql = check_last_dim(left_px, 2, "left_px").reshape(-1, 2).astype(float)
     qr = check_last_dim(right_px, 2, "right_px").reshape(-1, 2).astype(float)
     if ql.shape != qr.shape:
@@ -114,7 +114,8 @@ def triangulate(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3, 
         Xv = np.where(better[:, None], X_new, Xv)
         r = np.where(better[:, None], r_new, r)
     cov = np.full((len(ql), 3, 3), np.nan)
-    cov[idx] = np.linalg.inv(JtJ) * pixel_sigma**2
+    sigma = np.broadcast_to(np.asarray(pixel_sigma, dtype=float), (len(ql),))
+    cov[idx] = np.linalg.inv(JtJ) * sigma[idx, None, None] ** 2
     X[idx] = Xv
     good = np.all(np.isfinite(X), axis=-1)
     good[good] &= in_water(rig, X[good])

@@ -17,7 +17,7 @@ from uw_stereo_addon.refraction_table import format_table, refraction_table
 
 SAMPLE_RIG = REPO / "sample_projects" / "flat_port_pair" / "rig.json"
 OPERATORS = ("load_rig", "export_rig", "refraction_report", "build_rig", "rig_from_scene", "set_water", "add_target",
-             "generate_poses", "render_set", "calibrate")
+             "generate_poses", "render_set", "calibrate", "apply_defaults")
 
 
 def blender_ext_cli():
@@ -67,6 +67,24 @@ def test_everything_registers(addon):
     for op in OPERATORS:
         assert hasattr(bpy.ops.uw_stereo, op) and getattr(bpy.ops.uw_stereo, op).poll() in (True, False)
     assert bpy.context.scene.uw_stereo.rig_text == "UW Stereo Rig.json"
+
+
+def test_preferences_give_new_files_their_defaults_and_saved_files_keep_theirs(addon, tmp_path):
+    prefs = bpy.context.preferences.addons[ADDON].preferences
+    before = tuple(prefs.glass_thickness_mm), prefs.pixel_sigma, prefs.correct_far
+    prefs.glass_thickness_mm, prefs.pixel_sigma, prefs.correct_far = (12.0, 20.0), 0.5, 2.5
+    s = bpy.context.scene.uw_stereo
+    s.pixel_sigma = 0.2
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "mine.blend"))
+    bpy.ops.wm.read_homefile(use_empty=True)  # a new file
+    s = bpy.context.scene.uw_stereo
+    assert tuple(s.glass_thickness_mm) == (12.0, 20.0) and s.pixel_sigma == pytest.approx(0.5)
+    assert s.correct_far == pytest.approx(2.5) and s.defaults_applied
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "mine.blend"))
+    s = bpy.context.scene.uw_stereo
+    assert s.pixel_sigma == pytest.approx(0.2)  # never replaced in a saved file
+    assert bpy.ops.uw_stereo.apply_defaults() == {'FINISHED'} and s.pixel_sigma == pytest.approx(0.5)
+    prefs.glass_thickness_mm, prefs.pixel_sigma, prefs.correct_far = before
 
 
 def test_disable_leaves_nothing_behind(extension_repo):

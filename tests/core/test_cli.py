@@ -15,8 +15,8 @@ def cli(*args, cwd=REPO):
                           capture_output=True, text=True)
 
 
-def test_main_job_on_sample_project():
-    out = cli("run", SAMPLE)
+def test_refraction_table_of_the_sample_rig():
+    out = cli("refraction-table", SAMPLE / "rig.json")
     assert out.returncode == 0, out.stderr
     assert "baseline 250.0 mm" in out.stdout
     assert out.stdout.count("round trip") == 2
@@ -30,7 +30,7 @@ def test_main_job_on_sample_project():
 
 
 def test_round_trip_figures_are_tiny():
-    out = cli("run", SAMPLE)
+    out = cli("refraction-table", SAMPLE / "rig.json")
     figures = [float(line.rsplit("max", 1)[1].split()[0]) for line in out.stdout.splitlines() if "round trip" in line]
     assert max(figures) < 1e-6
 
@@ -53,10 +53,10 @@ def test_water_index_command():
 def test_errors_are_one_line(tmp_path):
     out = cli("run", tmp_path)
     assert out.returncode == 2
-    assert out.stderr.strip().startswith("error:") and "no rig.json" in out.stderr
+    assert out.stderr.strip().startswith("error:") and "no project.json" in out.stderr
     assert "Traceback" not in out.stderr
     (tmp_path / "rig.json").write_text("{}")
-    out = cli("run", tmp_path)
+    out = cli("refraction-table", tmp_path / "rig.json")
     assert out.returncode == 2 and "schema_version: missing field" in out.stderr
 
 

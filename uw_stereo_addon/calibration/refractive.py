@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera import PinholeCamera
-from ..errors import CalibrationError
+from ..errors import CalibrationError, CameraModelError
 from ..housing import FlatPort
 from ..refractive import RefractiveCamera
 from ..rig import StereoRig
@@ -326,8 +326,11 @@ def levenberg_marquardt(residuals, jacobian, p0, *, f_scale: float, max_iteratio
                 step = np.full_like(p, np.nan)
             if not np.all(np.isfinite(step)):
                 return Solution(p, c, it, False)
-            r_new = residuals(p + step)
-            c_new = cost(r_new)
+            try:
+                r_new = residuals(p + step)
+                c_new = cost(r_new)
+            except CameraModelError:  # the step left the valid models (e.g. a non-invertible distortion)
+                c_new = np.inf
             if c_new <= c:
                 p, r, c, lam = p + step, r_new, c_new, max(lam / 3.0, 1e-12)
                 break

@@ -1,0 +1,120 @@
+"""Project folders and the main job's inputs: project.json, clicks.csv, their errors; the main job
+on the sample project through the CLI (its whole run is tested with the .blend in tests/blender)."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import REPO
+from uw_stereo_addon.project import Clicked, ProjectError, Result, load_project, read_clicks, refine_clicks, results_table
+from uw_stereo_addon.rig import StereoRig
+from uw_stereo_addon.imagesets import load_grey
+
+SAMPLE = REPO / "sample_projects" / "flat_port_pair"
+
+
+def write_project(folder, **changes):
+    d = json.loads((SAMPLE / "project.json").read_text())
+    d.update(changes)
+    for k, v in list(d.items()):
+        if v is None:
+            del d[k]
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "project.json").write_text(json.dumps(d))
+    return folder
+
+
+def test_sample_project_loads():
+    p = load_project(SAMPLE)
+    assert p.name == "flat_port_pair" and p.air.is_dir() and p.water.is_dir()
+    assert set(p.scenes) == {"bar", "specimens"} and all(f.is_dir() for f in p.scenes.values())
+    assert p.facts[1].glass_thickness_m == pytest.approx(0.025) and p.facts[0].n_glass == pytest.approx(1.492)
+    assert p.pixel_sigma_px["corner"] == 0.1 and p.range_m == (0.5, 3.0)
+    clicked = read_clicks(p.clicks, p.scenes)
+    kinds = {m.kind for m in clicked}
+    assert kinds == {"length", "height"}
+    assert all(len(m.left) == 2 for m in clicked if m.kind == "length")
+    assert all(len(m.left) >= 4 for m in clicked if m.kind == "height")
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"target": None}, "no 'target'"),
+    ({"housings": {"left": {"n_glass": 1.5}}}, "no 'glass_thickness_mm'"),
+    ({"working_range_m": [3.0, 1.0]}, "0 < near < far"),
+    ({"pixel_sigma_px": {"clicked": 0.2}}, "modes none, corner, match"),
+    ({"pixel_sigma_px": -1}, "positive pixels"),
+])
+def test_project_errors_say_what_is_wrong(tmp_path, changes, message):
+    with pytest.raises(ProjectError, match=message):
+        load_project(write_project(tmp_path / "p", **changes))
+
+
+def test_not_a_project(tmp_path):
+    with pytest.raises(ProjectError, match="no project.json"):
+        load_project(tmp_path)
+    (tmp_path / "project.json").write_text("{ half written")
+    with pytest.raises(ProjectError, match="cannot read it"):
+        load_project(tmp_path)
+
+
+@pytest.mark.parametrize("row, message", [
+    ("dive,0000.png,fish,length,a,none,1,2,3,4", "set 'dive' is not one of the project's scene sets"),
+    ("bar,0000.png,fish,area,a,none,1,2,3,4", "kind must be length or height"),
+    ("bar,0000.png,fish,length,a,snap,1,2,3,4", "refine one of none, corner, match"),
+    ("bar,0000.png,fish,length,a,none,1,two,3,4", "must be numbers"),
+])
+def test_click_errors_name_the_line(tmp_path, row, message):
+    header = "set,pair,measurement,kind,point,refine,x_left,y_left,x_right,y_right"
+    path = tmp_path / "clicks.csv"
+    path.write_text(f"{header}\n{row}\n")
+    with pytest.raises(ProjectError, match=message):
+        read_clicks(path, {"bar": SAMPLE / "bar"})
+    path.write_text("set,pair\nbar,0000.png\n")
+    with pytest.raises(ProjectError, match="no column measurement"):
+        read_clicks(path, {"bar": SAMPLE / "bar"})
+
+
+def test_refinement_moves_clicks_onto_the_truth():
+    """Bar ends refined onto their checker corners in both images, plate points matched along the
+    exact epipolar curve: each lands within a fraction of a pixel of its exact projection."""
+    p = load_project(SAMPLE)
+    truth = json.loads((SAMPLE / "truth.json").read_text())
+    rig = StereoRig.from_dict(truth["rig"])
+    gt = json.loads((SAMPLE / "bar" / "ground_truth.json").read_text())
+    bar = next(m for m in read_clicks(p.clicks, p.scenes) if m.set == "bar")
+    image = next(i for i in gt["images"] if i["name"] == bar.pair)
+    left, right, warnings = refine_clicks(rig, bar, load_grey(SAMPLE / "bar" / "left" / bar.pair),
+                                          load_grey(SAMPLE / "bar" / "right" / bar.pair))
+    before = np.abs(np.array(bar.left) - image["pixels_left"]).max()
+    assert np.abs(left - image["pixels_left"]).max() < 0.2 < before
+    assert np.abs(right - image["pixels_right"]).max() < 0.2 and not warnings
+
+
+def test_table_marks_unknown_truth():
+    m = Clicked("bar", "0000.png", "fish 1", "length", ["a", "b"], ["none", "none"], [[0, 0], [1, 1]], [[0, 0], [1, 1]])
+    r = Result(m, np.zeros((2, 2)), np.zeros((2, 2)), 312.4, 1.2, 1.0, 0.5, 1.8, 0.2, np.zeros((2, 3)), [])
+    table = results_table([r])
+    assert "| fish 1 | 1.80 | 312.40 | 1.20 | - | - | - | - |" in table
+    assert "lengths:" not in table  # no summary without truth
+
+
+def test_run_refuses_to_replace_an_earlier_run(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "rig.json").write_text("{}")
+    r = subprocess.run([sys.executable, "-m", "uw_stereo_addon", "run", str(SAMPLE), "--out", str(out)], cwd=REPO,
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "exists and is not empty" in r.stderr and "Traceback" not in r.stderr
+    assert (out / "rig.json").read_text() == "{}"
+
+
+def test_run_reports_a_missing_set(tmp_path):
+    project = tmp_path / "p"
+    shutil.copytree(SAMPLE, project, ignore=shutil.ignore_patterns("air"))
+    r = subprocess.run([sys.executable, "-m", "uw_stereo_addon", "run", str(project), "--out", str(tmp_path / "o")],
+                       cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 2 and "air" in r.stderr and "Traceback" not in r.stderr

@@ -1,0 +1,359 @@
+"""A uw-stereo project folder and the main job on it: calibrate (in air, underwater), correct the
+scene sets, refine and triangulate the user's clicks, measure, and tabulate (against ground truth
+where the project has it).
+
+A project folder holds ``project.json`` (docs/file-formats.md), its stereo sets (folders with left/
+and right/), ``clicks.csv`` (the points a user marked for each measurement) and optionally
+``truth.json`` (true values, for synthetic projects). The CLI (``python -m uw_stereo_addon run``)
+and the Blender batch script (scripts/uw_job.py) call :func:`run_project`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .calibration.refractive import HousingFacts
+from .errors import UWStereoError
+from .files import atomic_write_text
+from .housing import water_index
+from .imagesets import read_stereo_set, load_grey
+from .measurement import (MeasurementError, check_clicks, epipolar_curve, measure_height, measure_polyline,
+                          refine_along_curve)
+from .rig import StereoRig
+
+PROJECT_FILE = "project.json"
+CLICK_COLUMNS = ("set", "pair", "measurement", "kind", "point", "refine", "x_left", "y_left", "x_right", "y_right")
+REFINE = ("none", "corner", "match")
+#: localisation noise (px) of a point as clicked, refined onto a checker corner, matched along the curve
+DEFAULT_PIXEL_SIGMA_PX = {"none": 0.3, "corner": 0.1, "match": 0.15}
+CURVE_RANGE_M = (0.1, 30.0)
+MIN_MATCH_SCORE = 0.7
+
+
+class ProjectError(UWStereoError, ValueError):
+    """A project folder or one of its files that cannot be used as it is."""
+
+
+@dataclass(frozen=True)
+class Project:
+    """What ``project.json`` says, with paths resolved against the project folder."""
+
+    folder: Path
+    name: str
+    target: str
+    air: Path
+    water: Path
+    scenes: dict  # set name -> folder
+    facts: tuple  # (HousingFacts left, right)
+    range_m: tuple
+    clicks: Path | None
+    pixel_sigma_px: dict  # refine mode -> localisation sigma of a point refined so (px)
+    truth: Path | None
+
+
+def _get(d: dict, key: str, where: str):
+    if key not in d:
+        raise ProjectError(f"{where}: no '{key}'")
+    return d[key]
+
+
+def load_project(folder) -> Project:
+    """Read and check ``folder/project.json``; a ProjectError says what is missing or wrong."""
+    folder = Path(folder)
+    path = folder / PROJECT_FILE
+    if not path.is_file():
+        raise ProjectError(f"{folder}: not a uw-stereo project (no {PROJECT_FILE} in it)")
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ProjectError(f"{path}: cannot read it ({e})") from None
+    where = str(path)
+    sets = _get(d, "sets", where)
+    water = d.get("water", {})
+    n_water = water.get("n_water") or water_index(water.get("temperature_c", 15.0), water.get("salinity_psu", 35.0),
+                                                  water.get("wavelength_nm", 550.0))
+    facts = []
+    for side in ("left", "right"):
+        h = _get(_get(d, "housings", where), side, f"{where}: housings")
+        facts.append(HousingFacts(glass_thickness_m=float(_get(h, "glass_thickness_mm", f"{where}: {side}")) * 1e-3,
+                                  n_glass=float(_get(h, "n_glass", f"{where}: {side}")), n_water=float(n_water),
+                                  initial_distance_m=float(h.get("port_distance_guess_mm", 30.0)) * 1e-3))
+    near, far = (float(v) for v in d.get("working_range_m", (0.5, 4.0)))
+    if not 0 < near < far:
+        raise ProjectError(f"{where}: working_range_m must be [near, far] with 0 < near < far, got {[near, far]}")
+    clicks, truth = d.get("clicks"), d.get("truth")
+    return Project(folder=folder, name=d.get("name", folder.name), target=_get(d, "target", where),
+                   air=folder / _get(sets, "air", f"{where}: sets"), water=folder / _get(sets, "water", f"{where}: sets"),
+                   scenes={name: folder / name for name in sets.get("scenes", [])}, facts=tuple(facts),
+                   range_m=(near, far), clicks=folder / clicks if clicks else None,
+                   pixel_sigma_px=_pixel_sigmas(d.get("pixel_sigma_px", {}), where),
+                   truth=folder / truth if truth else None)
+
+
+def _pixel_sigmas(given, where: str) -> dict:
+    """{refine mode: px}: the defaults, updated by the project's values (a number: for every mode)."""
+    sigmas = dict(DEFAULT_PIXEL_SIGMA_PX)
+    if isinstance(given, (int, float)):
+        given = {mode: given for mode in REFINE}
+    if not isinstance(given, dict) or any(k not in REFINE for k in given):
+        raise ProjectError(f"{where}: pixel_sigma_px must be a number or {{mode: px}} with modes {', '.join(REFINE)}")
+    sigmas.update({k: float(v) for k, v in given.items()})
+    if not all(0 < v < 100 for v in sigmas.values()):
+        raise ProjectError(f"{where}: pixel_sigma_px values must be positive pixels, got {given}")
+    return sigmas
+
+
+@dataclass
+class Clicked:
+    """One measurement's clicks: kind 'length' (a polyline through the points in order) or 'height'
+    (the first point above the plane through the others); pixels (N, 2), ORIGINAL images."""
+
+    set: str
+    pair: str
+    name: str
+    kind: str
+    points: list = field(default_factory=list)
+    refine: list = field(default_factory=list)
+    left: list = field(default_factory=list)
+    right: list = field(default_factory=list)
+
+
+def read_clicks(path, scenes: dict) -> list[Clicked]:
+    """The measurements of a clicks CSV (columns :data:`CLICK_COLUMNS`), in file order."""
+    path = Path(path)
+    try:
+        rows = list(csv.DictReader(io.StringIO(path.read_text(encoding="utf-8-sig"))))
+    except (OSError, UnicodeDecodeError) as e:
+        raise ProjectError(f"{path}: cannot read it ({e})") from None
+    if not rows:
+        raise ProjectError(f"{path}: no clicks in it")
+    missing = [c for c in CLICK_COLUMNS if c not in rows[0]]
+    if missing:
+        raise ProjectError(f"{path}: no column {', '.join(missing)}; expected {', '.join(CLICK_COLUMNS)}")
+    out: dict = {}
+    for line, r in enumerate(rows, start=2):
+        if r["set"] not in scenes:
+            raise ProjectError(f"{path}: line {line}: set '{r['set']}' is not one of the project's scene sets "
+                               f"({', '.join(scenes) or 'none'})")
+        if r["kind"] not in ("length", "height") or r["refine"] not in REFINE:
+            raise ProjectError(f"{path}: line {line}: kind must be length or height and refine one of "
+                               f"{', '.join(REFINE)}, got '{r['kind']}', '{r['refine']}'")
+        try:
+            px = [float(r[c]) for c in ("x_left", "y_left", "x_right", "y_right")]
+        except (TypeError, ValueError):
+            raise ProjectError(f"{path}: line {line}: the pixel columns must be numbers") from None
+        m = out.setdefault((r["set"], r["pair"], r["measurement"]), Clicked(r["set"], r["pair"], r["measurement"], r["kind"]))
+        if m.kind != r["kind"]:
+            raise ProjectError(f"{path}: line {line}: measurement '{m.name}' is both {m.kind} and {r['kind']}")
+        m.points.append(r["point"])
+        m.refine.append(r["refine"])
+        m.left.append(px[:2])
+        m.right.append(px[2:])
+    return list(out.values())
+
+
+def refine_clicks(rig: StereoRig, m: Clicked, left_image: np.ndarray, right_image: np.ndarray):
+    """The clicks of ``m`` refined as each point asks: 'corner' moves both clicks onto the nearest
+    checker corner (cv2.cornerSubPix, e.g. a scale bar's targets), 'match' keeps the left click and
+    moves the right one to the best match along the left click's exact epipolar curve. Returns
+    (left (N, 2), right (N, 2), warnings)."""
+    import cv2
+
+    left, right = np.array(m.left, float), np.array(m.right, float)
+    warnings = []
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
+    for k, how in enumerate(m.refine):
+        if how == "corner":
+            for q, image in ((left, left_image), (right, right_image)):
+                p = q[k].reshape(1, 1, 2).astype(np.float32)
+                q[k] = cv2.cornerSubPix(image, p, (4, 4), (-1, -1), criteria).reshape(2)
+        elif how == "match":
+            curve = epipolar_curve(rig, left[k], CURVE_RANGE_M)
+            right[k], score = refine_along_curve(left_image, right_image, left[k], curve, right[k])
+            if score < MIN_MATCH_SCORE:
+                warnings.append(f"{m.points[k]}: the best match along the curve correlates only {score:.2f}")
+    return left, right, warnings
+
+
+@dataclass
+class Result:
+    """One measurement's outcome; value and sigmas in mm."""
+
+    clicked: Clicked
+    left: np.ndarray
+    right: np.ndarray
+    value_mm: float
+    sigma_mm: float
+    sigma_pixels_mm: float
+    sigma_calibration_mm: float | None
+    range_m: float
+    gap_mm: float
+    points_m: np.ndarray
+    warnings: list
+    true_mm: float | None = None
+    pinhole_mm: float | None = None
+
+    @property
+    def error_mm(self) -> float | None:
+        return None if self.true_mm is None else self.value_mm - self.true_mm
+
+
+def measure(rig: StereoRig, left: np.ndarray, right: np.ndarray, kind: str, pixel_sigma):
+    """``pixel_sigma`` px (one or per point) -> (value mm, sigma mm, pixel part mm, calibration part mm or None, range m, gap mm, points m)."""
+    if kind == "length":
+        m = measure_polyline(rig, left, right, pixel_sigma=pixel_sigma)
+        return (m.length_m * 1e3, m.sigma_m * 1e3, m.sigma_pixels_m * 1e3,
+                None if m.sigma_calibration_m is None else m.sigma_calibration_m * 1e3,
+                float(np.mean(m.range_m)), m.max_gap_m * 1e3, m.points)
+    h = measure_height(rig, left, right, pixel_sigma=pixel_sigma)
+    return (abs(h.height_m) * 1e3, h.sigma_m * 1e3, h.sigma_pixels_m * 1e3,
+            None if h.sigma_calibration_m is None else h.sigma_calibration_m * 1e3,
+            float(np.linalg.norm(h.top)), h.max_gap_m * 1e3, np.array([h.top, h.foot]))
+
+
+def measure_clicks(rig: StereoRig, clicked: list[Clicked], scenes: dict, *, pixel_sigma: dict,
+                   truth: dict | None = None, pinhole_rig: StereoRig | None = None) -> list[Result]:
+    """Refine, check and measure every clicked measurement on the ORIGINAL images of its set;
+    ``pixel_sigma`` {refine mode: px} gives each point's noise."""
+    results, cache = [], {}
+    for m in clicked:
+        key = (m.set, m.pair)
+        if key not in cache:
+            stereo_set = read_stereo_set(scenes[m.set])
+            if m.pair not in stereo_set.names:
+                raise ProjectError(f"clicks: set {m.set} has no pair {m.pair}")
+            k = stereo_set.names.index(m.pair)
+            cache = {key: (load_grey(stereo_set.left_paths[k]), load_grey(stereo_set.right_paths[k]))}
+        left, right, warnings = refine_clicks(rig, m, *cache[key])
+        try:
+            warnings += check_clicks(rig, left, right, depth_range_m=CURVE_RANGE_M)
+            sigmas = np.array([pixel_sigma[how] for how in m.refine])
+            value, sigma, s_px, s_cal, rng, gap, pts = measure(rig, left, right, m.kind, sigmas)
+        except MeasurementError as e:
+            raise MeasurementError(f"{m.name} ({m.set}/{m.pair}): {e}") from None
+        r = Result(m, left, right, value, sigma, s_px, s_cal, rng, gap, pts, warnings)
+        if truth and m.name in truth:
+            r.true_mm = float(truth[m.name]["value_mm"])
+        if pinhole_rig is not None:
+            r.pinhole_mm = measure(pinhole_rig, left, right, m.kind, sigmas)[0]
+        results.append(r)
+    return results
+
+
+def _fmt(v, spec=".2f", none="-"):
+    return none if v is None else format(v, spec)
+
+
+def results_table(results: list[Result]) -> str:
+    """The measurements as a Markdown table, then summary lines per kind (where truth is known)."""
+    lines = ["| measurement | range (m) | measured (mm) | sigma (mm) | true (mm) | error (mm) | error / sigma "
+             "| pinhole (a) error (mm) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in results:
+        e = r.error_mm
+        pin = None if r.pinhole_mm is None or r.true_mm is None else r.pinhole_mm - r.true_mm
+        lines.append(f"| {r.clicked.name} | {r.range_m:.2f} | {r.value_mm:.2f} | {r.sigma_mm:.2f} | {_fmt(r.true_mm)} "
+                     f"| {_fmt(e, '+.2f')} | {_fmt(None if e is None else e / r.sigma_mm, '+.2f')} | {_fmt(pin, '+.2f')} |")
+    for kind in ("length", "height"):
+        rs = [r for r in results if r.clicked.kind == kind and r.true_mm is not None]
+        if not rs:
+            continue
+        e = np.array([r.error_mm for r in rs])
+        z = e / np.array([r.sigma_mm for r in rs])
+        lines.append("")
+        if kind == "length":
+            pct = np.abs(e) / np.array([r.true_mm for r in rs]) * 100
+            pin = [abs(r.pinhole_mm - r.true_mm) / r.true_mm * 100 for r in rs if r.pinhole_mm is not None]
+            lines.append(f"lengths: {len(rs)}, error mean abs {pct.mean():.3f} %, max {pct.max():.3f} %"
+                         + (f" (pinhole (a): mean abs {np.mean(pin):.3f} %, max {np.max(pin):.3f} %)" if pin else "")
+                         + f"; error / sigma spread {np.sqrt(np.mean(z**2)):.2f}")
+        else:
+            lines.append(f"heights: {len(rs)}, error mean abs {np.mean(np.abs(e)):.2f} mm, max {np.max(np.abs(e)):.2f} mm, "
+                         f"{np.mean(np.abs(e) <= 0.5) * 100:.0f} % within 0.5 mm; error / sigma spread "
+                         f"{np.sqrt(np.mean(z**2)):.2f}")
+    return "\n".join(lines)
+
+
+def results_columns(results: list[Result]) -> dict:
+    """The CSV columns of measurements.csv."""
+    def col(f):
+        return [f(r) for r in results]
+    nan = float("nan")
+    return {"set": col(lambda r: r.clicked.set), "pair": col(lambda r: r.clicked.pair),
+            "measurement": col(lambda r: r.clicked.name), "kind": col(lambda r: r.clicked.kind),
+            "value_mm": col(lambda r: r.value_mm), "sigma_mm": col(lambda r: r.sigma_mm),
+            "sigma_pixels_mm": col(lambda r: r.sigma_pixels_mm),
+            "sigma_calibration_mm": col(lambda r: nan if r.sigma_calibration_mm is None else r.sigma_calibration_mm),
+            "range_m": col(lambda r: r.range_m), "gap_mm": col(lambda r: r.gap_mm),
+            "true_mm": col(lambda r: nan if r.true_mm is None else r.true_mm),
+            "error_mm": col(lambda r: nan if r.true_mm is None else r.error_mm),
+            "pinhole_a_mm": col(lambda r: nan if r.pinhole_mm is None else r.pinhole_mm),
+            "pixels": col(lambda r: json.dumps(np.column_stack([r.left, r.right]).round(3).tolist())),
+            "warnings": col(lambda r: "; ".join(r.warnings))}
+
+
+def _calibration_lines(outcome, truth_rig: StereoRig | None) -> list[str]:
+    r, a = outcome.refractive, outcome.air
+    lines = [f"calibration: in air RMS {a.rms_stereo_px:.3f} px ({len(outcome.air_detections.stereo_views)} pairs), "
+             f"underwater RMS {r.rms_px:.3f} px ({len(outcome.water_detections.stereo_views)} pairs)"]
+    for side in ("left", "right"):
+        d, sd = r.parameters[f"{side}.interface_distance_m"]
+        tilt, st = r.parameters[f"{side}.tilt_deg"]
+        true = ""
+        if truth_rig is not None:
+            port = getattr(truth_rig, side).port
+            true = f" (true {port.interface_distance_m * 1e3:.2f} mm, {port.tilt_deg:.2f} deg)"
+        lines.append(f"  {side} port: d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg{true}")
+    return lines
+
+
+def check_output(out: Path, overwrite: bool) -> None:
+    """The output folder may exist only empty, unless overwriting was asked for."""
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise ProjectError(f"{out}: exists and is not empty; choose another output folder or allow overwriting")
+
+
+def run_project(project: Project, out, *, overwrite: bool = False, processes: int = 2, progress=print) -> dict:
+    """The main job: writes ``out``/calibration/ (rig.json, report), ``out``/rectified/<set>/,
+    ``out``/measurements.csv and ``out``/summary.md; returns {"outcome", "results", "table",
+    "correction"}. ``progress(str)`` hears each step."""
+    from .calibration.pipeline import calibrate_sets, write_outcome
+    from .rectified_images import correct_set
+    from .targets import parse_target
+
+    out = Path(out)
+    check_output(out, overwrite)
+    clicked = read_clicks(project.clicks, project.scenes) if project.clicks else []
+    truth = json.loads(project.truth.read_text()) if project.truth and project.truth.is_file() else None
+    truth_rig = StereoRig.from_dict(truth["rig"]) if truth and "rig" in truth else None
+    air_set, water_set = read_stereo_set(project.air), read_stereo_set(project.water)
+    progress(f"calibrating: {len(air_set)} pairs in air, {len(water_set)} underwater, target {project.target}")
+    outcome = calibrate_sets(air_set, water_set, parse_target(project.target), project.facts, processes=processes)
+    out.mkdir(parents=True, exist_ok=True)
+    write_outcome(outcome, out / "calibration", project.facts, overwrite=overwrite)
+    rig = outcome.refractive.rig
+    lines = _calibration_lines(outcome, truth_rig)
+    correction = {}
+    for name, folder in project.scenes.items():
+        progress(f"correcting {name}: rectified images for {project.range_m[0]:g}-{project.range_m[1]:g} m")
+        correction[name] = correct_set(rig, read_stereo_set(folder), out / "rectified" / name,
+                                       depth_range_m=project.range_m, overwrite=overwrite)
+        res = correction[name]["residual_px"]
+        lines.append(f"correction {name}: {len(correction[name]['pairs_written'])} pairs rectified, residual max "
+                     f"{res['left']['max_px']:.2f} / {res['right']['max_px']:.2f} px (left / right)")
+    progress(f"measuring: {len(clicked)} clicked measurements")
+    results = measure_clicks(rig, clicked, project.scenes, pixel_sigma=project.pixel_sigma_px,
+                             truth=truth["measurements"] if truth else None,
+                             pinhole_rig=outcome.baseline.rig if outcome.baseline else None)
+    from .tables import write_table
+
+    if results:
+        write_table(out / "measurements.csv", results_columns(results), overwrite=overwrite)
+    table = "\n".join(lines) + "\n\n" + results_table(results)
+    atomic_write_text(out / "summary.md", f"# {project.name}\n\n{table}\n", overwrite=overwrite)
+    return {"outcome": outcome, "results": results, "table": table, "correction": correction}
