@@ -202,10 +202,32 @@ def cmd_triangulate(args) -> int:
     return 0
 
 
+def cmd_measure_clicks(args) -> int:
+    from .project import DEFAULT_PIXEL_SIGMA_PX, measure_clicks, read_clicks, results_columns, results_table
+    from .tables import write_table
+
+    rig = StereoRig.load_json(args.rig)
+    scenes = {}
+    for item in args.sets or []:
+        name, sep, folder = item.partition("=")
+        if not sep or not name or not folder:
+            raise UWStereoError(f"--sets: expected NAME=FOLDER, got '{item}'")
+        scenes[name] = Path(folder)
+    results = measure_clicks(rig, read_clicks(args.clicks, scenes), scenes, pixel_sigma=DEFAULT_PIXEL_SIGMA_PX)
+    write_table(args.out, results_columns(results), overwrite=args.overwrite)
+    print(results_table(results))
+    print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_measure(args) -> int:
     from .measurement import MeasurementError, measure_polyline
     from .tables import read_columns, write_table
 
+    if (args.points is None) == (args.clicks is None):
+        raise UWStereoError("give either --points (end pairs) or --clicks (a clicks CSV, with --sets)")
+    if args.clicks:
+        return cmd_measure_clicks(args)
     rig = StereoRig.load_json(args.rig)
     names = tuple(f"{k}{i}" for i in (1, 2) for k in PAIR_COLUMNS)
     c = read_columns(args.points, names)
@@ -325,9 +347,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("measure", help="point pairs clicked in both images (CSV) -> lengths (mm) with sigma")
     p.add_argument("--rig", required=True, help="the underwater calibration (rig JSON)")
-    p.add_argument("--points", required=True,
-                   help="CSV with columns xl1, yl1, xr1, yr1, xl2, yl2, xr2, yr2 (the two ends, ORIGINAL pixels)")
-    p.add_argument("--pixel-sigma", type=float, default=0.3, help="pixel noise of the clicks (px, default 0.3)")
+    p.add_argument("--points", help="CSV with columns xl1, yl1, xr1, yr1, xl2, yl2, xr2, yr2 (the two ends, ORIGINAL "
+                                    "pixels)")
+    p.add_argument("--clicks", help="instead: a clicks CSV (lengths and heights, refined on the images; see "
+                                    "docs/file-formats.md), with --sets")
+    p.add_argument("--sets", nargs="+", metavar="NAME=FOLDER", help="the stereo sets the clicks' 'set' column names")
+    p.add_argument("--pixel-sigma", type=float, default=0.3,
+                   help="pixel noise of the --points clicks (px, default 0.3; --clicks: 0.3 as clicked, 0.1 on a "
+                        "corner, 0.15 matched)")
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_measure)

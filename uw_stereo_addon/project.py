@@ -309,7 +309,7 @@ def _calibration_lines(outcome, truth_rig: StereoRig | None) -> list[str]:
             port = getattr(truth_rig, side).port
             true = f" (true {port.interface_distance_m * 1e3:.2f} mm, {port.tilt_deg:.2f} deg)"
         lines.append(f"  {side} port: d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg{true}")
-    return lines
+    return lines + [f"  warning: {w}" for w in r.warnings]
 
 
 def check_output(out: Path, overwrite: bool) -> None:

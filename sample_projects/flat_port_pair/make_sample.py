@@ -4,7 +4,7 @@ The rig of rig.json at half size (800x600) photographs, through Cycles renders:
 
 - air/: a chessboard of 10x7 squares of 60 mm (9x6 inner corners) in air (the same cameras
   without housings), 0.7-1.6 m;
-- water/: the same board underwater, 0.8-3.0 m;
+- water/: the same board underwater, 0.6-3.0 m;
 - bar/: a 500 mm scale bar (two 2x2-checker targets), 0.8-3.0 m;
 - specimens/: seed 002's specimen plate (cones and domes on a textured plate), 0.5-0.9 m.
 
@@ -46,7 +46,7 @@ from uw_stereo_addon.targets import Specimens  # noqa: E402
 SCALE = 0.5
 SETS = {  # folder: (in water, target, poses, near m, far m, max tilt deg, seed)
     "air": (False, "chessboard:9x6:60", 20, 0.7, 1.6, 40, 1),
-    "water": (True, "chessboard:9x6:60", 16, 0.8, 3.0, 40, 2),
+    "water": (True, "chessboard:9x6:60", 16, 0.6, 3.0, 40, 2),
     "bar": (True, "scalebar:500", 6, 0.8, 3.0, 30, 3),
     "specimens": (True, "specimens", 4, 0.5, 0.9, 30, 4),
 }
