@@ -71,3 +71,9 @@ def test_the_blend_reopens_and_measuring_goes_on(addon, job):
                                      point_sigmas="0.1 0.1")
     again = s.measurements[len(s.measurements) - 1]
     assert again.label == "again" and again.value_mm == pytest.approx(value, abs=1e-6)
+
+
+def test_the_job_reports_bad_input_in_one_line(tmp_path):
+    r = subprocess.run([sys.executable, str(REPO / "scripts" / "uw_job.py"), str(tmp_path)], cwd=REPO,
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "no project.json" in r.stderr and "Traceback" not in r.stderr
