@@ -22,10 +22,11 @@ from .calibration.refractive import HousingFacts
 from .errors import UWStereoError
 from .files import atomic_write_text
 from .housing import water_index
-from .imagesets import read_stereo_set, load_grey
+from .imagesets import load_grey, read_stereo_set
 from .measurement import (MeasurementError, check_clicks, epipolar_curve, measure_height, measure_polyline,
                           refine_along_curve)
 from .rig import StereoRig
+from .tables import write_table
 
 PROJECT_FILE = "project.json"
 CLICK_COLUMNS = ("set", "pair", "measurement", "kind", "point", "refine", "x_left", "y_left", "x_right", "y_right")
@@ -350,8 +351,6 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     results = measure_clicks(rig, clicked, project.scenes, pixel_sigma=project.pixel_sigma_px,
                              truth=truth["measurements"] if truth else None,
                              pinhole_rig=outcome.baseline.rig if outcome.baseline else None)
-    from .tables import write_table
-
     if results:
         write_table(out / "measurements.csv", results_columns(results), overwrite=overwrite)
     table = "\n".join(lines) + "\n\n" + results_table(results)

@@ -1,6 +1,7 @@
 """Project folders and the main job's inputs: project.json, clicks.csv, their errors; the main job
 on the sample project through the CLI (its whole run is tested with the .blend in tests/blender)."""
 
+import csv
 import json
 import shutil
 import subprocess
@@ -118,3 +119,22 @@ def test_run_reports_a_missing_set(tmp_path):
     r = subprocess.run([sys.executable, "-m", "uw_stereo_addon", "run", str(project), "--out", str(tmp_path / "o")],
                        cwd=REPO, capture_output=True, text=True)
     assert r.returncode == 2 and "air" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_cli_measures_a_clicks_file(tmp_path):
+    """`measure --clicks` refines and measures the sample's clicks with any rig (here the true one)."""
+    rig = StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"])
+    rig_file = rig.save_json(tmp_path / "rig.json")
+    bar = tmp_path / "bar.csv"
+    lines = (SAMPLE / "clicks.csv").read_text().splitlines()
+    bar.write_text("\n".join([lines[0]] + [ln for ln in lines[1:] if ln.startswith("bar,")]) + "\n")
+    cmd = [sys.executable, "-m", "uw_stereo_addon", "measure", "--rig", str(rig_file), "--clicks", str(bar),
+           "--sets", f"bar={SAMPLE / 'bar'}", "--out", str(tmp_path / "m.csv")]
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "m.csv") as f:
+        values = [float(row["value_mm"]) for row in csv.DictReader(f)]
+    assert len(values) == 6 and max(abs(v - 500.0) for v in values) < 3.0
+    r = subprocess.run(cmd[:-2] + ["--points", str(bar), "--out", str(tmp_path / "n.csv")], cwd=REPO,
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "either --points" in r.stderr
