@@ -9,7 +9,7 @@ baseline (a) pinhole fitted underwater, baseline (b) in-air unchanged, baseline 
 (pycolmap) from a textured scene set (1-2.5 m) with the true baseline, and the true rig (what the
 bar-end localisation alone costs). The bar's two centres are triangulated with each rig from their
 exact projections (the calibration's error alone) and from "clicks" 1 px off the truth refined
-with cv2.cornerSubPix (what a user gets: detection noise added).
+onto the targets' saddle points (measurement.refine_saddle; what a user gets: detection noise added).
 
     python benchmarks/calibration_accuracy.py --work /tmp/uw_bench [--render]
 
@@ -35,6 +35,7 @@ from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refra
 from uw_stereo_addon.calibration.selfcal import self_calibrate  # noqa: E402
 from uw_stereo_addon.examples import example_rig  # noqa: E402
 from uw_stereo_addon.imagesets import load_grey, read_stereo_set  # noqa: E402
+from uw_stereo_addon.measurement import refine_saddle  # noqa: E402
 from uw_stereo_addon.targets import parse_target  # noqa: E402
 from uw_stereo_addon.triangulation import triangulate_midpoint  # noqa: E402
 
@@ -63,20 +64,16 @@ def render_missing(work: Path, samples: int, housings) -> None:
 
 def bar_ends(folder: Path) -> tuple[list, dict]:
     """Per bar image: the depth (m) and the two target centres, left and right (px): "clicked" =
-    refined from 1-px-off clicks (what a user gets), "exact" = their exact projections (what the
+    refined (saddle point, as the main job's 'corner' mode) from 1-px-off clicks (what a user gets), "exact" = their exact projections (what the
     calibration alone costs)."""
-    import cv2
-
     gt = json.loads((folder / "ground_truth.json").read_text())
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
     lefts, rights, depths, exact = [], [], [], ([], [])
     for image in gt["images"]:
         ends = []
         for side in ("left", "right"):
-            truth = np.array(image[f"pixels_{side}"], dtype=np.float32)
-            click = (truth + [[0.7, -0.7], [-0.7, 0.7]]).astype(np.float32).reshape(-1, 1, 2)
-            refined = cv2.cornerSubPix(load_grey(folder / side / image["name"]), click, (7, 7), (-1, -1), criteria)
-            ends.append(refined.reshape(-1, 2).astype(float))
+            grey = load_grey(folder / side / image["name"])
+            clicks = np.array(image[f"pixels_{side}"]) + [[0.7, -0.7], [-0.7, 0.7]]
+            ends.append(np.array([refine_saddle(grey, c) for c in clicks]))
         lefts.append(ends[0])
         rights.append(ends[1])
         exact[0].append(image["pixels_left"])

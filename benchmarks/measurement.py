@@ -5,7 +5,7 @@ the same --work): for each housing, the rig calibrated from the renders (with it
 covariance) measures
 
 - the 500 mm scale bar in every rendered pose (0.8-3.5 m): its ends clicked 1 px off and refined with
-  cv2.cornerSubPix in the ORIGINAL images, triangulated exactly; the error against 500 mm, the
+  their saddle points (measurement.refine_saddle) in the ORIGINAL images, triangulated exactly; the error against 500 mm, the
   reported sigma (clicks at ``--bar-sigma`` px, by default the refined ends' own RMS offset from their
   exact projections, plus the calibration covariance), and the spread of
   the standardised errors error / sigma (near 1 when the sigma is honest);

@@ -353,7 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "docs/file-formats.md), with --sets")
     p.add_argument("--sets", nargs="+", metavar="NAME=FOLDER", help="the stereo sets the clicks' 'set' column names")
     p.add_argument("--pixel-sigma", type=float, default=0.3,
-                   help="pixel noise of the --points clicks (px, default 0.3; --clicks: 0.3 as clicked, 0.1 on a "
+                   help="pixel noise of the --points clicks (px, default 0.3; --clicks: 0.3 as clicked, 0.03 on a "
                         "corner, 0.15 matched)")
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")

@@ -24,7 +24,7 @@ from .files import atomic_write_text
 from .housing import water_index
 from .imagesets import load_grey, read_stereo_set
 from .measurement import (MeasurementError, check_clicks, epipolar_curve, measure_height, measure_polyline,
-                          refine_along_curve)
+                          refine_along_curve, refine_saddle)
 from .rig import StereoRig
 from .tables import write_table
 
@@ -32,7 +32,7 @@ PROJECT_FILE = "project.json"
 CLICK_COLUMNS = ("set", "pair", "measurement", "kind", "point", "refine", "x_left", "y_left", "x_right", "y_right")
 REFINE = ("none", "corner", "match")
 #: localisation noise (px) of a point as clicked, refined onto a checker corner, matched along the curve
-DEFAULT_PIXEL_SIGMA_PX = {"none": 0.3, "corner": 0.1, "match": 0.15}
+DEFAULT_PIXEL_SIGMA_PX = {"none": 0.3, "corner": 0.03, "match": 0.15}
 CURVE_RANGE_M = (0.1, 30.0)
 MIN_MATCH_SCORE = 0.7
 
@@ -161,19 +161,18 @@ def read_clicks(path, scenes: dict) -> list[Clicked]:
 
 def refine_clicks(rig: StereoRig, m: Clicked, left_image: np.ndarray, right_image: np.ndarray):
     """The clicks of ``m`` refined as each point asks: 'corner' moves both clicks onto the nearest
-    checker corner (cv2.cornerSubPix, e.g. a scale bar's targets), 'match' keeps the left click and
+    checker corner (the saddle point: refine_saddle; e.g. a scale bar's targets), 'match' keeps the left click and
     moves the right one to the best match along the left click's exact epipolar curve. Returns
     (left (N, 2), right (N, 2), warnings)."""
-    import cv2
-
     left, right = np.array(m.left, float), np.array(m.right, float)
     warnings = []
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
     for k, how in enumerate(m.refine):
         if how == "corner":
-            for q, image in ((left, left_image), (right, right_image)):
-                p = q[k].reshape(1, 1, 2).astype(np.float32)
-                q[k] = cv2.cornerSubPix(image, p, (4, 4), (-1, -1), criteria).reshape(2)
+            for side, q, image in (("left", left, left_image), ("right", right, right_image)):
+                try:
+                    q[k] = refine_saddle(image, q[k])
+                except MeasurementError as e:
+                    raise MeasurementError(f"{m.name}, {m.points[k]}, {side} image: {e}") from None
         elif how == "match":
             curve = epipolar_curve(rig, left[k], CURVE_RANGE_M)
             right[k], score = refine_along_curve(left_image, right_image, left[k], curve, right[k])

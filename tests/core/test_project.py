@@ -34,7 +34,7 @@ def test_sample_project_loads():
     assert p.name == "flat_port_pair" and p.air.is_dir() and p.water.is_dir()
     assert set(p.scenes) == {"bar", "specimens"} and all(f.is_dir() for f in p.scenes.values())
     assert p.facts[1].glass_thickness_m == pytest.approx(0.025) and p.facts[0].n_glass == pytest.approx(1.492)
-    assert p.pixel_sigma_px["corner"] == 0.1 and p.range_m == (0.5, 3.0)
+    assert p.pixel_sigma_px["corner"] == 0.03 and p.range_m == (0.5, 3.0)
     clicked = read_clicks(p.clicks, p.scenes)
     kinds = {m.kind for m in clicked}
     assert kinds == {"length", "height"}
@@ -91,8 +91,29 @@ def test_refinement_moves_clicks_onto_the_truth():
     left, right, warnings = refine_clicks(rig, bar, load_grey(SAMPLE / "bar" / "left" / bar.pair),
                                           load_grey(SAMPLE / "bar" / "right" / bar.pair))
     before = np.abs(np.array(bar.left) - image["pixels_left"]).max()
-    assert np.abs(left - image["pixels_left"]).max() < 0.2 < before
-    assert np.abs(right - image["pixels_right"]).max() < 0.2 and not warnings
+    assert np.abs(left - image["pixels_left"]).max() < 0.1 < before
+    assert np.abs(right - image["pixels_right"]).max() < 0.1 and not warnings
+
+
+def test_saddle_refinement_on_a_synthetic_checker_corner_and_its_refusal():
+    """A blurred 2x2 checker with its corner at a known sub-pixel place: found within 0.02 px from a
+    click 1.5 px off; a plain bright spot has no saddle and is refused."""
+    from uw_stereo_addon.measurement import MeasurementError, refine_saddle
+    import cv2
+
+    corner = np.array([40.40625, 31.78125])  # halfway between two samples of the 16x supersampled grid
+    # supersampled checker: dark where (x - cx) and (y - cy) have the same sign
+    s = 16
+    ys, xs = np.mgrid[0:64 * s, 0:80 * s] / s
+    checker = np.where((xs - corner[0]) * (ys - corner[1]) > 0, 40.0, 210.0)
+    image = cv2.resize(cv2.GaussianBlur(checker, (0, 0), 1.2 * s), (80, 64), interpolation=cv2.INTER_AREA)
+    image = image + (np.random.default_rng(3).normal(0, 1.0, image.shape))
+    truth = corner - 0.5 + 0.5 / s  # pixel centres at integers (OpenCV), block averages of s x s samples
+    found = refine_saddle(image.astype(np.float32), truth + [1.5, -1.0])
+    assert np.linalg.norm(found - truth) < 0.02, found - truth
+    spot = cv2.GaussianBlur(np.pad(np.ones((1, 1)) * 255.0, 30), (0, 0), 3.0).astype(np.float32)
+    with pytest.raises(MeasurementError, match="no checker corner"):
+        refine_saddle(spot, np.array([30.0, 30.0]))
 
 
 def test_table_marks_unknown_truth():
