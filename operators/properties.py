@@ -143,6 +143,16 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     corrected_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//rectified",
                                             description="Folder for the rectified images (never an input folder)")
     # ---- measurement
+    # ---- dense reconstruction
+    reconstruct_near: bpy.props.FloatProperty(name="Near (m)", default=0.5, min=0.05, unit='LENGTH',
+                                              description="Nearest distance of the scene (sets the disparity search)")
+    reconstruct_far: bpy.props.FloatProperty(name="Far (m)", default=3.0, min=0.05, unit='LENGTH',
+                                             description="Farthest distance of the scene (narrower: faster, fewer "
+                                                         "wrong matches)")
+    reconstruct_step: bpy.props.IntProperty(name="Point Step (px)", default=2, min=1, max=32,
+                                            description="A surface point every so many rectified pixels")
+    reconstruct_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//reconstruction",
+                                              description="Folder for the surfaces (PLY, metres, left camera frame)")
     measurements: bpy.props.CollectionProperty(type=UWSTEREO_PG_measurement)
     active_measurement: bpy.props.IntProperty(default=0, min=0)
     pixel_sigma: bpy.props.FloatProperty(name="Click Sigma (px)", default=0.3, min=0.01, max=10.0,

@@ -11,6 +11,7 @@ Commands:
 - ``correct``: corrected and rectified images of one pair or a whole set, with the residual maps;
 - ``triangulate``: pixel pairs (CSV) -> 3-D points with sigma and quality (CSV);
 - ``measure``: pairs of points clicked in both images (CSV) -> lengths with sigma (CSV);
+- ``reconstruct``: the dense surface of one pair as a PLY mesh;
 - ``video-frames``: frame pairs of two videos (offset given or found from a flash) -> a stereo set.
 
 Errors in the input are reported in one line on stderr with exit status 2.
@@ -255,6 +256,28 @@ def cmd_measure(args) -> int:
     return 0
 
 
+def cmd_reconstruct(args) -> int:
+    from .correction import rectify
+    from .imagesets import load_grey, single_pair
+    from .reconstruction import reconstruct_pair, write_ply
+    from .rectified_images import StereoMaps
+
+    rig = StereoRig.load_json(args.rig)
+    pair = single_pair(args.left, args.right)
+    if tuple(pair.image_size) != tuple(rig.left.image_size):
+        raise UWStereoError(f"the images are {pair.image_size[0]}x{pair.image_size[1]} px, the calibration is for "
+                            f"{rig.left.image_size[0]}x{rig.left.image_size[1]} px")
+    rectification = rectify(rig, args.range)
+    surface = reconstruct_pair(rectification, StereoMaps(rectification), load_grey(args.left), load_grey(args.right),
+                               step_px=args.step, block_px=args.block, max_gap_mm=args.max_gap_mm)
+    write_ply(args.out, surface, overwrite=args.overwrite)
+    z = surface.points[:, 2]
+    print(f"{len(surface.points)} points, {len(surface.faces)} triangles at {z.min():.2f}-{z.max():.2f} m "
+          f"(disparities {surface.disparities[0]}-{surface.disparities[1]} px searched); ray gap median "
+          f"{np.median(surface.gap_m) * 1e3:.2f} mm; wrote {args.out}")
+    return 0
+
+
 def cmd_video_frames(args) -> int:
     from .video import extract_pairs, flash_offset
 
@@ -358,6 +381,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_measure)
+
+    p = sub.add_parser("reconstruct", help="dense surface of one pair (semi-global matching on the rectified "
+                                           "pair, exact refractive triangulation) -> PLY mesh")
+    p.add_argument("--rig", required=True, help="the underwater calibration (rig JSON)")
+    p.add_argument("--left", required=True, help="left ORIGINAL image")
+    p.add_argument("--right", required=True, help="right ORIGINAL image")
+    p.add_argument("--range", type=float, nargs=2, default=[0.5, 4.0], metavar=("NEAR", "FAR"),
+                   help="distance range of the scene (m): sets the disparity search; narrower is better")
+    p.add_argument("--step", type=int, default=2, help="a point every STEP rectified pixels (default 2)")
+    p.add_argument("--block", type=int, default=5, help="matching block size, odd (px, default 5)")
+    p.add_argument("--max-gap-mm", type=float, default=2.0, help="drop points whose rays pass farther apart")
+    p.add_argument("--out", required=True, help="output .ply (metres, left camera frame)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output")
+    p.set_defaults(func=cmd_reconstruct)
 
     p = sub.add_parser("video-frames", help="frame pairs of two synchronised videos -> a stereo set folder")
     p.add_argument("--left", required=True, help="left video file")

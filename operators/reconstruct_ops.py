@@ -1,0 +1,90 @@
+"""The reconstruction operator: the dense surface of the active imported pair with the scene's rig,
+through ``python -m uw_stereo_addon reconstruct`` (:class:`cli_job.CliJobOperator`: progress, Esc
+cancels), loaded as a mesh in the collection "UW Reconstruction", placed in the left camera's frame
+("UW Left Frame", when the rig is built). The model measurements (Measure panel) work on it."""
+
+import tempfile
+from pathlib import Path
+
+import bpy
+from mathutils import Matrix
+
+from ..uw_stereo_addon import UWStereoError
+from ..uw_stereo_addon.reconstruction import read_ply
+from .cli_job import CliJobOperator
+from .rig_store import load_stored_rig
+
+COLLECTION = "UW Reconstruction"
+
+
+def surface_path(s) -> Path:
+    pair = s.pairs[s.active_pair]
+    return Path(bpy.path.abspath(s.reconstruct_dir)) / (Path(pair.name).stem + ".ply")
+
+
+class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
+    """Dense surface of the active pair (semi-global matching, exact refractive triangulation) as a mesh (Esc cancels)"""
+
+    bl_idname = "uw_stereo.reconstruct"
+    bl_label = "Reconstruct Pair"
+    job_label = "reconstruction"
+
+    overwrite: bpy.props.BoolProperty(name="Overwrite", default=False, description="Replace an existing surface file")
+
+    @classmethod
+    def poll(cls, context):
+        s = context.scene.uw_stereo
+        return (s.rig_text in bpy.data.texts and 0 <= s.active_pair < len(s.pairs)) and not cls.job_running()
+
+    def command(self, context):
+        s = context.scene.uw_stereo
+        if not s.reconstruct_near < s.reconstruct_far:
+            self.report({'ERROR'}, f"Near ({s.reconstruct_near:g} m) must be less than Far ({s.reconstruct_far:g} m)")
+            return None
+        if s.reconstruct_dir.startswith("//") and not bpy.data.filepath:
+            self.report({'ERROR'}, "Save the .blend first (the output folder is relative to it) or give an absolute folder")
+            return None
+        try:
+            rig = load_stored_rig(context.scene)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return None
+        rig_file = Path(tempfile.mkdtemp(prefix="uw_stereo_")) / "rig.json"  # a private copy for the CLI
+        rig.save_json(rig_file)
+        out = surface_path(s)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        pair = s.pairs[s.active_pair]
+        return ["reconstruct", "--rig", str(rig_file), "--left", pair.left, "--right", pair.right,
+                "--range", f"{s.reconstruct_near:g}", f"{s.reconstruct_far:g}", "--step", str(s.reconstruct_step),
+                "--out", str(out)] + (["--overwrite"] if self.overwrite else [])
+
+    def done(self, context, lines):
+        s = context.scene.uw_stereo
+        path = surface_path(s)
+        try:
+            vertices, faces = read_ply(path)
+        except (OSError, UWStereoError) as e:
+            self.report({'ERROR'}, f"the reconstruction ran but its surface cannot be read: {e}")
+            return {'CANCELLED'}
+        name = f"UW Surface {Path(s.pairs[s.active_pair].name).stem}"
+        old = bpy.data.objects.get(name)
+        if old is not None:  # the same pair again: the new surface replaces the old one
+            bpy.data.objects.remove(old)
+        mesh = bpy.data.meshes.new(name)
+        mesh.from_pydata(vertices.tolist(), [], faces.tolist())
+        obj = bpy.data.objects.new(name, mesh)
+        coll = bpy.data.collections.get(COLLECTION)
+        if coll is None:
+            coll = bpy.data.collections.new(COLLECTION)
+            context.scene.collection.children.link(coll)
+        coll.objects.link(obj)
+        frame = bpy.data.objects.get("UW Left Frame")
+        if frame is not None:
+            obj.parent = frame
+            obj.matrix_parent_inverse = Matrix.Identity(4)
+        obj["uw_stereo_surface"] = str(path)
+        self.report({'INFO'}, f"{name}: {len(vertices)} points, {len(faces)} triangles ({path})")
+        return {'FINISHED'}
+
+
+classes = (UWSTEREO_OT_reconstruct,)

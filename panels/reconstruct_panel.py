@@ -1,0 +1,30 @@
+"""Sidebar panel "Reconstruct": the dense surface of an imported pair."""
+
+import bpy
+
+from .sidebar import SidebarPanel
+
+
+class UWSTEREO_PT_reconstruct(SidebarPanel, bpy.types.Panel):
+    bl_label = "Reconstruct"
+    bl_idname = "UWSTEREO_PT_reconstruct"
+
+    def draw(self, context):
+        layout = self.layout
+        s = context.scene.uw_stereo
+        if s.pairs and 0 <= s.active_pair < len(s.pairs):
+            layout.label(text=f"Pair: {s.pairs[s.active_pair].name} (choose it in Import)", icon='IMAGE_DATA')
+        row = layout.row(align=True)
+        row.prop(s, "reconstruct_near")
+        row.prop(s, "reconstruct_far")
+        col = layout.column(align=True)
+        col.prop(s, "reconstruct_step")
+        col.prop(s, "reconstruct_dir")
+        layout.operator("uw_stereo.reconstruct", icon='MESH_GRID')
+        if s.rig_text not in bpy.data.texts:
+            layout.label(text="Calibrate or load a rig first", icon='INFO')
+        elif not s.pairs:
+            layout.label(text="Import a stereo set first", icon='INFO')
+
+
+classes = (UWSTEREO_PT_reconstruct,)
