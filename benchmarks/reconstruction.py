@@ -1,0 +1,116 @@
+"""Dense reconstruction accuracy on Cycles renders with known surfaces.
+
+- the sample project's specimen plate (800x600, sample_projects/flat_port_pair/specimens, 0.8-0.9
+  m): the flat plate around the specimens, with the TRUE rig of the renders;
+- the calibration benchmark's textured surface sets (1600x1200, ``--work`` of
+  benchmarks/calibration_accuracy.py, 1.2-2.5 m, analytic height field): with the JOINT calibration
+  of that benchmark (what a user gets) and with the true rig.
+
+Per set: the points' error along the surface normal (target frame z against the known surface),
+median of the absolute error, the spread around each pair's own offset (median absolute
+deviation), the 95th percentile, points per pair, and the time of a pair as a ratio to a bare
+cv2.StereoSGBM on the same rectified pair measured in the same run.
+
+    python benchmarks/reconstruction.py [--work /tmp/uw_bench]
+
+Writes benchmarks/results/reconstruction.{md,json}.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from uw_stereo_addon.correction import rectify  # noqa: E402
+from uw_stereo_addon.imagesets import load_grey  # noqa: E402
+from uw_stereo_addon.reconstruction import disparity_search, reconstruct_pair  # noqa: E402
+from uw_stereo_addon.rectified_images import StereoMaps  # noqa: E402
+from uw_stereo_addon.rig import StereoRig  # noqa: E402
+from uw_stereo_addon.targets import Specimens, Surface  # noqa: E402
+
+
+def surface_error(target, X: np.ndarray) -> np.ndarray:
+    """Target-frame z of the points minus the true surface's, where the surface is known (m)."""
+    if isinstance(target, Specimens):
+        w, h = target.plate_m
+        free = np.all([np.hypot(X[:, 0] - x, X[:, 1] - y) > r + 0.01 for x, y, _, r in target.cones + target.domes],
+                      axis=0)
+        on = free & (X[:, 0] > 0.01) & (X[:, 0] < w - 0.01) & (X[:, 1] > 0.01) & (X[:, 1] < h - 0.01)
+        return X[on, 2]
+    on = np.all((X[:, :2] > 0.01) & (X[:, :2] < target.size_m - 0.01), axis=1)
+    return X[on, 2] - target.height(X[on, 0], X[on, 1])
+
+
+def bare_sgbm_seconds(rectification, maps, left, right) -> float:
+    import cv2
+
+    lo, num = disparity_search(rectification)
+    rl, rr = maps.remap("left", left), maps.remap("right", right)
+    sgbm = cv2.StereoSGBM_create(minDisparity=lo, numDisparities=num, blockSize=5, P1=200, P2=800, disp12MaxDiff=1,
+                                 uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+                                 mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    t0 = time.perf_counter()
+    sgbm.compute(rl, rr)
+    return time.perf_counter() - t0
+
+
+def evaluate(folder: Path, rig: StereoRig, target, depth_range, label: str) -> dict:
+    gt = json.loads((folder / "ground_truth.json").read_text())
+    rectification = rectify(rig, depth_range)
+    maps = StereoMaps(rectification)
+    errors, offsets, counts, ratios = [], [], [], []
+    for image in gt["images"]:
+        left, right = load_grey(folder / "left" / image["name"]), load_grey(folder / "right" / image["name"])
+        t0 = time.perf_counter()
+        s = reconstruct_pair(rectification, maps, left, right)
+        ratios.append((time.perf_counter() - t0) / bare_sgbm_seconds(rectification, maps, left, right))
+        R, t = np.array(image["left_from_target"]["R"]), np.array(image["left_from_target"]["t_m"])
+        e = surface_error(target, (s.points - t) @ R) * 1e3
+        errors.append(e)
+        offsets.append(float(np.median(e)))
+        counts.append(len(s.points))
+    allerr = np.concatenate(errors)
+    spread = np.concatenate([e - np.median(e) for e in errors])
+    return {"set": label, "pairs": len(errors), "points_per_pair": float(np.mean(counts)),
+            "median_abs_mm": float(np.median(np.abs(allerr))), "p95_abs_mm": float(np.percentile(np.abs(allerr), 95)),
+            "pair_offsets_mm": offsets, "spread_mad_mm": float(np.median(np.abs(spread))),
+            "time_vs_bare_sgbm": float(np.median(ratios))}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--work", help="the calibration benchmark's folder (renders and joint rigs)")
+    args = parser.parse_args()
+    sample = REPO / "sample_projects" / "flat_port_pair" / "specimens"
+    truth = StereoRig.from_dict(json.loads((sample / "ground_truth.json").read_text())["rig"])
+    results = [evaluate(sample, truth, Specimens(), (0.6, 1.2), "sample specimen plate, 800x600, true rig")]
+    if args.work:
+        work = Path(args.work)
+        for housing in ("thin_close", "thick_far"):
+            folder = work / f"{housing}_scene"
+            true_rig = StereoRig.from_dict(json.loads((folder / "ground_truth.json").read_text())["rig"])
+            target = Surface(size_m=0.5)
+            for name, rig in (("joint calibration", StereoRig.load_json(work / f"{housing}_joint_rig.json")),
+                              ("true rig", true_rig)):
+                results.append(evaluate(folder, rig, target, (1.0, 3.0), f"{housing} surface, 1600x1200, {name}"))
+    lines = ["| set | pairs | points / pair | error median abs (mm) | 95 % (mm) | per-pair offsets (mm) "
+             "| spread around the offset, MAD (mm) | time / bare SGBM |", "|---|---:|---:|---:|---:|---|---:|---:|"]
+    for r in results:
+        offs = ", ".join(f"{v:+.2f}" for v in r["pair_offsets_mm"])
+        lines.append(f"| {r['set']} | {r['pairs']} | {r['points_per_pair']:.0f} | {r['median_abs_mm']:.2f} "
+                     f"| {r['p95_abs_mm']:.2f} | {offs} | {r['spread_mad_mm']:.2f} | {r['time_vs_bare_sgbm']:.1f}x |")
+    table = "\n".join(lines)
+    out = REPO / "benchmarks" / "results"
+    (out / "reconstruction.json").write_text(json.dumps(results, indent=1) + "\n")
+    (out / "reconstruction.md").write_text(table + "\n\nMeasured by `python benchmarks/reconstruction.py`.\n")
+    print(table)
+
+
+if __name__ == "__main__":
+    main()
