@@ -22,6 +22,28 @@ def surface_path(s) -> Path:
     return Path(bpy.path.abspath(s.reconstruct_dir)) / (Path(pair.name).stem + ".ply")
 
 
+def add_surface(scene, name: str, path: Path, vertices, faces):
+    """The surface as the mesh object ``name`` in COLLECTION, in the left camera's frame (an object of
+    that name, the same pair's older surface, is replaced)."""
+    old = bpy.data.objects.get(name)
+    if old is not None:
+        bpy.data.objects.remove(old)
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(vertices.tolist(), [], faces.tolist())
+    obj = bpy.data.objects.new(name, mesh)
+    coll = bpy.data.collections.get(COLLECTION)
+    if coll is None:
+        coll = bpy.data.collections.new(COLLECTION)
+        scene.collection.children.link(coll)
+    coll.objects.link(obj)
+    frame = bpy.data.objects.get("UW Left Frame")
+    if frame is not None:
+        obj.parent = frame
+        obj.matrix_parent_inverse = Matrix.Identity(4)
+    obj["uw_stereo_surface"] = str(path)
+    return obj
+
+
 class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
     """Dense surface of the active pair (semi-global matching, exact refractive triangulation) as a mesh (Esc cancels)"""
 
@@ -67,22 +89,7 @@ class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
             self.report({'ERROR'}, f"the reconstruction ran but its surface cannot be read: {e}")
             return {'CANCELLED'}
         name = f"UW Surface {Path(s.pairs[s.active_pair].name).stem}"
-        old = bpy.data.objects.get(name)
-        if old is not None:  # the same pair again: the new surface replaces the old one
-            bpy.data.objects.remove(old)
-        mesh = bpy.data.meshes.new(name)
-        mesh.from_pydata(vertices.tolist(), [], faces.tolist())
-        obj = bpy.data.objects.new(name, mesh)
-        coll = bpy.data.collections.get(COLLECTION)
-        if coll is None:
-            coll = bpy.data.collections.new(COLLECTION)
-            context.scene.collection.children.link(coll)
-        coll.objects.link(obj)
-        frame = bpy.data.objects.get("UW Left Frame")
-        if frame is not None:
-            obj.parent = frame
-            obj.matrix_parent_inverse = Matrix.Identity(4)
-        obj["uw_stereo_surface"] = str(path)
+        add_surface(context.scene, name, path, vertices, faces)
         self.report({'INFO'}, f"{name}: {len(vertices)} points, {len(faces)} triangles ({path})")
         return {'FINISHED'}
 

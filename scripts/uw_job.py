@@ -1,7 +1,8 @@
 """The main job on a project folder, with the .blend: calibrate, correct, measure, and write
 OUT/<project name>.blend holding the calibrated rig (cameras, glass ports, water), the scene sets'
 images, every measurement in the Measure list with its 3-D polyline, the clicked points as the
-mesh "UW Points" and the results as the Text "UW Stereo Summary".
+mesh "UW Points", the dense surfaces of the sets the project names (collection "UW
+Reconstruction") and the results as the Text "UW Stereo Summary".
 
     .venv/bin/python scripts/uw_job.py sample_projects/flat_port_pair [--out runs/flat_port_pair] [--overwrite]
     blender -b [file.blend] --python scripts/uw_job.py -- sample_projects/flat_port_pair [--out ...]
@@ -39,6 +40,7 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
     import numpy as np
 
     from uw_stereo_addon.imagesets import read_stereo_set
+    from uw_stereo_addon.reconstruction import read_ply
     from uw_stereo_addon.triangulation import triangulate
 
     ops, s = bpy.ops.uw_stereo, bpy.context.scene.uw_stereo
@@ -74,6 +76,13 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
         frame = bpy.data.objects.get("UW Left Frame")
         if frame is not None:
             obj.parent = frame
+    # the extension's own module (bl_ext.<repository>.uw_stereo...), whichever repository holds it
+    add_surface = next(m for name, m in sys.modules.items()
+                       if name.endswith("uw_stereo.operators.reconstruct_ops")).add_surface
+    for surface in result["surfaces"]:
+        vertices, faces = read_ply(surface["path"])
+        add_surface(bpy.context.scene, f"UW Surface {surface['set']} {Path(surface['pair']).stem}",
+                    Path(surface["path"]), vertices, faces)
     text = bpy.data.texts.get("UW Stereo Summary") or bpy.data.texts.new("UW Stereo Summary")
     text.from_string(result["table"] + "\n")
     return disagreements

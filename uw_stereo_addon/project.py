@@ -56,6 +56,7 @@ class Project:
     clicks: Path | None
     pixel_sigma_px: dict  # refine mode -> localisation sigma of a point refined so (px)
     truth: Path | None
+    surfaces: dict = field(default_factory=dict)  # scene set -> (near, far) m: dense surfaces of its pairs
 
 
 def _get(d: dict, key: str, where: str):
@@ -94,7 +95,25 @@ def load_project(folder) -> Project:
                    scenes={name: folder / name for name in sets.get("scenes", [])}, facts=tuple(facts),
                    range_m=(near, far), clicks=folder / clicks if clicks else None,
                    pixel_sigma_px=_pixel_sigmas(d.get("pixel_sigma_px", {}), where),
-                   truth=folder / truth if truth else None)
+                   truth=folder / truth if truth else None, surfaces=_surfaces(d.get("surfaces", {}), sets, where))
+
+
+def _surfaces(given, sets: dict, where: str) -> dict:
+    """{scene set: (near, far)} of the sets to reconstruct densely."""
+    if not isinstance(given, dict):
+        raise ProjectError(f"{where}: surfaces must be {{scene set: [near m, far m]}}")
+    out = {}
+    for name, rng in given.items():
+        if name not in sets.get("scenes", []):
+            raise ProjectError(f"{where}: surfaces: '{name}' is not one of the scene sets")
+        try:
+            near, far = (float(v) for v in rng)
+        except (TypeError, ValueError):
+            raise ProjectError(f"{where}: surfaces: {name}: expected [near m, far m], got {rng!r}") from None
+        if not 0 < near < far:
+            raise ProjectError(f"{where}: surfaces: {name}: need 0 < near < far, got {[near, far]}")
+        out[name] = (near, far)
+    return out
 
 
 def _pixel_sigmas(given, where: str) -> dict:
@@ -320,8 +339,8 @@ def check_output(out: Path, overwrite: bool) -> None:
 
 def run_project(project: Project, out, *, overwrite: bool = False, processes: int = 2, progress=print) -> dict:
     """The main job: writes ``out``/calibration/ (rig.json, report), ``out``/rectified/<set>/,
-    ``out``/measurements.csv and ``out``/summary.md; returns {"outcome", "results", "table",
-    "correction"}. ``progress(str)`` hears each step."""
+    ``out``/measurements.csv, ``out``/surfaces/<set>/<pair>.ply and ``out``/summary.md; returns
+    {"outcome", "results", "table", "correction", "surfaces"}. ``progress(str)`` hears each step."""
     from .calibration.pipeline import calibrate_sets, write_outcome
     from .rectified_images import correct_set
     from .targets import parse_target
@@ -352,6 +371,33 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
                              pinhole_rig=outcome.baseline.rig if outcome.baseline else None)
     if results:
         write_table(out / "measurements.csv", results_columns(results), overwrite=overwrite)
+    surfaces = []
+    for name, depth_range in project.surfaces.items():
+        progress(f"reconstructing {name}: dense surfaces at {depth_range[0]:g}-{depth_range[1]:g} m")
+        surfaces += reconstruct_set(rig, name, read_stereo_set(project.scenes[name]), out / "surfaces" / name,
+                                    depth_range, overwrite=overwrite)
+    lines += [f"surface {s['set']}/{s['pair']}: {s['points']} points, {s['triangles']} triangles at "
+              f"{s['near_m']:.2f}-{s['far_m']:.2f} m, ray gap median {s['gap_median_mm']:.2f} mm" for s in surfaces]
     table = "\n".join(lines) + "\n\n" + results_table(results)
     atomic_write_text(out / "summary.md", f"# {project.name}\n\n{table}\n", overwrite=overwrite)
-    return {"outcome": outcome, "results": results, "table": table, "correction": correction}
+    return {"outcome": outcome, "results": results, "table": table, "correction": correction, "surfaces": surfaces}
+
+
+def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_range, *,
+                    overwrite: bool = False) -> list[dict]:
+    """The dense surface of every pair of ``stereo_set`` as ``out``/<pair>.ply; one summary per pair."""
+    from .correction import rectify
+    from .reconstruction import reconstruct_pair, write_ply
+    from .rectified_images import StereoMaps
+
+    rectification = rectify(rig, depth_range)
+    maps = StereoMaps(rectification)
+    out.mkdir(parents=True, exist_ok=True)
+    summaries = []
+    for name, left, right in zip(stereo_set.names, stereo_set.left_paths, stereo_set.right_paths):
+        s = reconstruct_pair(rectification, maps, load_grey(left), load_grey(right))
+        path = write_ply(out / (Path(name).stem + ".ply"), s, overwrite=overwrite)
+        summaries.append({"set": set_name, "pair": name, "path": str(path), "points": len(s.points),
+                          "triangles": len(s.faces), "near_m": float(s.points[:, 2].min()),
+                          "far_m": float(s.points[:, 2].max()), "gap_median_mm": float(np.median(s.gap_m) * 1e3)})
+    return summaries

@@ -36,7 +36,8 @@ def test_the_job_prints_the_table_and_writes_everything(job):
     assert "measurements made again by the extension's operators agree with the core" in stdout
     assert "warning" not in stdout
     for f in ("calibration/rig.json", "calibration/report.md", "rectified/bar/rectification.json",
-              "rectified/specimens/preview.png", "measurements.csv", "summary.md", "flat_port_pair.blend"):
+              "rectified/specimens/preview.png", "measurements.csv", "summary.md", "flat_port_pair.blend",
+              "surfaces/specimens/0000.ply", "surfaces/specimens/0003.ply"):
         assert (out / f).is_file(), f
     table = rows(out)
     assert {r["kind"] for r in table} == {"length", "height"}
@@ -60,9 +61,10 @@ def test_the_blend_reopens_and_measuring_goes_on(addon, job):
     for item, r in zip(s.measurements, table):
         assert item.label == r["measurement"]
         assert item.value_mm == pytest.approx(float(r["value_mm"]), abs=1e-4)
-    for name in ("UW Points", "UW Left Frame"):
+    for name in ("UW Points", "UW Left Frame", "UW Surface specimens 0000"):
         assert name in bpy.data.objects
     assert "UW Stereo Summary" in bpy.data.texts and len(s.pairs) > 0
+    assert len(bpy.data.objects["UW Surface specimens 0000"].data.polygons) > 10000
     assert all(Path(m.left_image).is_file() and Path(m.right_image).is_file() for m in s.measurements)
     first = s.measurements[0]
     value, left, right = first.value_mm, first.left_image, first.right_image  # (adding may move the items)

@@ -159,3 +159,13 @@ def test_cli_measures_a_clicks_file(tmp_path):
     r = subprocess.run(cmd[:-2] + ["--points", str(bar), "--out", str(tmp_path / "n.csv")], cwd=REPO,
                        capture_output=True, text=True)
     assert r.returncode == 2 and "either --points" in r.stderr
+
+
+@pytest.mark.parametrize("surfaces, message", [
+    ({"dive": [0.5, 1.0]}, "'dive' is not one of the scene sets"),
+    ({"specimens": [1.0, 0.5]}, "need 0 < near < far"),
+    ({"specimens": "near"}, "expected \\[near m, far m\\]"),
+])
+def test_surface_settings_are_checked(tmp_path, surfaces, message):
+    with pytest.raises(ProjectError, match=message):
+        load_project(write_project(tmp_path / "p", surfaces=surfaces))
