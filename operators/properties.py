@@ -103,6 +103,7 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     video_find_offset: bpy.props.BoolProperty(name="Find Offset From a Flash", default=False)
     video_step: bpy.props.IntProperty(name="Every Nth Frame", default=25, min=1)
     video_out: bpy.props.StringProperty(name="Frames Folder", subtype='DIR_PATH', default="//frames",
+                                        options={'PATH_SUPPORTS_BLEND_RELATIVE'},
                                         description="Where the frame pairs are written (left/, right/)")
     import_pack: bpy.props.BoolProperty(name="Pack Pixels", default=False,
                                         description="Store the images' pixels in the .blend (large files)")
@@ -122,6 +123,7 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
                                      description="Refractive index of the water (sea water ~1.341 at 550 nm)")
     estimate_water: bpy.props.BoolProperty(name="Estimate Water Index", default=False)
     calibration_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//calibration",
+                                              options={'PATH_SUPPORTS_BLEND_RELATIVE'},
                                               description="Folder for rig.json and the report")
     # ---- correction and rectification
     correct_set: bpy.props.StringProperty(name="Images", subtype='DIR_PATH',
@@ -141,6 +143,7 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
                                            description="0: only valid pixels in the rectified images; 1: every "
                                                        "original pixel kept (black borders)")
     corrected_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//rectified",
+                                            options={'PATH_SUPPORTS_BLEND_RELATIVE'},
                                             description="Folder for the rectified images (never an input folder)")
     # ---- measurement
     # ---- dense reconstruction
@@ -152,6 +155,7 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     reconstruct_step: bpy.props.IntProperty(name="Point Step (px)", default=2, min=1, max=32,
                                             description="A surface point every so many rectified pixels")
     reconstruct_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//reconstruction",
+                                              options={'PATH_SUPPORTS_BLEND_RELATIVE'},
                                               description="Folder for the surfaces (PLY, metres, left camera frame)")
     measurements: bpy.props.CollectionProperty(type=UWSTEREO_PG_measurement)
     active_measurement: bpy.props.IntProperty(default=0, min=0)

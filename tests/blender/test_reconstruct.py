@@ -4,11 +4,13 @@ frame, equal to the core's PLY; the panel in every state; the errors."""
 import json
 
 import numpy as np
+import pytest
 
 from conftest import REPO, bpy
 from test_extension import _draw
 from uw_stereo_addon.reconstruction import read_ply
 from uw_stereo_addon.rig import StereoRig
+from uw_stereo_addon.targets import Specimens
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"
 
@@ -55,3 +57,38 @@ def test_reconstruct_refuses_a_reversed_range(addon, tmp_path):
         raise AssertionError("a reversed range was accepted")
     except RuntimeError as e:
         assert "must be less than Far" in str(e)
+
+
+def test_resume_a_saved_file_and_measure_on_the_surface(addon, tmp_path):
+    """Saved after import and calibration, reopened, reconstructed: a base plane on the plate around
+    a 40 mm dome and the dome's height measured on the recovered mesh (its vertices)."""
+    s = bpy.context.scene.uw_stereo
+    gt = json.loads((SAMPLE / "specimens" / "ground_truth.json").read_text())
+    bpy.ops.uw_stereo.load_rig(filepath=str(StereoRig.from_dict(gt["rig"]).save_json(tmp_path / "rig.json")))
+    bpy.ops.uw_stereo.build_rig()
+    s.import_mode, s.import_folder = 'FOLDERS', str(SAMPLE / "specimens")
+    bpy.ops.uw_stereo.import_set()
+    s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir = 0.6, 1.2, "//surfaces"
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "midway.blend"))
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "midway.blend"))
+    s = bpy.context.scene.uw_stereo  # the reopened file's settings
+    assert len(s.pairs) == 4 and s.reconstruct_dir == "//surfaces"
+    assert bpy.ops.uw_stereo.reconstruct() == {'FINISHED'}
+    assert (tmp_path / "surfaces" / "0000.ply").is_file()
+    obj = bpy.data.objects["UW Surface 0000"]
+    pose = gt["images"][0]["left_from_target"]
+    X = (np.array([v.co for v in obj.data.vertices]) - pose["t_m"]) @ np.array(pose["R"])  # target frame
+    plate = Specimens()
+    x, y, height, radius = plate.domes[2]
+    r = np.hypot(X[:, 0] - x, X[:, 1] - y)
+    clear = np.all([np.hypot(X[:, 0] - sx, X[:, 1] - sy) > sr + 0.005 for sx, sy, _, sr in plate.cones + plate.domes],
+                   axis=0)  # on the plate, off every specimen
+    bpy.context.view_layer.objects.active = obj
+    for v, ri, free in zip(obj.data.vertices, r, clear):
+        v.select = bool(free and ri < radius + 0.025)
+    assert bpy.ops.uw_stereo.model_plane() == {'FINISHED'}
+    assert s.measurements[-1].value_mm < 1.0  # the plate's RMS around its plane, mm
+    for v, ri in zip(obj.data.vertices, r):
+        v.select = bool(ri < 0.004)
+    assert bpy.ops.uw_stereo.model_heights() == {'FINISHED'}
+    assert s.measurements[-1].value_mm == pytest.approx(height * 1e3, abs=2.0)
