@@ -1,7 +1,8 @@
-"""The reconstruction operator: the dense surface of the active imported pair with the scene's rig,
-through ``python -m uw_stereo_addon reconstruct`` (:class:`cli_job.CliJobOperator`: progress, Esc
-cancels), loaded as a mesh in the collection "UW Reconstruction", placed in the left camera's frame
-("UW Left Frame", when the rig is built). The model measurements (Measure panel) work on it."""
+"""The reconstruction operators: the dense surface of the active imported pair (``python -m
+uw_stereo_addon reconstruct``) and all imported pairs in one model (``... sfm``: COLMAP poses,
+exact points), each through :class:`cli_job.CliJobOperator` (progress, Esc cancels) and loaded as a mesh in the collection "UW Reconstruction", placed in the left camera's frame
+("UW Left Frame", when the rig is built; for a model, the reference pair's). The model measurements
+(Measure panel) work on them."""
 
 import tempfile
 from pathlib import Path
@@ -94,4 +95,67 @@ class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (UWSTEREO_OT_reconstruct,)
+def set_folder(s) -> tuple[str, list[str]]:
+    """(the imported set's folder, the CLI's pattern arguments); raises UWStereoError for an import
+    that is not one folder (pairs by index or EXIF time come from two folders)."""
+    if s.import_mode == 'FOLDERS' and s.import_folder:
+        return bpy.path.abspath(s.import_folder), []
+    if s.import_mode == 'PATTERN' and s.import_folder:
+        return bpy.path.abspath(s.import_folder), ["--pattern", s.import_pattern]
+    if s.import_mode == 'VIDEO' and s.video_out:
+        return bpy.path.abspath(s.video_out), []
+    raise UWStereoError("a multi-pair model needs the set imported as one folder (left/ and right/, name patterns "
+                        "or video frames)")
+
+
+class UWSTEREO_OT_reconstruct_set(CliJobOperator, bpy.types.Operator):
+    """All imported pairs into one model: COLMAP on the rectified images with the rig known, points triangulated exactly through the housings (Esc cancels)"""
+
+    bl_idname = "uw_stereo.reconstruct_set"
+    bl_label = "Reconstruct Set (COLMAP)"
+    job_label = "multi-pair model"
+
+    overwrite: bpy.props.BoolProperty(name="Overwrite", default=False, description="Replace an earlier model")
+
+    @classmethod
+    def poll(cls, context):
+        s = context.scene.uw_stereo
+        return s.rig_text in bpy.data.texts and len(s.pairs) >= 2 and not cls.job_running()
+
+    def _out(self, s) -> Path:
+        return Path(bpy.path.abspath(s.reconstruct_dir)) / f"model_{Path(set_folder(s)[0]).name}"
+
+    def command(self, context):
+        s = context.scene.uw_stereo
+        if not s.reconstruct_near < s.reconstruct_far:
+            self.report({'ERROR'}, f"Near ({s.reconstruct_near:g} m) must be less than Far ({s.reconstruct_far:g} m)")
+            return None
+        if s.reconstruct_dir.startswith("//") and not bpy.data.filepath:
+            self.report({'ERROR'}, "Save the .blend first (the output folder is relative to it) or give an absolute folder")
+            return None
+        try:
+            folder, pattern = set_folder(s)
+            rig = load_stored_rig(context.scene)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return None
+        rig_file = Path(tempfile.mkdtemp(prefix="uw_stereo_")) / "rig.json"  # a private copy for the CLI
+        rig.save_json(rig_file)
+        return ["sfm", "--rig", str(rig_file), "--set", folder, *pattern, "--range", f"{s.reconstruct_near:g}",
+                f"{s.reconstruct_far:g}", "--out", str(self._out(s))] + (["--overwrite"] if self.overwrite else [])
+
+    def done(self, context, lines):
+        s = context.scene.uw_stereo
+        out = self._out(s)
+        try:
+            vertices, faces = read_ply(out / "points.ply")
+        except (OSError, UWStereoError) as e:
+            self.report({'ERROR'}, f"the model was made but cannot be read: {e}")
+            return {'CANCELLED'}
+        name = f"UW Model {out.name.removeprefix('model_')}"
+        add_surface(context.scene, name, out / "points.ply", vertices, faces)
+        self.report({'INFO'}, f"{name}: {len(vertices)} points in the reference pair's left camera frame ({out})")
+        return {'FINISHED'}
+
+
+classes = (UWSTEREO_OT_reconstruct, UWSTEREO_OT_reconstruct_set)

@@ -1,4 +1,4 @@
-"""Sidebar panel "Reconstruct": the dense surface of an imported pair."""
+"""Sidebar panel "Reconstruct": the dense surface of an imported pair, or all pairs in one model."""
 
 import bpy
 
@@ -21,6 +21,7 @@ class UWSTEREO_PT_reconstruct(SidebarPanel, bpy.types.Panel):
         col.prop(s, "reconstruct_step")
         col.prop(s, "reconstruct_dir")
         layout.operator("uw_stereo.reconstruct", icon='MESH_GRID')
+        layout.operator("uw_stereo.reconstruct_set", icon='POINTCLOUD_DATA')
         if s.rig_text not in bpy.data.texts:
             layout.label(text="Calibrate or load a rig first", icon='INFO')
         elif not s.pairs:

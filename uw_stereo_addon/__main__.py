@@ -12,6 +12,7 @@ Commands:
 - ``triangulate``: pixel pairs (CSV) -> 3-D points with sigma and quality (CSV);
 - ``measure``: pairs of points clicked in both images (CSV) -> lengths with sigma (CSV);
 - ``reconstruct``: the dense surface of one pair as a PLY mesh;
+- ``sfm``: several pairs of a set into one model (COLMAP on the rectified images, exact points);
 - ``video-frames``: frame pairs of two videos (offset given or found from a flash) -> a stereo set.
 
 Errors in the input are reported in one line on stderr with exit status 2.
@@ -270,11 +271,45 @@ def cmd_reconstruct(args) -> int:
     rectification = rectify(rig, args.range)
     surface = reconstruct_pair(rectification, StereoMaps(rectification), load_grey(args.left), load_grey(args.right),
                                step_px=args.step, block_px=args.block, max_gap_mm=args.max_gap_mm)
-    write_ply(args.out, surface, overwrite=args.overwrite)
+    write_ply(args.out, surface.points, surface.grey, surface.faces, overwrite=args.overwrite)
     z = surface.points[:, 2]
     print(f"{len(surface.points)} points, {len(surface.faces)} triangles at {z.min():.2f}-{z.max():.2f} m "
           f"(disparities {surface.disparities[0]}-{surface.disparities[1]} px searched); ray gap median "
           f"{np.median(surface.gap_m) * 1e3:.2f} mm; wrote {args.out}")
+    return 0
+
+
+def cmd_sfm(args) -> int:
+    import json
+
+    from .files import atomic_write_text, OutputExistsError
+    from .reconstruction import write_ply
+    from .sfm import reconstruct_set
+
+    rig = StereoRig.load_json(args.rig)
+    stereo_set = _stereo_set(args.set, args.pattern)
+    out = Path(args.out)
+    outputs = [out / "points.ply", out / "poses.json"] + ([out / "colmap"] if args.keep_colmap else [])
+    if not args.overwrite and any(p.exists() for p in outputs):
+        raise OutputExistsError(f"{out}: earlier outputs exist (points.ply, poses.json or colmap/); choose another "
+                                f"folder or pass --overwrite")
+    out.mkdir(parents=True, exist_ok=True)
+    if args.keep_colmap and (out / "colmap").exists():
+        import shutil
+
+        shutil.rmtree(out / "colmap")
+    print(f"{len(stereo_set)} pairs, distance range {args.range[0]:g}-{args.range[1]:g} m", flush=True)
+    model = reconstruct_set(rig, stereo_set, args.range, work_dir=out / "colmap" if args.keep_colmap else None,
+                            progress=lambda msg: print(msg, flush=True))
+    write_ply(out / "points.ply", model.points, model.grey, overwrite=args.overwrite)
+    poses = {"schema_version": 1, "kind": "uw_stereo.sfm_poses", "reference_pair": model.reference,
+             "frame": "metres, the reference pair's left camera frame",
+             "left_from_reference": {k: v.tolist() for k, v in model.left_from_reference.items()},
+             "points": len(model.points), "colmap_rms_px": model.colmap_rms_px}
+    atomic_write_text(out / "poses.json", json.dumps(poses, indent=1) + "\n", overwrite=args.overwrite)
+    print(f"{len(model.left_from_reference)} of {len(stereo_set)} pairs registered, {len(model.points)} points "
+          f"(COLMAP RMS {model.colmap_rms_px:.3f} px; ray gap median {np.median(model.gap_m) * 1e3:.2f} mm), "
+          f"reference pair {model.reference}; wrote {out / 'points.ply'} and {out / 'poses.json'}")
     return 0
 
 
@@ -395,6 +430,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output .ply (metres, left camera frame)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_reconstruct)
+
+    p = sub.add_parser("sfm", help="several pairs into one model: COLMAP on the rectified images with the rig "
+                                   "known, points triangulated exactly -> PLY + poses")
+    p.add_argument("--rig", required=True, help="the underwater calibration (rig JSON)")
+    p.add_argument("--set", required=True, help="stereo set folder (left/ and right/, or one folder with --pattern)")
+    p.add_argument("--pattern", help="pair files in one folder by globs, e.g. 'left*,right*'")
+    p.add_argument("--range", type=float, nargs=2, default=[0.5, 4.0], metavar=("NEAR", "FAR"),
+                   help="distance range of the scene (m), for the rectification")
+    p.add_argument("--keep-colmap", action="store_true", help="keep COLMAP's workspace in OUT/colmap")
+    p.add_argument("--out", required=True, help="output folder: points.ply, poses.json")
+    p.add_argument("--overwrite", action="store_true", help="replace earlier outputs")
+    p.set_defaults(func=cmd_sfm)
 
     p = sub.add_parser("video-frames", help="frame pairs of two synchronised videos -> a stereo set folder")
     p.add_argument("--left", required=True, help="left video file")

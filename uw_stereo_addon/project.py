@@ -396,7 +396,7 @@ def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_
     summaries = []
     for name, left, right in zip(stereo_set.names, stereo_set.left_paths, stereo_set.right_paths):
         s = reconstruct_pair(rectification, maps, load_grey(left), load_grey(right))
-        path = write_ply(out / (Path(name).stem + ".ply"), s, overwrite=overwrite)
+        path = write_ply(out / (Path(name).stem + ".ply"), s.points, s.grey, s.faces, overwrite=overwrite)
         summaries.append({"set": set_name, "pair": name, "path": str(path), "points": len(s.points),
                           "triangles": len(s.faces), "near_m": float(s.points[:, 2].min()),
                           "far_m": float(s.points[:, 2].max()), "gap_median_mm": float(np.median(s.gap_m) * 1e3)})

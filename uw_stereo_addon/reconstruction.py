@@ -141,19 +141,21 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     return DenseSurface(X, faces, grey, ql, gap, (lo, lo + num))
 
 
-def write_ply(path, surface: DenseSurface, *, overwrite: bool = False) -> Path:
+def write_ply(path, points: np.ndarray, grey: np.ndarray, faces: np.ndarray | None = None, *,
+              overwrite: bool = False) -> Path:
     """Binary little-endian PLY: vertices x, y, z (float32, m, left camera frame) with the grey
-    value as red, green and blue, and triangles; written atomically."""
-    n, f = len(surface.points), len(surface.faces)
-    header = ("ply\nformat binary_little_endian 1.0\ncomment uw-stereo dense surface, metres, left camera frame\n"
+    value (N,) as red, green and blue, and triangles (F, 3) (none: a point cloud); written atomically."""
+    faces = np.zeros((0, 3), np.int64) if faces is None else faces
+    n, f = len(points), len(faces)
+    header = ("ply\nformat binary_little_endian 1.0\ncomment uw-stereo surface, metres, left camera frame\n"
               f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
               "property uchar red\nproperty uchar green\nproperty uchar blue\n"
               f"element face {f}\nproperty list uchar int vertex_indices\nend_header\n").encode("ascii")
     vertex = np.zeros(n, dtype=[("xyz", "<f4", 3), ("rgb", "u1", 3)])
-    vertex["xyz"] = surface.points
-    vertex["rgb"] = np.repeat(surface.grey[:, None], 3, axis=1)
+    vertex["xyz"] = points
+    vertex["rgb"] = np.repeat(np.asarray(grey)[:, None], 3, axis=1)
     face = np.zeros(f, dtype=[("n", "u1"), ("v", "<i4", 3)])
-    face["n"], face["v"] = 3, surface.faces
+    face["n"], face["v"] = 3, faces
     with atomic_output_path(path, overwrite=overwrite) as tmp:
         with open(tmp, "wb") as fh:
             fh.write(header)

@@ -46,6 +46,28 @@ def test_reconstruct_the_active_pair(addon, tmp_path):
     assert len([o for o in bpy.data.objects if o.name.startswith("UW Surface 0000")]) == 1
 
 
+def test_reconstruct_the_set_in_one_model(addon, tmp_path):
+    s = bpy.context.scene.uw_stereo
+    rig = StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"])
+    bpy.ops.uw_stereo.load_rig(filepath=str(rig.save_json(tmp_path / "rig.json")))
+    bpy.ops.uw_stereo.build_rig()
+    assert not bpy.ops.uw_stereo.reconstruct_set.poll()  # nothing imported
+    s.import_mode, s.import_folder = 'FOLDERS', str(SAMPLE / "specimens")
+    bpy.ops.uw_stereo.import_set()
+    s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir = 0.6, 1.2, str(tmp_path / "out")
+    assert bpy.ops.uw_stereo.reconstruct_set() == {'FINISHED'}
+    obj = bpy.data.objects["UW Model specimens"]
+    assert len(obj.data.vertices) > 1000 and obj.parent.name == "UW Left Frame"
+    poses = json.loads((tmp_path / "out" / "model_specimens" / "poses.json").read_text())
+    assert len(poses["left_from_reference"]) == 4
+    s.import_mode = 'INDEX'
+    try:
+        bpy.ops.uw_stereo.reconstruct_set()
+        raise AssertionError("a set from two folders by index was accepted")
+    except RuntimeError as e:
+        assert "imported as one folder" in str(e)
+
+
 def test_reconstruct_refuses_a_reversed_range(addon, tmp_path):
     s = bpy.context.scene.uw_stereo
     bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE / "rig.json"))

@@ -43,11 +43,11 @@ def test_the_plate_comes_out_flat_and_in_place(surface):
 
 def test_ply_round_trip_and_no_silent_overwrite(surface, tmp_path):
     s = surface[2]
-    path = write_ply(tmp_path / "s.ply", s)
+    path = write_ply(tmp_path / "s.ply", s.points, s.grey, s.faces)
     v, f = read_ply(path)
     assert np.allclose(v, s.points, atol=1e-6) and np.array_equal(f, s.faces)
     with pytest.raises(Exception, match="already exists"):
-        write_ply(path, s)
+        write_ply(path, s.points, s.grey, s.faces)
     (tmp_path / "bad.ply").write_bytes(b"not a ply")
     with pytest.raises(ReconstructionError, match="not a PLY"):
         read_ply(tmp_path / "bad.ply")
@@ -67,3 +67,33 @@ def test_no_faces_across_depth_jumps():
     depth = np.array([[1.0, 1.0, 2.0], [1.0, 1.0, 2.0], [1.0, 1.0, 2.0]])
     faces = grid_faces(index, depth, 0.05)
     assert len(faces) == 4 and not np.isin(faces, [2, 5, 8]).any()
+
+
+def test_the_sets_pairs_in_one_model():
+    """COLMAP on the rectified sample pairs with the rig known: every pair registered, the points
+    (triangulated exactly, moved into the reference pair's frame) lie on the plate."""
+    from uw_stereo_addon.imagesets import read_stereo_set
+    from uw_stereo_addon.sfm import SfmError, reconstruct_set
+
+    gt = json.loads((SPECIMENS / "ground_truth.json").read_text())
+    rig = StereoRig.from_dict(gt["rig"])
+    model = reconstruct_set(rig, read_stereo_set(SPECIMENS), (0.6, 1.2))
+    assert len(model.left_from_reference) == 4 and len(model.points) > 1000
+    assert np.allclose(model.left_from_reference[model.reference], np.eye(4), atol=1e-9)
+    image = next(i for i in gt["images"] if i["name"].startswith(model.reference))
+    R, t = np.array(image["left_from_target"]["R"]), np.array(image["left_from_target"]["t_m"])
+    X = (model.points - t) @ R
+    plate = Specimens()
+    free = np.all([np.hypot(X[:, 0] - x, X[:, 1] - y) > r + 0.01 for x, y, _, r in plate.cones + plate.domes], axis=0)
+    assert np.median(np.abs(X[free, 2])) < 1.0e-3
+    # the other pairs' poses: their plate (from the renders' truth) where the model puts it
+    for stem, M in model.left_from_reference.items():
+        other = next(i for i in gt["images"] if i["name"].startswith(stem))
+        true_left_from_ref = np.eye(4)
+        Ro, to = np.array(other["left_from_target"]["R"]), np.array(other["left_from_target"]["t_m"])
+        true_left_from_ref[:3, :3], true_left_from_ref[:3, 3] = Ro @ R.T, to - Ro @ R.T @ t
+        assert np.linalg.norm(M[:3, 3] - true_left_from_ref[:3, 3]) < 3e-3
+    with pytest.raises(SfmError, match="at least 2"):
+        reconstruct_set(rig, read_stereo_set(SPECIMENS).__class__(
+            names=("0000.png",), left_paths=(SPECIMENS / "left" / "0000.png",),
+            right_paths=(SPECIMENS / "right" / "0000.png",), image_size=rig.left.image_size), (0.6, 1.2))
