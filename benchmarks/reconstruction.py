@@ -1,4 +1,4 @@
-"""Dense reconstruction accuracy on Cycles renders with known surfaces.
+"""Dense reconstruction and multi-pair model accuracy on Cycles renders with known surfaces.
 
 - the sample project's specimen plate (800x600, sample_projects/flat_port_pair/specimens, 0.8-0.9
   m): the flat plate around the specimens, with the TRUE rig of the renders;
@@ -9,7 +9,9 @@
 Per set: the points' error along the surface normal (target frame z against the known surface),
 median of the absolute error, the spread around each pair's own offset (median absolute
 deviation), the 95th percentile, points per pair, and the time of a pair as a ratio to a bare
-cv2.StereoSGBM on the same rectified pair measured in the same run.
+cv2.StereoSGBM on the same rectified pair measured in the same run. The multi-pair model (sfm.py,
+all pairs of a set): the same error for its points in the reference pair's frame, and how far each
+pair's position lands from the truth.
 
     python benchmarks/reconstruction.py [--work /tmp/uw_bench]
 
@@ -29,7 +31,9 @@ sys.path.insert(0, str(REPO))
 
 from uw_stereo_addon.correction import rectify  # noqa: E402
 from uw_stereo_addon.imagesets import load_grey  # noqa: E402
+from uw_stereo_addon.imagesets import read_stereo_set  # noqa: E402
 from uw_stereo_addon.reconstruction import disparity_search, reconstruct_pair  # noqa: E402
+from uw_stereo_addon.sfm import reconstruct_set  # noqa: E402
 from uw_stereo_addon.rectified_images import StereoMaps  # noqa: E402
 from uw_stereo_addon.rig import StereoRig  # noqa: E402
 from uw_stereo_addon.targets import Specimens, Surface  # noqa: E402
@@ -83,6 +87,27 @@ def evaluate(folder: Path, rig: StereoRig, target, depth_range, label: str) -> d
             "time_vs_bare_sgbm": float(np.median(ratios))}
 
 
+def evaluate_sfm(folder: Path, rig: StereoRig, target, depth_range, label: str) -> dict:
+    """All pairs in one model (sfm.py): the points against the surface in the reference pair's
+    frame (so the other pairs' pose errors count too), and the pairs' positions against the truth."""
+    gt = json.loads((folder / "ground_truth.json").read_text())
+    t0 = time.perf_counter()
+    model = reconstruct_set(rig, read_stereo_set(folder), depth_range)
+    seconds = time.perf_counter() - t0
+    poses = {Path(i["name"]).stem: (np.array(i["left_from_target"]["R"]), np.array(i["left_from_target"]["t_m"]))
+             for i in gt["images"]}
+    R, t = poses[model.reference]
+    e = surface_error(target, (model.points - t) @ R) * 1e3
+    position = []
+    for stem, M in model.left_from_reference.items():
+        Ro, to = poses[stem]
+        position.append(np.linalg.norm(M[:3, 3] - (to - Ro @ R.T @ t)) * 1e3)
+    return {"set": label, "pairs": len(gt["images"]), "registered": len(model.left_from_reference),
+            "points": len(model.points), "median_abs_mm": float(np.median(np.abs(e))),
+            "p95_abs_mm": float(np.percentile(np.abs(e), 95)), "pair_position_error_max_mm": float(np.max(position)),
+            "colmap_rms_px": model.colmap_rms_px, "seconds": seconds}
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--work", help="the calibration benchmark's folder (renders and joint rigs)")
@@ -90,6 +115,7 @@ def main():
     sample = REPO / "sample_projects" / "flat_port_pair" / "specimens"
     truth = StereoRig.from_dict(json.loads((sample / "ground_truth.json").read_text())["rig"])
     results = [evaluate(sample, truth, Specimens(), (0.6, 1.2), "sample specimen plate, 800x600, true rig")]
+    models = [evaluate_sfm(sample, truth, Specimens(), (0.6, 1.2), "sample specimen plate, 800x600, true rig")]
     if args.work:
         work = Path(args.work)
         for housing in ("thin_close", "thick_far"):
@@ -99,15 +125,23 @@ def main():
             for name, rig in (("joint calibration", StereoRig.load_json(work / f"{housing}_joint_rig.json")),
                               ("true rig", true_rig)):
                 results.append(evaluate(folder, rig, target, (1.0, 3.0), f"{housing} surface, 1600x1200, {name}"))
+            rig = StereoRig.load_json(work / f"{housing}_joint_rig.json")
+            models.append(evaluate_sfm(folder, rig, target, (1.0, 3.0), f"{housing} surface, 1600x1200, joint calibration"))
     lines = ["| set | pairs | points / pair | error median abs (mm) | 95 % (mm) | per-pair offsets (mm) "
              "| spread around the offset, MAD (mm) | time / bare SGBM |", "|---|---:|---:|---:|---:|---|---:|---:|"]
     for r in results:
         offs = ", ".join(f"{v:+.2f}" for v in r["pair_offsets_mm"])
         lines.append(f"| {r['set']} | {r['pairs']} | {r['points_per_pair']:.0f} | {r['median_abs_mm']:.2f} "
                      f"| {r['p95_abs_mm']:.2f} | {offs} | {r['spread_mad_mm']:.2f} | {r['time_vs_bare_sgbm']:.1f}x |")
+    lines += ["", "| set (all pairs in one model) | pairs registered | points | error median abs (mm) | 95 % (mm) "
+              "| pair position error, max (mm) | COLMAP RMS (px) | time (s) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for m in models:
+        lines.append(f"| {m['set']} | {m['registered']} / {m['pairs']} | {m['points']} | {m['median_abs_mm']:.2f} "
+                     f"| {m['p95_abs_mm']:.2f} | {m['pair_position_error_max_mm']:.2f} | {m['colmap_rms_px']:.3f} "
+                     f"| {m['seconds']:.0f} |")
     table = "\n".join(lines)
     out = REPO / "benchmarks" / "results"
-    (out / "reconstruction.json").write_text(json.dumps(results, indent=1) + "\n")
+    (out / "reconstruction.json").write_text(json.dumps({"dense": results, "model": models}, indent=1) + "\n")
     (out / "reconstruction.md").write_text(table + "\n\nMeasured by `python benchmarks/reconstruction.py`.\n")
     print(table)
 
