@@ -79,6 +79,7 @@ def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, wor
     rectification = rectify(rig, depth_range_m)
     maps = StereoMaps(rectification)
     tmp = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="uw_sfm_"))
+    log_level, pycolmap.logging.minloglevel = pycolmap.logging.minloglevel, 1  # COLMAP's warnings and errors only
     try:
         images, rectified = tmp / "images", {}
         for k, name in enumerate(stereo_set.names):
@@ -112,6 +113,7 @@ def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, wor
         rec = max(models.values(), key=lambda r: r.num_reg_images())
         return _exact_model(rec, rectification, rectified)
     finally:
+        pycolmap.logging.minloglevel = log_level
         if work_dir is None:
             shutil.rmtree(tmp, ignore_errors=True)
 
