@@ -190,7 +190,7 @@ class UWSTEREO_OT_measure_height(_ClickInputs, bpy.types.Operator):
         q, h = self._measured(context, measure_height)
         if h is None:
             return {'CANCELLED'}
-        item = self._store(context, 'HEIGHT', abs(h.height_m), h.sigma_m, h.sigma_pixels_m, h.sigma_calibration_m, q,
+        item = self._store(context, 'HEIGHT', h.height_m, h.sigma_m, h.sigma_pixels_m, h.sigma_calibration_m, q,
                            np.array([h.top, h.foot]), h.max_gap_m, h.max_reprojection_px)
         self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} +- {item.sigma_mm:.2f} mm above a base plane "
                               f"(residual RMS {h.plane.rms_m * 1e3:.2f} mm)")

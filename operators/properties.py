@@ -157,6 +157,8 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     reconstruct_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//reconstruction",
                                               options={'PATH_SUPPORTS_BLEND_RELATIVE'},
                                               description="Folder for the surfaces (PLY, metres, left camera frame)")
+    reconstruct_overwrite: bpy.props.BoolProperty(name="Replace Existing", default=False,
+                                                  description="Make a surface or model again over the earlier one")
     measurements: bpy.props.CollectionProperty(type=UWSTEREO_PG_measurement)
     active_measurement: bpy.props.IntProperty(default=0, min=0)
     pixel_sigma: bpy.props.FloatProperty(name="Click Sigma (px)", default=0.3, min=0.01, max=10.0,

@@ -8,6 +8,7 @@ import tempfile
 from pathlib import Path
 
 import bpy
+import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon import UWStereoError
@@ -18,9 +19,21 @@ from .rig_store import load_stored_rig
 COLLECTION = "UW Reconstruction"
 
 
-def surface_path(s) -> Path:
-    pair = s.pairs[s.active_pair]
-    return Path(bpy.path.abspath(s.reconstruct_dir)) / (Path(pair.name).stem + ".ply")
+def set_name(pair) -> str:
+    """The name of the set an imported pair comes from: the folder holding left/ and right/, or the
+    one folder of a name-pattern import."""
+    folder = Path(pair.left).parent
+    return folder.parent.name if folder.name in ("left", "right") else folder.name
+
+
+def surface_name(set_label: str, pair_name: str) -> str:
+    """The mesh object of a pair's surface (the operator and the main job give the same name)."""
+    return f"UW Surface {set_label} {Path(pair_name).stem}"
+
+
+def _output(s, relative: Path) -> Path:
+    """An absolute output path under the scene's reconstruction folder (the CLI runs elsewhere)."""
+    return (Path(bpy.path.abspath(s.reconstruct_dir)) / relative).resolve()
 
 
 def add_surface(scene, name: str, path: Path, vertices, faces):
@@ -28,9 +41,21 @@ def add_surface(scene, name: str, path: Path, vertices, faces):
     that name, the same pair's older surface, is replaced)."""
     old = bpy.data.objects.get(name)
     if old is not None:
+        old_mesh = old.data
         bpy.data.objects.remove(old)
+        if old_mesh is not None and old_mesh.users == 0:
+            bpy.data.meshes.remove(old_mesh)
     mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(vertices.tolist(), [], faces.tolist())
+    mesh.vertices.add(len(vertices))
+    mesh.vertices.foreach_set("co", np.asarray(vertices, np.float32).ravel())
+    if len(faces):  # triangles in bulk (from_pydata on a million vertices stalls the UI)
+        mesh.loops.add(3 * len(faces))
+        mesh.loops.foreach_set("vertex_index", np.asarray(faces, np.int32).ravel())
+        mesh.polygons.add(len(faces))
+        mesh.polygons.foreach_set("loop_start", np.arange(0, 3 * len(faces), 3, dtype=np.int32))
+        mesh.polygons.foreach_set("loop_total", np.full(len(faces), 3, np.int32))
+    mesh.update(calc_edges=True)
+    mesh.validate()
     obj = bpy.data.objects.new(name, mesh)
     coll = bpy.data.collections.get(COLLECTION)
     if coll is None:
@@ -72,24 +97,28 @@ class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
         except UWStereoError as e:
             self.report({'ERROR'}, str(e))
             return None
+        pair = s.pairs[s.active_pair]
+        # fixed now: the user may change the active pair or the folder while the job runs
+        self._path = _output(s, Path(set_name(pair)) / (Path(pair.name).stem + ".ply"))
+        self._name = surface_name(set_name(pair), pair.name)
+        overwrite = self.overwrite or s.reconstruct_overwrite
+        if self._path.exists() and not overwrite:
+            self.report({'ERROR'}, f"{self._path} exists already: tick Replace Existing to make it again")
+            return None
+        self._path.parent.mkdir(parents=True, exist_ok=True)
         rig_file = Path(tempfile.mkdtemp(prefix="uw_stereo_")) / "rig.json"  # a private copy for the CLI
         rig.save_json(rig_file)
-        out = surface_path(s)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        pair = s.pairs[s.active_pair]
         return ["reconstruct", "--rig", str(rig_file), "--left", pair.left, "--right", pair.right,
                 "--range", f"{s.reconstruct_near:g}", f"{s.reconstruct_far:g}", "--step", str(s.reconstruct_step),
-                "--out", str(out)] + (["--overwrite"] if self.overwrite else [])
+                "--out", str(self._path)] + (["--overwrite"] if overwrite else [])
 
     def done(self, context, lines):
-        s = context.scene.uw_stereo
-        path = surface_path(s)
+        path, name = self._path, self._name
         try:
             vertices, faces = read_ply(path)
         except (OSError, UWStereoError) as e:
             self.report({'ERROR'}, f"the reconstruction ran but its surface cannot be read: {e}")
             return {'CANCELLED'}
-        name = f"UW Surface {Path(s.pairs[s.active_pair].name).stem}"
         add_surface(context.scene, name, path, vertices, faces)
         self.report({'INFO'}, f"{name}: {len(vertices)} points, {len(faces)} triangles ({path})")
         return {'FINISHED'}
@@ -122,9 +151,6 @@ class UWSTEREO_OT_reconstruct_set(CliJobOperator, bpy.types.Operator):
         s = context.scene.uw_stereo
         return s.rig_text in bpy.data.texts and len(s.pairs) >= 2 and not cls.job_running()
 
-    def _out(self, s) -> Path:
-        return Path(bpy.path.abspath(s.reconstruct_dir)) / f"model_{Path(set_folder(s)[0]).name}"
-
     def command(self, context):
         s = context.scene.uw_stereo
         if not s.reconstruct_near < s.reconstruct_far:
@@ -139,14 +165,18 @@ class UWSTEREO_OT_reconstruct_set(CliJobOperator, bpy.types.Operator):
         except UWStereoError as e:
             self.report({'ERROR'}, str(e))
             return None
+        self._out = _output(s, Path(f"model_{Path(folder).name}"))  # fixed now, as the job may outlive the settings
+        overwrite = self.overwrite or s.reconstruct_overwrite
+        if (self._out / "points.ply").exists() and not overwrite:
+            self.report({'ERROR'}, f"{self._out} holds a model already: tick Replace Existing to make it again")
+            return None
         rig_file = Path(tempfile.mkdtemp(prefix="uw_stereo_")) / "rig.json"  # a private copy for the CLI
         rig.save_json(rig_file)
         return ["sfm", "--rig", str(rig_file), "--set", folder, *pattern, "--range", f"{s.reconstruct_near:g}",
-                f"{s.reconstruct_far:g}", "--out", str(self._out(s))] + (["--overwrite"] if self.overwrite else [])
+                f"{s.reconstruct_far:g}", "--out", str(self._out)] + (["--overwrite"] if overwrite else [])
 
     def done(self, context, lines):
-        s = context.scene.uw_stereo
-        out = self._out(s)
+        out = self._out
         try:
             vertices, faces = read_ply(out / "points.ply")
         except (OSError, UWStereoError) as e:

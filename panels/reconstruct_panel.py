@@ -20,6 +20,7 @@ class UWSTEREO_PT_reconstruct(SidebarPanel, bpy.types.Panel):
         col = layout.column(align=True)
         col.prop(s, "reconstruct_step")
         col.prop(s, "reconstruct_dir")
+        col.prop(s, "reconstruct_overwrite")
         layout.operator("uw_stereo.reconstruct", icon='MESH_GRID')
         layout.operator("uw_stereo.reconstruct_set", icon='POINTCLOUD_DATA')
         if s.rig_text not in bpy.data.texts:

@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 def parse_args(argv):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("project", help="project folder (holding project.json)")
-    p.add_argument("--out", help="output folder (default runs/<project name>)")
+    p.add_argument("--out", help="output folder (default runs/<project folder name>)")
     p.add_argument("--processes", type=int, default=2, help="detection worker processes")
     p.add_argument("--overwrite", action="store_true", help="replace the outputs of an earlier run")
     return p.parse_args(argv)
@@ -77,12 +77,11 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
         if frame is not None:
             obj.parent = frame
     # the extension's own module (bl_ext.<repository>.uw_stereo...), whichever repository holds it
-    add_surface = next(m for name, m in sys.modules.items()
-                       if name.endswith("uw_stereo.operators.reconstruct_ops")).add_surface
+    ops_module = next(m for name, m in sys.modules.items() if name.endswith("uw_stereo.operators.reconstruct_ops"))
     for surface in result["surfaces"]:
         vertices, faces = read_ply(surface["path"])
-        add_surface(bpy.context.scene, f"UW Surface {surface['set']} {Path(surface['pair']).stem}",
-                    Path(surface["path"]), vertices, faces)
+        ops_module.add_surface(bpy.context.scene, ops_module.surface_name(surface["set"], surface["pair"]),
+                               Path(surface["path"]), vertices, faces)
     text = bpy.data.texts.get("UW Stereo Summary") or bpy.data.texts.new("UW Stereo Summary")
     text.from_string(result["table"] + "\n")
     return disagreements
@@ -102,7 +101,7 @@ def main(argv) -> int:
 
     try:
         project = load_project(args.project)
-        out = Path(args.out) if args.out else Path("runs") / project.name
+        out = Path(args.out) if args.out else Path("runs") / project.folder.resolve().name
         blend = (out / f"{project.name}.blend").resolve()
         check_output(out, args.overwrite)
         print(f"project {project.name} ({project.folder}) -> {out}", flush=True)

@@ -59,13 +59,14 @@ def cmd_run(args) -> int:
     from .project import load_project, run_project
 
     project = load_project(args.project)
-    out = Path(args.out) if args.out else Path("runs") / project.name
+    out = Path(args.out) if args.out else Path("runs") / project.folder.resolve().name
     print(f"project {project.name} ({project.folder}) -> {out}", flush=True)
     result = run_project(project, out, overwrite=args.overwrite, processes=args.processes,
                          progress=lambda msg: print(msg, flush=True))
     print()
     print(result["table"])
-    print(f"\nwrote {out}/calibration (rig.json, report.md), {out}/rectified, {out}/measurements.csv and "
+    surfaces = f", {out}/surfaces" if result["surfaces"] else ""
+    print(f"\nwrote {out}/calibration (rig.json, report.md), {out}/rectified{surfaces}, {out}/measurements.csv and "
           f"{out}/summary.md")
     return 0
 
@@ -215,7 +216,8 @@ def cmd_measure_clicks(args) -> int:
         if not sep or not name or not folder:
             raise UWStereoError(f"--sets: expected NAME=FOLDER, got '{item}'")
         scenes[name] = Path(folder)
-    results = measure_clicks(rig, read_clicks(args.clicks, scenes), scenes, pixel_sigma=DEFAULT_PIXEL_SIGMA_PX)
+    sigmas = dict(DEFAULT_PIXEL_SIGMA_PX, none=args.pixel_sigma)  # --pixel-sigma: the clicks used as they are
+    results = measure_clicks(rig, read_clicks(args.clicks, scenes), scenes, pixel_sigma=sigmas)
     write_table(args.out, results_columns(results), overwrite=args.overwrite)
     print(results_table(results))
     print(f"wrote {args.out}")
@@ -330,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="the main job on a project folder (project.json): calibrate, correct, measure")
     p.add_argument("project", help="project folder, e.g. sample_projects/flat_port_pair")
-    p.add_argument("--out", help="output folder (default runs/<project name>)")
+    p.add_argument("--out", help="output folder (default runs/<project folder name>)")
     p.add_argument("--processes", type=int, default=2, help="detection worker processes")
     p.add_argument("--overwrite", action="store_true", help="replace the outputs of an earlier run")
     p.set_defaults(func=cmd_run)
@@ -411,8 +413,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "docs/file-formats.md), with --sets")
     p.add_argument("--sets", nargs="+", metavar="NAME=FOLDER", help="the stereo sets the clicks' 'set' column names")
     p.add_argument("--pixel-sigma", type=float, default=0.3,
-                   help="pixel noise of the --points clicks (px, default 0.3; --clicks: 0.3 as clicked, 0.03 on a "
-                        "corner, 0.15 matched)")
+                   help="pixel noise of the clicks as clicked (px, default 0.3; with --clicks, points refined onto a "
+                        "corner count 0.03 px and matched ones 0.15 px)")
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_measure)

@@ -270,27 +270,32 @@ def refine_along_curve(left_image: np.ndarray, right_image: np.ndarray, left_px,
         scores[k] = float(template @ patch) / max(np.linalg.norm(template) * np.linalg.norm(patch), 1e-12)
     best = int(np.argmax(scores))
     if 0 < best < len(pts) - 1:  # the parabola through the peak and its neighbours: below the 0.25 px step
-        a, b, c = scores[best - 1:best + 2]
-        denom = a - 2 * b + c
-        shift = 0.5 * (a - c) / denom if denom < 0 else 0.0
+        before, peak, after = scores[best - 1:best + 2]
+        denom = before - 2 * peak + after
+        shift = 0.5 * (before - after) / denom if denom < 0 else 0.0
         neighbour = pts[best + 1] if shift > 0 else pts[best - 1]
         return pts[best] + abs(shift) * (neighbour - pts[best]), float(scores[best])
     return pts[best], float(scores[best])
 
 
-def refine_saddle(image: np.ndarray, px, *, half: int = 4, blur_px: float = 1.5, iterations: int = 5) -> np.ndarray:
+def refine_saddle(image: np.ndarray, px, *, half: int = 4, blur_px: float = 1.5, iterations: int = 10) -> np.ndarray:
     """The X-corner (saddle point) of a checker target near ``px`` (2,), px: the stationary point of
     a quadratic surface fitted (least squares) to the (2 half + 1)^2 patch of the image smoothed by a
     Gaussian of ``blur_px``, re-centred until it moves less than 1e-3 px. On the renders it lands
     0.016-0.022 px (RMS) from the exact projection, cv2.cornerSubPix 0.05-0.07 px. Raises
-    MeasurementError when there is no saddle within the patch (not a checker corner)."""
+    MeasurementError when ``px`` is not inside the image or there is no saddle within the patch
+    (not a checker corner), or the fit does not settle."""
     import cv2
 
+    px = np.asarray(px, dtype=float)
+    h, w = image.shape[:2]
+    if not (np.all(np.isfinite(px)) and 0 <= px[0] <= w - 1 and 0 <= px[1] <= h - 1):
+        raise MeasurementError(f"({px[0]:.1f}, {px[1]:.1f}) px is not inside the {w}x{h} image")
     smooth = cv2.GaussianBlur(np.ascontiguousarray(image, np.float32), (0, 0), blur_px)
     g = np.arange(-half, half + 1, dtype=float)
     gx, gy = (v.ravel() for v in np.meshgrid(g, g))
     A = np.column_stack([gx * gx, gx * gy, gy * gy, gx, gy, np.ones_like(gx)])
-    q = np.asarray(px, dtype=float).copy()
+    q = px.copy()
     for _ in range(iterations):
         patch = cv2.getRectSubPix(smooth, (2 * half + 1, 2 * half + 1), (float(q[0]), float(q[1])))
         a, b, c, d, e, _ = np.linalg.lstsq(A, patch.ravel().astype(float), rcond=None)[0]
@@ -302,5 +307,6 @@ def refine_saddle(image: np.ndarray, px, *, half: int = 4, blur_px: float = 1.5,
         if np.linalg.norm(q - px) > half:
             raise MeasurementError(f"no checker corner within {half} px of ({px[0]:.1f}, {px[1]:.1f}) px")
         if np.linalg.norm(step) < 1e-3:
-            break
-    return q
+            return q
+    raise MeasurementError(f"the corner near ({px[0]:.1f}, {px[1]:.1f}) px does not settle (blurred or not a "
+                           f"checker corner)")

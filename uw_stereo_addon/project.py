@@ -59,10 +59,34 @@ class Project:
     surfaces: dict = field(default_factory=dict)  # scene set -> (near, far) m: dense surfaces of its pairs
 
 
-def _get(d: dict, key: str, where: str):
-    if key not in d:
+def _get(d: dict, key: str, where: str, kind=None):
+    """d[key], which must exist (and be of ``kind`` when given)."""
+    if not isinstance(d, dict) or key not in d:
         raise ProjectError(f"{where}: no '{key}'")
+    if kind is not None and not isinstance(d[key], kind):
+        raise ProjectError(f"{where}: '{key}' must be {'an object' if kind is dict else 'a text' if kind is str else 'a list'}"
+                           f", got {d[key]!r}")
     return d[key]
+
+
+def _number(value, where: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ProjectError(f"{where}: expected a number, got {value!r}") from None
+    if not np.isfinite(v):
+        raise ProjectError(f"{where}: expected a finite number, got {value!r}")
+    return v
+
+
+def _range(value, where: str) -> tuple[float, float]:
+    """[near, far] m with 0 < near < far."""
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ProjectError(f"{where}: expected [near m, far m], got {value!r}")
+    near, far = (_number(v, where) for v in value)
+    if not 0 < near < far:
+        raise ProjectError(f"{where}: need 0 < near < far, got {[near, far]}")
+    return near, far
 
 
 def load_project(folder) -> Project:
@@ -76,43 +100,51 @@ def load_project(folder) -> Project:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ProjectError(f"{path}: cannot read it ({e})") from None
     where = str(path)
-    sets = _get(d, "sets", where)
+    if not isinstance(d, dict):
+        raise ProjectError(f"{where}: expected an object with the project's settings")
+    sets = _get(d, "sets", where, dict)
+    scenes = sets.get("scenes", [])
+    if not isinstance(scenes, list) or not all(isinstance(n, str) and n for n in scenes):
+        raise ProjectError(f"{where}: sets: 'scenes' must be a list of folder names, got {scenes!r}")
     water = d.get("water", {})
-    n_water = water.get("n_water") or water_index(water.get("temperature_c", 15.0), water.get("salinity_psu", 35.0),
-                                                  water.get("wavelength_nm", 550.0))
+    if not isinstance(water, dict):
+        raise ProjectError(f"{where}: 'water' must be an object (n_water, or temperature_c, salinity_psu, "
+                           f"wavelength_nm)")
+    if "n_water" in water:
+        n_water = _number(water["n_water"], f"{where}: water: n_water")
+    else:
+        n_water = water_index(*(_number(water.get(k, v), f"{where}: water: {k}") for k, v in
+                                (("temperature_c", 15.0), ("salinity_psu", 35.0), ("wavelength_nm", 550.0))))
     facts = []
+    housings = _get(d, "housings", where, dict)
     for side in ("left", "right"):
-        h = _get(_get(d, "housings", where), side, f"{where}: housings")
-        facts.append(HousingFacts(glass_thickness_m=float(_get(h, "glass_thickness_mm", f"{where}: {side}")) * 1e-3,
-                                  n_glass=float(_get(h, "n_glass", f"{where}: {side}")), n_water=float(n_water),
-                                  initial_distance_m=float(h.get("port_distance_guess_mm", 30.0)) * 1e-3))
-    near, far = (float(v) for v in d.get("working_range_m", (0.5, 4.0)))
-    if not 0 < near < far:
-        raise ProjectError(f"{where}: working_range_m must be [near, far] with 0 < near < far, got {[near, far]}")
+        h, at = _get(housings, side, f"{where}: housings", dict), f"{where}: housings: {side}"
+        facts.append(HousingFacts(glass_thickness_m=_number(_get(h, "glass_thickness_mm", at), at) * 1e-3,
+                                  n_glass=_number(_get(h, "n_glass", at), at), n_water=n_water,
+                                  initial_distance_m=_number(h.get("port_distance_guess_mm", 30.0), at) * 1e-3))
+    near, far = _range(d.get("working_range_m", [0.5, 4.0]), f"{where}: working_range_m")
     clicks, truth = d.get("clicks"), d.get("truth")
-    return Project(folder=folder, name=d.get("name", folder.name), target=_get(d, "target", where),
-                   air=folder / _get(sets, "air", f"{where}: sets"), water=folder / _get(sets, "water", f"{where}: sets"),
-                   scenes={name: folder / name for name in sets.get("scenes", [])}, facts=tuple(facts),
+    for key, value in (("clicks", clicks), ("truth", truth), ("name", d.get("name", ""))):
+        if not isinstance(value, (str, type(None))):
+            raise ProjectError(f"{where}: '{key}' must be a file name, got {value!r}")
+    return Project(folder=folder, name=d.get("name") or folder.name, target=_get(d, "target", where, str),
+                   air=folder / _get(sets, "air", f"{where}: sets", str),
+                   water=folder / _get(sets, "water", f"{where}: sets", str),
+                   scenes={name: folder / name for name in scenes}, facts=tuple(facts),
                    range_m=(near, far), clicks=folder / clicks if clicks else None,
                    pixel_sigma_px=_pixel_sigmas(d.get("pixel_sigma_px", {}), where),
-                   truth=folder / truth if truth else None, surfaces=_surfaces(d.get("surfaces", {}), sets, where))
+                   truth=folder / truth if truth else None, surfaces=_surfaces(d.get("surfaces", {}), scenes, where))
 
 
-def _surfaces(given, sets: dict, where: str) -> dict:
+def _surfaces(given, scenes: list, where: str) -> dict:
     """{scene set: (near, far)} of the sets to reconstruct densely."""
     if not isinstance(given, dict):
         raise ProjectError(f"{where}: surfaces must be {{scene set: [near m, far m]}}")
     out = {}
     for name, rng in given.items():
-        if name not in sets.get("scenes", []):
+        if name not in scenes:
             raise ProjectError(f"{where}: surfaces: '{name}' is not one of the scene sets")
-        try:
-            near, far = (float(v) for v in rng)
-        except (TypeError, ValueError):
-            raise ProjectError(f"{where}: surfaces: {name}: expected [near m, far m], got {rng!r}") from None
-        if not 0 < near < far:
-            raise ProjectError(f"{where}: surfaces: {name}: need 0 < near < far, got {[near, far]}")
-        out[name] = (near, far)
+        out[name] = _range(rng, f"{where}: surfaces: {name}")
     return out
 
 
@@ -123,7 +155,7 @@ def _pixel_sigmas(given, where: str) -> dict:
         given = {mode: given for mode in REFINE}
     if not isinstance(given, dict) or any(k not in REFINE for k in given):
         raise ProjectError(f"{where}: pixel_sigma_px must be a number or {{mode: px}} with modes {', '.join(REFINE)}")
-    sigmas.update({k: float(v) for k, v in given.items()})
+    sigmas.update({k: _number(v, f"{where}: pixel_sigma_px: {k}") for k, v in given.items()})
     if not all(0 < v < 100 for v in sigmas.values()):
         raise ProjectError(f"{where}: pixel_sigma_px values must be positive pixels, got {given}")
     return sigmas
@@ -168,6 +200,8 @@ def read_clicks(path, scenes: dict) -> list[Clicked]:
             px = [float(r[c]) for c in ("x_left", "y_left", "x_right", "y_right")]
         except (TypeError, ValueError):
             raise ProjectError(f"{path}: line {line}: the pixel columns must be numbers") from None
+        if not np.all(np.isfinite(px)):
+            raise ProjectError(f"{path}: line {line}: the pixel columns must be finite numbers, got {px}")
         m = out.setdefault((r["set"], r["pair"], r["measurement"]), Clicked(r["set"], r["pair"], r["measurement"], r["kind"]))
         if m.kind != r["kind"]:
             raise ProjectError(f"{path}: line {line}: measurement '{m.name}' is both {m.kind} and {r['kind']}")
@@ -176,6 +210,20 @@ def read_clicks(path, scenes: dict) -> list[Clicked]:
         m.left.append(px[:2])
         m.right.append(px[2:])
     return list(out.values())
+
+
+def check_clicked(clicked: list[Clicked], scenes: dict) -> None:
+    """Before any work: every clicked pair exists in its set and every measurement has enough points."""
+    names = {}
+    for m in clicked:
+        if m.set not in names:
+            names[m.set] = set(read_stereo_set(scenes[m.set]).names)
+        if m.pair not in names[m.set]:
+            raise ProjectError(f"clicks: {m.name}: set {m.set} has no pair {m.pair}")
+        need = 2 if m.kind == "length" else 4
+        if len(m.left) < need:
+            raise ProjectError(f"clicks: {m.name} ({m.set}/{m.pair}): a {m.kind} needs at least {need} points, "
+                               f"got {len(m.left)}")
 
 
 def refine_clicks(rig: StereoRig, m: Clicked, left_image: np.ndarray, right_image: np.ndarray):
@@ -213,7 +261,6 @@ class Result:
     sigma_calibration_mm: float | None
     range_m: float
     gap_mm: float
-    points_m: np.ndarray
     warnings: list
     true_mm: float | None = None
     pinhole_mm: float | None = None
@@ -224,43 +271,47 @@ class Result:
 
 
 def measure(rig: StereoRig, left: np.ndarray, right: np.ndarray, kind: str, pixel_sigma):
-    """``pixel_sigma`` px (one or per point) -> (value mm, sigma mm, pixel part mm, calibration part mm or None, range m, gap mm, points m)."""
+    """``pixel_sigma`` px (one or per point) -> (value mm, sigma mm, pixel part mm, calibration part
+    mm or None, range m, gap mm). Heights are signed: positive on the cameras' side of the plane."""
     if kind == "length":
         m = measure_polyline(rig, left, right, pixel_sigma=pixel_sigma)
         return (m.length_m * 1e3, m.sigma_m * 1e3, m.sigma_pixels_m * 1e3,
                 None if m.sigma_calibration_m is None else m.sigma_calibration_m * 1e3,
-                float(np.mean(m.range_m)), m.max_gap_m * 1e3, m.points)
+                float(np.mean(m.range_m)), m.max_gap_m * 1e3)
     h = measure_height(rig, left, right, pixel_sigma=pixel_sigma)
-    return (abs(h.height_m) * 1e3, h.sigma_m * 1e3, h.sigma_pixels_m * 1e3,
+    return (h.height_m * 1e3, h.sigma_m * 1e3, h.sigma_pixels_m * 1e3,
             None if h.sigma_calibration_m is None else h.sigma_calibration_m * 1e3,
-            float(np.linalg.norm(h.top)), h.max_gap_m * 1e3, np.array([h.top, h.foot]))
+            float(np.linalg.norm(h.top)), h.max_gap_m * 1e3)
 
 
 def measure_clicks(rig: StereoRig, clicked: list[Clicked], scenes: dict, *, pixel_sigma: dict,
                    truth: dict | None = None, pinhole_rig: StereoRig | None = None) -> list[Result]:
     """Refine, check and measure every clicked measurement on the ORIGINAL images of its set;
     ``pixel_sigma`` {refine mode: px} gives each point's noise."""
+    check_clicked(clicked, scenes)
     results, cache = [], {}
     for m in clicked:
         key = (m.set, m.pair)
         if key not in cache:
             stereo_set = read_stereo_set(scenes[m.set])
-            if m.pair not in stereo_set.names:
-                raise ProjectError(f"clicks: set {m.set} has no pair {m.pair}")
-            k = stereo_set.names.index(m.pair)
+            k = stereo_set.names.index(m.pair)  # checked by check_clicked
             cache = {key: (load_grey(stereo_set.left_paths[k]), load_grey(stereo_set.right_paths[k]))}
-        left, right, warnings = refine_clicks(rig, m, *cache[key])
+        sigmas = np.array([pixel_sigma[how] for how in m.refine])
         try:
+            check_clicks(rig, np.array(m.left), np.array(m.right), max_curve_px=np.inf)  # inside the images
+            left, right, warnings = refine_clicks(rig, m, *cache[key])
             warnings += check_clicks(rig, left, right, depth_range_m=CURVE_RANGE_M)
-            sigmas = np.array([pixel_sigma[how] for how in m.refine])
-            value, sigma, s_px, s_cal, rng, gap, pts = measure(rig, left, right, m.kind, sigmas)
+            value, sigma, s_px, s_cal, rng, gap = measure(rig, left, right, m.kind, sigmas)
         except MeasurementError as e:
             raise MeasurementError(f"{m.name} ({m.set}/{m.pair}): {e}") from None
-        r = Result(m, left, right, value, sigma, s_px, s_cal, rng, gap, pts, warnings)
+        r = Result(m, left, right, value, sigma, s_px, s_cal, rng, gap, warnings)
         if truth and m.name in truth:
             r.true_mm = float(truth[m.name]["value_mm"])
         if pinhole_rig is not None:
-            r.pinhole_mm = measure(pinhole_rig, left, right, m.kind, sigmas)[0]
+            try:
+                r.pinhole_mm = measure(pinhole_rig, left, right, m.kind, sigmas)[0]
+            except MeasurementError:  # the baseline cannot triangulate it: no comparison for this one
+                r.warnings.append("baseline (a) cannot measure it")
         results.append(r)
     return results
 
@@ -331,8 +382,25 @@ def _calibration_lines(outcome, truth_rig: StereoRig | None) -> list[str]:
     return lines + [f"  warning: {w}" for w in r.warnings]
 
 
+def read_truth(path: Path | None) -> dict | None:
+    """truth.json ({"measurements": {name: {"kind", "value_mm"}}, "rig": ...}), or None without one."""
+    if path is None or not path.is_file():
+        return None
+    try:
+        truth = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(truth, dict) or not all(isinstance(v, dict) and "value_mm" in v
+                                                  for v in truth.get("measurements", {}).values()):
+            raise ValueError("expected {\"measurements\": {name: {\"value_mm\": ...}}}")
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError) as e:
+        raise ProjectError(f"{path}: cannot read it ({e})") from None
+    truth.setdefault("measurements", {})
+    return truth
+
+
 def check_output(out: Path, overwrite: bool) -> None:
     """The output folder may exist only empty, unless overwriting was asked for."""
+    if out.exists() and not out.is_dir():
+        raise ProjectError(f"{out}: is a file, not an output folder")
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise ProjectError(f"{out}: exists and is not empty; choose another output folder or allow overwriting")
 
@@ -348,7 +416,8 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     out = Path(out)
     check_output(out, overwrite)
     clicked = read_clicks(project.clicks, project.scenes) if project.clicks else []
-    truth = json.loads(project.truth.read_text()) if project.truth and project.truth.is_file() else None
+    check_clicked(clicked, project.scenes)  # before the minutes of calibration
+    truth = read_truth(project.truth)
     truth_rig = StereoRig.from_dict(truth["rig"]) if truth and "rig" in truth else None
     air_set, water_set = read_stereo_set(project.air), read_stereo_set(project.water)
     progress(f"calibrating: {len(air_set)} pairs in air, {len(water_set)} underwater, target {project.target}")
@@ -369,8 +438,7 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     results = measure_clicks(rig, clicked, project.scenes, pixel_sigma=project.pixel_sigma_px,
                              truth=truth["measurements"] if truth else None,
                              pinhole_rig=outcome.baseline.rig if outcome.baseline else None)
-    if results:
-        write_table(out / "measurements.csv", results_columns(results), overwrite=overwrite)
+    write_table(out / "measurements.csv", results_columns(results), overwrite=overwrite)  # (header only: none)
     surfaces = []
     for name, depth_range in project.surfaces.items():
         progress(f"reconstructing {name}: dense surfaces at {depth_range[0]:g}-{depth_range[1]:g} m")
@@ -395,7 +463,10 @@ def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_
     out.mkdir(parents=True, exist_ok=True)
     summaries = []
     for name, left, right in zip(stereo_set.names, stereo_set.left_paths, stereo_set.right_paths):
-        s = reconstruct_pair(rectification, maps, load_grey(left), load_grey(right))
+        try:
+            s = reconstruct_pair(rectification, maps, load_grey(left), load_grey(right))
+        except UWStereoError as e:
+            raise ProjectError(f"surface {set_name}/{name}: {e}") from None
         path = write_ply(out / (Path(name).stem + ".ply"), s.points, s.grey, s.faces, overwrite=overwrite)
         summaries.append({"set": set_name, "pair": name, "path": str(path), "points": len(s.points),
                           "triangles": len(s.faces), "near_m": float(s.points[:, 2].min()),

@@ -83,7 +83,7 @@ def grid_faces(index: np.ndarray, depth: np.ndarray, max_jump: float) -> np.ndar
 
 def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray, right_image: np.ndarray, *,
                      step_px: int = 2, block_px: int = 5, max_gap_mm: float = 2.0, max_jump: float = 0.05,
-                     min_contrast: float = 3.0, should_stop=None) -> DenseSurface:
+                     min_contrast: float = 3.0) -> DenseSurface:
     """The dense surface of one ORIGINAL image pair (grey or BGR, the calibrated size).
 
     ``maps``: the :class:`rectified_images.StereoMaps` of ``rectification``; ``step_px``: a point
@@ -101,9 +101,11 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     sgbm = cv2.StereoSGBM_create(minDisparity=lo, numDisparities=num, blockSize=block_px, P1=8 * block_px**2,
                                  P2=32 * block_px**2, disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100,
                                  speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    disparity = sgbm.compute(left, right).astype(np.float32) / 16.0
-    if should_stop is not None and should_stop():
-        raise ReconstructionError("cancelled")
+    # SGBM leaves the first minDisparity + numDisparities columns unmatched: pad both images on the
+    # left by that much (the padding matches nothing) and crop the disparities back
+    pad = max(lo + num, 0)
+    padded = [cv2.copyMakeBorder(img, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0) for img in (left, right)]
+    disparity = (sgbm.compute(*padded).astype(np.float32) / 16.0)[:, pad:]
     # where the rectified left image shows the original one (black borders are not the scene)
     inside = maps.remap("left", np.full(left_image.shape[:2], 255, np.uint8)) == 255
     h, w = disparity.shape
@@ -141,16 +143,19 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     return DenseSurface(X, faces, grey, ql, gap, (lo, lo + num))
 
 
+PLY_PROPERTIES = ["property float x", "property float y", "property float z", "property uchar red",
+                  "property uchar green", "property uchar blue", "property list uchar int vertex_indices"]
+
+
 def write_ply(path, points: np.ndarray, grey: np.ndarray, faces: np.ndarray | None = None, *,
               overwrite: bool = False) -> Path:
     """Binary little-endian PLY: vertices x, y, z (float32, m, left camera frame) with the grey
     value (N,) as red, green and blue, and triangles (F, 3) (none: a point cloud); written atomically."""
     faces = np.zeros((0, 3), np.int64) if faces is None else faces
     n, f = len(points), len(faces)
+    vertex_props, face_props = "\n".join(PLY_PROPERTIES[:6]), PLY_PROPERTIES[6]
     header = ("ply\nformat binary_little_endian 1.0\ncomment uw-stereo surface, metres, left camera frame\n"
-              f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
-              "property uchar red\nproperty uchar green\nproperty uchar blue\n"
-              f"element face {f}\nproperty list uchar int vertex_indices\nend_header\n").encode("ascii")
+              f"element vertex {n}\n{vertex_props}\nelement face {f}\n{face_props}\nend_header\n").encode("ascii")
     vertex = np.zeros(n, dtype=[("xyz", "<f4", 3), ("rgb", "u1", 3)])
     vertex["xyz"] = points
     vertex["rgb"] = np.repeat(np.asarray(grey)[:, None], 3, axis=1)
@@ -170,11 +175,19 @@ def read_ply(path) -> tuple[np.ndarray, np.ndarray]:
     end = data.find(b"end_header\n")
     if not data.startswith(b"ply\n") or end < 0:
         raise ReconstructionError(f"{path}: not a PLY file")
-    header = data[:end].decode("ascii", "replace").splitlines()
-    counts = {line.split()[1]: int(line.split()[2]) for line in header if line.startswith("element ")}
-    if "binary_little_endian" not in data[:end].decode("ascii", "replace") or set(counts) != {"vertex", "face"}:
-        raise ReconstructionError(f"{path}: not a uw-stereo PLY (binary vertices with rgb, triangles)")
+    header = [line for line in data[:end].decode("ascii", "replace").splitlines() if not line.startswith("comment")]
+    try:
+        counts = {line.split()[1]: int(line.split()[2]) for line in header if line.startswith("element ")}
+    except (IndexError, ValueError):
+        counts = {}
+    properties = [line for line in header if line.startswith("property")]
+    if (set(counts) != {"vertex", "face"} or "format binary_little_endian 1.0" not in header
+            or properties != PLY_PROPERTIES):
+        raise ReconstructionError(f"{path}: not a uw-stereo PLY (binary x y z float, red green blue uchar, triangles)")
     body = data[end + len(b"end_header\n"):]
+    if len(body) != 15 * counts["vertex"] + 13 * counts["face"]:
+        raise ReconstructionError(f"{path}: truncated or padded ({len(body)} bytes of data for {counts['vertex']} "
+                                  f"vertices and {counts['face']} triangles)")
     vertex = np.frombuffer(body, dtype=[("xyz", "<f4", 3), ("rgb", "u1", 3)], count=counts["vertex"])
     face = np.frombuffer(body, dtype=[("n", "u1"), ("v", "<i4", 3)], count=counts["face"], offset=vertex.nbytes)
     return vertex["xyz"].astype(float), face["v"].astype(np.int64)

@@ -114,7 +114,10 @@ def triangulate(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3, 
         Xv = np.where(better[:, None], X_new, Xv)
         r = np.where(better[:, None], r_new, r)
     cov = np.full((len(ql), 3, 3), np.nan)
-    sigma = np.broadcast_to(np.asarray(pixel_sigma, dtype=float), (len(ql),))
+    sigma = np.asarray(pixel_sigma, dtype=float)
+    if sigma.ndim > 1 or (sigma.ndim == 1 and len(sigma) != len(ql)):
+        raise ShapeError(f"pixel_sigma: expected one value or one per point ({len(ql)}), got shape {sigma.shape}")
+    sigma = np.broadcast_to(sigma, (len(ql),))
     cov[idx] = np.linalg.inv(JtJ) * sigma[idx, None, None] ** 2
     X[idx] = Xv
     good = np.all(np.isfinite(X), axis=-1)

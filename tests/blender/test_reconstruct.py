@@ -30,20 +30,23 @@ def test_reconstruct_the_active_pair(addon, tmp_path):
     s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir = 0.6, 1.2, str(tmp_path / "surfaces")
     assert any(e[0] == "operator" and e[1] == "uw_stereo.reconstruct" for e in _draw(panel))
     assert bpy.ops.uw_stereo.reconstruct() == {'FINISHED'}
-    obj = bpy.data.objects["UW Surface 0000"]
+    obj = bpy.data.objects["UW Surface specimens 0000"]
     assert obj.parent is not None and obj.parent.name == "UW Left Frame"
-    vertices, faces = read_ply(tmp_path / "surfaces" / "0000.ply")
+    vertices, faces = read_ply(tmp_path / "surfaces" / "specimens" / "0000.ply")
     co = np.array([v.co for v in obj.data.vertices])
     assert len(co) == len(vertices) > 5000 and len(obj.data.polygons) == len(faces)
     assert np.allclose(co, vertices, atol=1e-6)
-    # again: refused without overwrite (the file exists), then replaced with it
+    # again: refused at once without Replace Existing (the file exists), then replaced with it
     try:
         bpy.ops.uw_stereo.reconstruct()
         raise AssertionError("an existing surface was replaced without overwrite")
     except RuntimeError as e:
-        assert "already exists" in str(e)
-    assert bpy.ops.uw_stereo.reconstruct(overwrite=True) == {'FINISHED'}
-    assert len([o for o in bpy.data.objects if o.name.startswith("UW Surface 0000")]) == 1
+        assert "tick Replace Existing" in str(e)
+    s.reconstruct_overwrite = True
+    assert ("prop", "reconstruct_overwrite") in _draw(panel)
+    assert bpy.ops.uw_stereo.reconstruct() == {'FINISHED'}
+    assert len([m for m in bpy.data.meshes if m.name.startswith("UW Surface specimens 0000")]) == 1  # no orphans
+    assert len([o for o in bpy.data.objects if o.name.startswith("UW Surface specimens 0000")]) == 1
 
 
 def test_reconstruct_the_set_in_one_model(addon, tmp_path):
@@ -96,8 +99,8 @@ def test_resume_a_saved_file_and_measure_on_the_surface(addon, tmp_path):
     s = bpy.context.scene.uw_stereo  # the reopened file's settings
     assert len(s.pairs) == 4 and s.reconstruct_dir == "//surfaces"
     assert bpy.ops.uw_stereo.reconstruct() == {'FINISHED'}
-    assert (tmp_path / "surfaces" / "0000.ply").is_file()
-    obj = bpy.data.objects["UW Surface 0000"]
+    assert (tmp_path / "surfaces" / "specimens" / "0000.ply").is_file()
+    obj = bpy.data.objects["UW Surface specimens 0000"]
     pose = gt["images"][0]["left_from_target"]
     X = (np.array([v.co for v in obj.data.vertices]) - pose["t_m"]) @ np.array(pose["R"])  # target frame
     plate = Specimens()

@@ -235,3 +235,21 @@ def test_height_sigma_matches_monte_carlo(rng):
     draws = [measure_height(rig, pl + rng.normal(0, 0.2, pl.shape), pr + rng.normal(0, 0.2, pr.shape)).height_m
              for _ in range(300)]
     assert np.std(draws) == pytest.approx(m.sigma_m, rel=0.15)
+
+
+def test_curve_matching_interpolates_below_its_step():
+    """A smooth texture shifted by a known sub-pixel amount along a straight 'curve': the parabola
+    through the correlation peak finds the shift within 0.05 px (the 0.25 px samples alone: up to
+    0.125 px off)."""
+    import cv2
+
+    rng = np.random.default_rng(5)
+    left = cv2.GaussianBlur((rng.random((120, 200)) * 255).astype(np.float32), (0, 0), 2.5)
+    errors = []
+    for shift in (0.13, 0.37, 0.61, 0.88):
+        M = np.float32([[1, 0, shift], [0, 1, 0]])  # right(x) = left(x - shift): the match moves by +shift
+        right = cv2.warpAffine(left, M, (200, 120), flags=cv2.INTER_CUBIC)
+        curve = np.column_stack([np.linspace(60.0, 140.0, 81), np.full(81, 60.0)])
+        found, _ = refine_along_curve(left, right, (100.0, 60.0), curve, (101.0, 60.0))
+        errors.append(abs(found[0] - (100.0 + shift)))
+    assert max(errors) < 0.05, errors

@@ -12,8 +12,9 @@ import pytest
 
 from conftest import REPO
 from uw_stereo_addon.project import Clicked, ProjectError, Result, load_project, read_clicks, refine_clicks, results_table
-from uw_stereo_addon.rig import StereoRig
+from uw_stereo_addon.errors import UWStereoError
 from uw_stereo_addon.imagesets import load_grey
+from uw_stereo_addon.rig import StereoRig
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"
 
@@ -46,6 +47,12 @@ def test_sample_project_loads():
     ({"target": None}, "no 'target'"),
     ({"housings": {"left": {"n_glass": 1.5}}}, "no 'glass_thickness_mm'"),
     ({"working_range_m": [3.0, 1.0]}, "0 < near < far"),
+    ({"working_range_m": [1, 2, 3]}, "expected \\[near m, far m\\]"),
+    ({"water": [1.34]}, "must be an object"),
+    ({"housings": {"left": {"glass_thickness_mm": "thick", "n_glass": 1.5}, "right": {}}}, "expected a number"),
+    ({"sets": ["air", "water"]}, "must be an object"),
+    ({"sets": {"air": "air", "water": "water", "scenes": "bar"}}, "must be a list of folder names"),
+    ({"pixel_sigma_px": {"none": "x"}}, "expected a number"),
     ({"pixel_sigma_px": {"clicked": 0.2}}, "modes none, corner, match"),
     ({"pixel_sigma_px": -1}, "positive pixels"),
 ])
@@ -65,14 +72,15 @@ def test_not_a_project(tmp_path):
 @pytest.mark.parametrize("row, message", [
     ("dive,0000.png,fish,length,a,none,1,2,3,4", "set 'dive' is not one of the project's scene sets"),
     ("bar,0000.png,fish,area,a,none,1,2,3,4", "kind must be length or height"),
-    ("bar,0000.png,fish,length,a,snap,1,2,3,4", "refine one of none, corner, match"),
-    ("bar,0000.png,fish,length,a,none,1,two,3,4", "must be numbers"),
+    ("bar,0000.png,fish,length,a,snap,1,2,3,4", "kind must be length or height and refine one of none, corner, match"),
+    ("bar,0000.png,fish,length,a,none,1,two,3,4", "the pixel columns must be numbers"),
+    ("bar,0000.png,fish,length,a,corner,nan,2,3,4", "the pixel columns must be finite numbers"),
 ])
 def test_click_errors_name_the_line(tmp_path, row, message):
     header = "set,pair,measurement,kind,point,refine,x_left,y_left,x_right,y_right"
     path = tmp_path / "clicks.csv"
     path.write_text(f"{header}\n{row}\n")
-    with pytest.raises(ProjectError, match=message):
+    with pytest.raises(ProjectError, match=f"line 2: {message}"):
         read_clicks(path, {"bar": SAMPLE / "bar"})
     path.write_text("set,pair\nbar,0000.png\n")
     with pytest.raises(ProjectError, match="no column measurement"):
@@ -118,7 +126,7 @@ def test_saddle_refinement_on_a_synthetic_checker_corner_and_its_refusal():
 
 def test_table_marks_unknown_truth():
     m = Clicked("bar", "0000.png", "fish 1", "length", ["a", "b"], ["none", "none"], [[0, 0], [1, 1]], [[0, 0], [1, 1]])
-    r = Result(m, np.zeros((2, 2)), np.zeros((2, 2)), 312.4, 1.2, 1.0, 0.5, 1.8, 0.2, np.zeros((2, 3)), [])
+    r = Result(m, np.zeros((2, 2)), np.zeros((2, 2)), 312.4, 1.2, 1.0, 0.5, 1.8, 0.2, [])
     table = results_table([r])
     assert "| fish 1 | 1.80 | 312.40 | 1.20 | - | - | - | - |" in table
     assert "lengths:" not in table  # no summary without truth
@@ -155,7 +163,7 @@ def test_cli_measures_a_clicks_file(tmp_path):
     assert r.returncode == 0, r.stderr
     with open(tmp_path / "m.csv") as f:
         values = [float(row["value_mm"]) for row in csv.DictReader(f)]
-    assert len(values) == 6 and max(abs(v - 500.0) for v in values) < 3.0
+    assert len(values) == 6 and max(abs(v - 500.0) for v in values) < 1.2
     r = subprocess.run(cmd[:-2] + ["--points", str(bar), "--out", str(tmp_path / "n.csv")], cwd=REPO,
                        capture_output=True, text=True)
     assert r.returncode == 2 and "either --points" in r.stderr
@@ -169,3 +177,34 @@ def test_cli_measures_a_clicks_file(tmp_path):
 def test_surface_settings_are_checked(tmp_path, surfaces, message):
     with pytest.raises(ProjectError, match=message):
         load_project(write_project(tmp_path / "p", surfaces=surfaces))
+
+
+def test_clicks_are_checked_before_any_work(tmp_path):
+    """A pair that is not in its set, a length of one point, a click outside the image: named errors
+    (the first two before calibrating)."""
+    from uw_stereo_addon.project import check_clicked, measure_clicks
+
+    header = "set,pair,measurement,kind,point,refine,x_left,y_left,x_right,y_right"
+    path = tmp_path / "clicks.csv"
+    path.write_text(f"{header}\nbar,9999.png,fish,length,a,none,1,2,3,4\nbar,9999.png,fish,length,b,none,5,6,7,8\n")
+    with pytest.raises(ProjectError, match="fish: set bar has no pair 9999.png"):
+        check_clicked(read_clicks(path, {"bar": SAMPLE / "bar"}), {"bar": SAMPLE / "bar"})
+    path.write_text(f"{header}\nbar,0000.png,fish,length,a,none,1,2,3,4\n")
+    with pytest.raises(ProjectError, match="a length needs at least 2 points, got 1"):
+        check_clicked(read_clicks(path, {"bar": SAMPLE / "bar"}), {"bar": SAMPLE / "bar"})
+    path.write_text(f"{header}\nbar,0000.png,fish,length,a,corner,-40,2,3,4\nbar,0000.png,fish,length,b,none,5,6,7,8\n")
+    rig = StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"])
+    with pytest.raises(UWStereoError, match=r"fish \(bar/0000.png\): left click 1 at \(-40.0, 2.0\) px is outside"):
+        measure_clicks(rig, read_clicks(path, {"bar": SAMPLE / "bar"}), {"bar": SAMPLE / "bar"},
+                       pixel_sigma={"none": 0.3, "corner": 0.03, "match": 0.15})
+
+
+def test_truth_and_output_folder_errors(tmp_path):
+    from uw_stereo_addon.project import check_output, read_truth
+
+    (tmp_path / "truth.json").write_text('{"measurements": {"bar": {"kind": "length"}}}')
+    with pytest.raises(ProjectError, match="cannot read it"):
+        read_truth(tmp_path / "truth.json")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ProjectError, match="is a file, not an output folder"):
+        check_output(tmp_path / "file", overwrite=True)

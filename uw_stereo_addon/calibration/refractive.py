@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera import PinholeCamera
-from ..errors import CalibrationError, CameraModelError
+from ..errors import CalibrationError, CameraModelError, HousingGeometryError
 from ..housing import FlatPort
 from ..refractive import RefractiveCamera
 from ..rig import StereoRig
@@ -329,7 +329,8 @@ def levenberg_marquardt(residuals, jacobian, p0, *, f_scale: float, max_iteratio
             try:
                 r_new = residuals(p + step)
                 c_new = cost(r_new)
-            except CameraModelError:  # the step left the valid models (e.g. a non-invertible distortion)
+            except (CameraModelError, HousingGeometryError):  # the step left the valid models (a non-invertible
+                # distortion, a water index below 1, ...)
                 c_new = np.inf
             if c_new <= c:
                 p, r, c, lam = p + step, r_new, c_new, max(lam / 3.0, 1e-12)
