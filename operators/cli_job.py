@@ -9,8 +9,10 @@ waits for the subprocess and prints its output. Subclasses give :meth:`command` 
 
 import os
 import queue
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 from pathlib import Path
 
@@ -35,6 +37,17 @@ class CliJobOperator:
     def done(self, context, lines: list[str]) -> set:
         """Use the outputs of a successful run; returns the operator result."""
         raise NotImplementedError
+
+    def private_rig_file(self, rig) -> str:
+        """``rig`` written for the CLI into a private temporary folder, removed when the job ends
+        (the user's own files are never handed over or touched)."""
+        self._scratch = tempfile.mkdtemp(prefix="uw_stereo_")
+        return str(rig.save_json(Path(self._scratch) / "rig.json"))
+
+    def _remove_scratch(self):
+        if getattr(self, "_scratch", None):
+            shutil.rmtree(self._scratch, ignore_errors=True)
+            self._scratch = None
 
     @classmethod
     def job_running(cls) -> bool:
@@ -63,6 +76,7 @@ class CliJobOperator:
     def modal(self, context, event):
         if event.type == 'ESC':
             self._stop(context)
+            self._remove_scratch()
             self.report({'WARNING'}, f"{self.job_label.capitalize()} cancelled; nothing was stored")
             return {'CANCELLED'}
         if event.type != 'TIMER':
@@ -85,6 +99,7 @@ class CliJobOperator:
     def cancel(self, context):
         if type(self)._process is not None:
             self._stop(context)
+        self._remove_scratch()
 
     def _stop(self, context):
         """End the subprocess if it still runs (terminate, then kill), remove the timer."""
@@ -102,6 +117,7 @@ class CliJobOperator:
             context.area.header_text_set(None)
 
     def _finish(self, context, returncode, lines):
+        self._remove_scratch()
         if returncode != 0:
             errors = [line for line in lines if line.startswith("error:")]
             self.report({'ERROR'}, errors[-1] if errors else f"{self.job_label} failed: {lines[-1] if lines else ''}")

@@ -5,7 +5,6 @@ On success the side-by-side preview with epipolar lines is loaded as the image
 views, exact maps back to the original pixels) is kept in the text "UW Stereo Rectification.json"."""
 
 import json
-import tempfile
 from pathlib import Path
 
 import bpy
@@ -46,15 +45,13 @@ class UWSTEREO_OT_correct(CliJobOperator, bpy.types.Operator):
         except UWStereoError as e:
             self.report({'ERROR'}, str(e))
             return None
-        # the CLI reads the rig from a file: a private temporary copy (the user's files are not touched)
-        rig_file = Path(tempfile.mkdtemp(prefix="uw_stereo_")) / "rig.json"
-        rig.save_json(rig_file)
+        rig_file = self.private_rig_file(rig)
         folder = Path(images_folder(s))
         if s.correct_pair:
             images = ["--left", str(folder / "left" / s.correct_pair), "--right", str(folder / "right" / s.correct_pair)]
         else:
             images = ["--set", str(folder)]
-        return ["correct", "--rig", str(rig_file), *images, "--range", f"{s.correct_near:g}", f"{s.correct_far:g}",
+        return ["correct", "--rig", rig_file, *images, "--range", f"{s.correct_near:g}", f"{s.correct_far:g}",
                 "--centre", s.correct_centre, "--alpha", f"{s.correct_alpha:g}",
                 "--out", bpy.path.abspath(s.corrected_dir)] + (["--overwrite"] if self.overwrite else [])
 

@@ -4,7 +4,6 @@ exact points), each through :class:`cli_job.CliJobOperator` (progress, Esc cance
 ("UW Left Frame", when the rig is built; for a model, the reference pair's). The model measurements
 (Measure panel) work on them."""
 
-import tempfile
 from pathlib import Path
 
 import bpy
@@ -106,9 +105,8 @@ class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
             self.report({'ERROR'}, f"{self._path} exists already: tick Replace Existing to make it again")
             return None
         self._path.parent.mkdir(parents=True, exist_ok=True)
-        rig_file = Path(tempfile.mkdtemp(prefix="uw_stereo_")) / "rig.json"  # a private copy for the CLI
-        rig.save_json(rig_file)
-        return ["reconstruct", "--rig", str(rig_file), "--left", pair.left, "--right", pair.right,
+        rig_file = self.private_rig_file(rig)
+        return ["reconstruct", "--rig", rig_file, "--left", pair.left, "--right", pair.right,
                 "--range", f"{s.reconstruct_near:g}", f"{s.reconstruct_far:g}", "--step", str(s.reconstruct_step),
                 "--out", str(self._path)] + (["--overwrite"] if overwrite else [])
 
@@ -170,9 +168,8 @@ class UWSTEREO_OT_reconstruct_set(CliJobOperator, bpy.types.Operator):
         if (self._out / "points.ply").exists() and not overwrite:
             self.report({'ERROR'}, f"{self._out} holds a model already: tick Replace Existing to make it again")
             return None
-        rig_file = Path(tempfile.mkdtemp(prefix="uw_stereo_")) / "rig.json"  # a private copy for the CLI
-        rig.save_json(rig_file)
-        return ["sfm", "--rig", str(rig_file), "--set", folder, *pattern, "--range", f"{s.reconstruct_near:g}",
+        rig_file = self.private_rig_file(rig)
+        return ["sfm", "--rig", rig_file, "--set", folder, *pattern, "--range", f"{s.reconstruct_near:g}",
                 f"{s.reconstruct_far:g}", "--out", str(self._out)] + (["--overwrite"] if overwrite else [])
 
     def done(self, context, lines):

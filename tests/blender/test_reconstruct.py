@@ -2,6 +2,8 @@
 frame, equal to the core's PLY; the panel in every state; the errors."""
 
 import json
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,7 +31,9 @@ def test_reconstruct_the_active_pair(addon, tmp_path):
     bpy.ops.uw_stereo.import_set()
     s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir = 0.6, 1.2, str(tmp_path / "surfaces")
     assert any(e[0] == "operator" and e[1] == "uw_stereo.reconstruct" for e in _draw(panel))
+    scratch = set(Path(tempfile.gettempdir()).glob("uw_stereo_*"))
     assert bpy.ops.uw_stereo.reconstruct() == {'FINISHED'}
+    assert set(Path(tempfile.gettempdir()).glob("uw_stereo_*")) == scratch  # the private rig copy is gone
     obj = bpy.data.objects["UW Surface specimens 0000"]
     assert obj.parent is not None and obj.parent.name == "UW Left Frame"
     vertices, faces = read_ply(tmp_path / "surfaces" / "specimens" / "0000.ply")
