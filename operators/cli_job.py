@@ -18,6 +18,9 @@ from pathlib import Path
 
 import bpy
 
+from ..uw_stereo_addon import UWStereoError
+from .rig_store import load_stored_rig
+
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # holds uw_stereo_addon/
 
 
@@ -48,6 +51,21 @@ class CliJobOperator:
         if getattr(self, "_scratch", None):
             shutil.rmtree(self._scratch, ignore_errors=True)
             self._scratch = None
+
+    def scene_rig(self, context, near: float, far: float, output: str = ""):
+        """The scene's rig for a job over ``near``-``far`` m writing to ``output``, or None after
+        reporting why not: a reversed range, a '//' output folder in a file never saved, no rig."""
+        if not near < far:
+            self.report({'ERROR'}, f"Near ({near:g} m) must be less than Far ({far:g} m)")
+            return None
+        if output.startswith("//") and not bpy.data.filepath:
+            self.report({'ERROR'}, "Save the .blend first (the output folder is relative to it) or give an absolute folder")
+            return None
+        try:
+            return load_stored_rig(context.scene)
+        except UWStereoError as e:
+            self.report({'ERROR'}, str(e))
+            return None
 
     @classmethod
     def job_running(cls) -> bool:

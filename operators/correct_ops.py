@@ -9,9 +9,7 @@ from pathlib import Path
 
 import bpy
 
-from ..uw_stereo_addon import UWStereoError
 from .cli_job import CliJobOperator
-from .rig_store import load_stored_rig
 
 PREVIEW_IMAGE = "UW Stereo Rectified Preview"
 RECTIFICATION_TEXT = "UW Stereo Rectification.json"
@@ -37,13 +35,8 @@ class UWSTEREO_OT_correct(CliJobOperator, bpy.types.Operator):
 
     def command(self, context):
         s = context.scene.uw_stereo
-        if not s.correct_near < s.correct_far:
-            self.report({'ERROR'}, f"Near ({s.correct_near:g} m) must be less than Far ({s.correct_far:g} m)")
-            return None
-        try:
-            rig = load_stored_rig(context.scene)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
+        rig = self.scene_rig(context, s.correct_near, s.correct_far, s.corrected_dir)
+        if rig is None:
             return None
         rig_file = self.private_rig_file(rig)
         folder = Path(images_folder(s))

@@ -13,7 +13,6 @@ from mathutils import Matrix
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.reconstruction import read_ply
 from .cli_job import CliJobOperator
-from .rig_store import load_stored_rig
 
 COLLECTION = "UW Reconstruction"
 
@@ -85,16 +84,8 @@ class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
 
     def command(self, context):
         s = context.scene.uw_stereo
-        if not s.reconstruct_near < s.reconstruct_far:
-            self.report({'ERROR'}, f"Near ({s.reconstruct_near:g} m) must be less than Far ({s.reconstruct_far:g} m)")
-            return None
-        if s.reconstruct_dir.startswith("//") and not bpy.data.filepath:
-            self.report({'ERROR'}, "Save the .blend first (the output folder is relative to it) or give an absolute folder")
-            return None
-        try:
-            rig = load_stored_rig(context.scene)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
+        rig = self.scene_rig(context, s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir)
+        if rig is None:
             return None
         pair = s.pairs[s.active_pair]
         # fixed now: the user may change the active pair or the folder while the job runs
@@ -151,15 +142,11 @@ class UWSTEREO_OT_reconstruct_set(CliJobOperator, bpy.types.Operator):
 
     def command(self, context):
         s = context.scene.uw_stereo
-        if not s.reconstruct_near < s.reconstruct_far:
-            self.report({'ERROR'}, f"Near ({s.reconstruct_near:g} m) must be less than Far ({s.reconstruct_far:g} m)")
-            return None
-        if s.reconstruct_dir.startswith("//") and not bpy.data.filepath:
-            self.report({'ERROR'}, "Save the .blend first (the output folder is relative to it) or give an absolute folder")
+        rig = self.scene_rig(context, s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir)
+        if rig is None:
             return None
         try:
             folder, pattern = set_folder(s)
-            rig = load_stored_rig(context.scene)
         except UWStereoError as e:
             self.report({'ERROR'}, str(e))
             return None

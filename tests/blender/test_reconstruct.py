@@ -86,6 +86,13 @@ def test_reconstruct_refuses_a_reversed_range(addon, tmp_path):
         raise AssertionError("a reversed range was accepted")
     except RuntimeError as e:
         assert "must be less than Far" in str(e)
+    s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir = 0.6, 1.2, "//surfaces"  # and the file never saved
+    for op in (bpy.ops.uw_stereo.reconstruct, bpy.ops.uw_stereo.reconstruct_set):
+        try:
+            op()
+            raise AssertionError("a folder relative to an unsaved .blend was accepted")
+        except RuntimeError as e:
+            assert "Save the .blend first" in str(e)
 
 
 def test_resume_a_saved_file_and_measure_on_the_surface(addon, tmp_path):
