@@ -206,7 +206,7 @@ def cmd_triangulate(args) -> int:
 
 
 def cmd_measure_clicks(args) -> int:
-    from .project import DEFAULT_PIXEL_SIGMA_PX, measure_clicks, read_clicks, results_columns, results_table
+    from .project import DEFAULT_PIXEL_SIGMA_PX, check_clicked, measure_clicks, read_clicks, results_columns, results_table
     from .tables import write_table
 
     rig = StereoRig.load_json(args.rig)
@@ -217,7 +217,9 @@ def cmd_measure_clicks(args) -> int:
             raise UWStereoError(f"--sets: expected NAME=FOLDER, got '{item}'")
         scenes[name] = Path(folder)
     sigmas = dict(DEFAULT_PIXEL_SIGMA_PX, none=args.pixel_sigma)  # --pixel-sigma: the clicks used as they are
-    results = measure_clicks(rig, read_clicks(args.clicks, scenes), scenes, pixel_sigma=sigmas)
+    clicked = read_clicks(args.clicks, scenes)
+    check_clicked(clicked, scenes)
+    results = measure_clicks(rig, clicked, scenes, pixel_sigma=sigmas)
     write_table(args.out, results_columns(results), overwrite=args.overwrite)
     print(results_table(results))
     print(f"wrote {args.out}")

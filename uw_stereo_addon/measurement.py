@@ -168,6 +168,8 @@ def check_clicks(rig: StereoRig, left_px, right_px, *, max_curve_px: float = 3.0
             raise MeasurementError(f"{side} click {k + 1} at ({q[k, 0]:.1f}, {q[k, 1]:.1f}) px is outside the "
                                    f"{w}x{h} image")
     warnings = []
+    if not np.isfinite(max_curve_px):  # only the in-image check was asked for
+        return warnings
     for k, (a, b) in enumerate(zip(ql, qr)):
         distance = curve_distance_px(epipolar_curve(rig, a, depth_range_m), b)
         if distance > max_curve_px:

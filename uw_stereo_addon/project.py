@@ -286,15 +286,17 @@ def measure(rig: StereoRig, left: np.ndarray, right: np.ndarray, kind: str, pixe
 
 def measure_clicks(rig: StereoRig, clicked: list[Clicked], scenes: dict, *, pixel_sigma: dict,
                    truth: dict | None = None, pinhole_rig: StereoRig | None = None) -> list[Result]:
-    """Refine, check and measure every clicked measurement on the ORIGINAL images of its set;
-    ``pixel_sigma`` {refine mode: px} gives each point's noise."""
-    check_clicked(clicked, scenes)
-    results, cache = [], {}
+    """Refine, check and measure every clicked measurement on the ORIGINAL images of its set
+    (``clicked`` passed :func:`check_clicked`); ``pixel_sigma`` {refine mode: px} gives each
+    point's noise."""
+    results, cache, sets = [], {}, {}
     for m in clicked:
         key = (m.set, m.pair)
         if key not in cache:
-            stereo_set = read_stereo_set(scenes[m.set])
-            k = stereo_set.names.index(m.pair)  # checked by check_clicked
+            if m.set not in sets:
+                sets[m.set] = read_stereo_set(scenes[m.set])
+            stereo_set = sets[m.set]
+            k = stereo_set.names.index(m.pair)  # the caller ran check_clicked
             cache = {key: (load_grey(stereo_set.left_paths[k]), load_grey(stereo_set.right_paths[k]))}
         sigmas = np.array([pixel_sigma[how] for how in m.refine])
         try:
