@@ -45,6 +45,7 @@ SETS = {  # name: (rig, target, poses, near, far, max tilt, seed)
     "{h}_boards": ("{h}", "chessboard:9x6:40", 15, 1.0, 2.5, 40, 2),
     "{h}_bar": ("{h}", "scalebar:500", 12, 0.8, 3.5, 30, 3),
     "{h}_scene": ("{h}", "surface:500", 8, 1.2, 2.5, 40, 4),  # textured, for self-calibration (c)
+    "{h}_specimens": ("{h}", "specimens", 10, 0.6, 1.5, 35, 12),  # for benchmarks/measurement.py's heights
 }
 
 

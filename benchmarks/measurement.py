@@ -4,15 +4,16 @@ Uses the renders and the joint calibrations of benchmarks/calibration_accuracy.p
 the same --work): for each housing, the rig calibrated from the renders (with its parameter
 covariance) measures
 
-- the 500 mm scale bar in every rendered pose (0.8-3.5 m): its ends clicked 1 px off and refined with
-  their saddle points (measurement.refine_saddle) in the ORIGINAL images, triangulated exactly; the error against 500 mm, the
-  reported sigma (clicks at ``--bar-sigma`` px, by default the refined ends' own RMS offset from their
-  exact projections, plus the calibration covariance), and the spread of
-  the standardised errors error / sigma (near 1 when the sigma is honest);
-- specimen heights (seed 002's plate: cones 25 mm, domes 25 / 35 / 40 mm) in 40 plate poses at
-  0.6-1.5 m drawn by the renders' pose sampler: apex and 8 points on the plate's border "clicked"
-  at their exact projections through the TRUE rig plus Gaussian click noise (``--click-sigma``),
-  the height of each apex above the plane through the border points.
+- the 500 mm scale bar in every rendered pose (0.8-3.5 m): its ends clicked 1 px off and refined
+  onto their saddle points (measurement.refine_saddle) in the ORIGINAL images, triangulated
+  exactly; the error against 500 mm, the reported sigma (clicks at ``--bar-sigma`` px, by default
+  the refined ends' own RMS offset from their exact projections, plus the calibration covariance),
+  and the spread of the standardised errors error / sigma (near 1 when the sigma is honest);
+- specimen heights (seed 002's plate: cones 25 mm, domes 25 / 35 / 40 mm) on the rendered plate
+  (10 poses at 0.6-1.5 m, the set ``<housing>_specimens``): the top and up to 8 plate points around
+  each specimen "clicked" at their exact projections through the TRUE rig plus Gaussian click noise
+  (``--click-sigma``), the height of the top above the plane through the plate points, as clicked
+  and refined by photometric.refine_height (the main job's 'top' and 'plane' modes).
 
     python benchmarks/measurement.py --work /tmp/uw_bench
 
@@ -22,6 +23,7 @@ Writes benchmarks/results/measurement.{md,json}.
 import argparse
 import json
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -31,9 +33,12 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 from calibration_accuracy import HOUSINGS, bar_ends  # noqa: E402
+from uw_stereo_addon.imagesets import load_grey  # noqa: E402
 from uw_stereo_addon.measurement import measure_height, measure_polyline  # noqa: E402
+from uw_stereo_addon.photometric import refine_height  # noqa: E402
+from uw_stereo_addon.project import DEFAULT_PIXEL_SIGMA_PX  # noqa: E402
 from uw_stereo_addon.rig import StereoRig  # noqa: E402
-from uw_stereo_addon.synthetic import sample_poses  # noqa: E402
+from uw_stereo_addon.synthetic import Pose  # noqa: E402
 from uw_stereo_addon.targets import Specimens  # noqa: E402
 
 BINS_M = ((0.8, 1.5), (1.5, 2.5), (2.5, 3.6))
@@ -62,29 +67,52 @@ def bar(work: Path, housing: str, rig: StereoRig, pixel_sigma: float | None) -> 
                      for a, b in BINS_M if np.any((d >= a) & (d < b))}}
 
 
-def specimens(housing: str, truth: StereoRig, rig: StereoRig, click_sigma: float, poses: int = 40) -> dict:
+def specimens(work: Path, housing: str, truth: StereoRig, rig: StereoRig, click_sigma: float,
+              sigmas: dict) -> dict:
+    """Specimen heights on the rendered plate: the top and the base ring (Specimens.base_ring)
+    "clicked" at their exact projections through the TRUE rig plus Gaussian noise of ``click_sigma``
+    px, measured as clicked (that sigma) and refined (photometric.refine_height: base plane and top
+    fitted to the images; the main job's 'plane' and 'top' modes, with their ``sigmas``). Also how
+    far (px) the fits land from the exact projections: the top in both images, the base points'
+    right pixels from where the true plane puts their left clicks."""
+    folder = work / f"{housing}_specimens"
+    gt = json.loads((folder / "ground_truth.json").read_text())
     target = Specimens()
-    w, h = target.plate_m
-    border = np.array([[x, y, 0.0] for x, y in ((0.02, 0.02), (w / 2, 0.02), (w - 0.02, 0.02), (w - 0.02, h / 2),
-                                                (w - 0.02, h - 0.02), (w / 2, h - 0.02), (0.02, h - 0.02),
-                                                (0.02, h / 2))])
     rng = np.random.default_rng(7)
-    errors, sigmas, heights = [], [], []
-    for pose in sample_poses(truth, target.outline, poses, depth_range_m=(0.6, 1.5), max_tilt_deg=35, seed=11):
-        apexes = target.points[:len(target.heights_m)]
-        for apex, true_h in zip(apexes, target.heights_m):
-            X = pose.apply(np.vstack([apex, border]))
-            pl = truth.left.project(X).pixels + rng.normal(0, click_sigma, (len(X), 2))
-            pr = truth.right.project(truth.right_from_left(X)).pixels + rng.normal(0, click_sigma, (len(X), 2))
+    rows = {"clicked": [], "fitted": []}
+    top_off, plane_off = [], []
+    for image in gt["images"]:
+        left_image = load_grey(folder / "left" / image["name"])
+        right_image = load_grey(folder / "right" / image["name"])
+        pose = Pose(R=np.array(image["left_from_target"]["R"]), t=np.array(image["left_from_target"]["t_m"]))
+        for k, true_h in enumerate(target.heights_m):
+            X = pose.apply(np.vstack([target.points[k], target.base_ring(k)]))
+            exact_l, exact_r = truth.left.project(X).pixels, truth.right.project(truth.right_from_left(X)).pixels
+            if not (np.all(np.isfinite(exact_l)) and np.all(np.isfinite(exact_r))):
+                continue
+            pl = exact_l + rng.normal(0, click_sigma, exact_l.shape)
+            pr = exact_r + rng.normal(0, click_sigma, exact_r.shape)
             m = measure_height(rig, pl, pr, pixel_sigma=click_sigma)
-            errors.append((m.height_m - true_h) * 1e3)
-            sigmas.append(m.sigma_m * 1e3)
-            heights.append(true_h * 1e3)
-    e, s = np.array(errors), np.array(sigmas)
-    return {"click_sigma_px": click_sigma, "heights": len(e), "mean_abs_mm": float(np.mean(np.abs(e))),
-            "max_abs_mm": float(np.max(np.abs(e))), "rms_mm": float(np.sqrt(np.mean(e**2))),
-            "mean_sigma_mm": float(np.mean(s)), "z_spread": float(np.sqrt(np.mean((e / s) ** 2))),
-            "within_0.5mm_pct": float(np.mean(np.abs(e) <= 0.5) * 100)}
+            rows["clicked"].append(((m.height_m - true_h) * 1e3, m.sigma_m * 1e3))
+            ql, qr, _ = refine_height(rig, left_image, right_image, pl, pr)
+            m = measure_height(rig, ql, qr, pixel_sigma=[sigmas["top"]] + [sigmas["plane"]] * (len(ql) - 1))
+            rows["fitted"].append(((m.height_m - true_h) * 1e3, m.sigma_m * 1e3))
+            top_off += [ql[0] - exact_l[0], qr[0] - exact_r[0]]
+            normal = pose.R[:, 2]
+            rays = truth.left.backproject(pl[1:])
+            s = (normal @ pose.t - rays.origins @ normal) / (rays.directions @ normal)
+            on_plane = rays.origins + s[:, None] * rays.directions
+            plane_off += list(qr[1:] - truth.right.project(truth.right_from_left(on_plane)).pixels)
+    out = {"click_sigma_px": click_sigma, "sigmas_px": sigmas,
+           "top_offset_rms_px": float(np.sqrt(np.mean(np.square(top_off)))),
+           "plane_offset_rms_px": float(np.sqrt(np.mean(np.square(plane_off))))}
+    for how, values in rows.items():
+        e, sig = (np.array(v) for v in zip(*values))
+        out[how] = {"heights": len(e), "mean_abs_mm": float(np.mean(np.abs(e))), "max_abs_mm": float(np.max(np.abs(e))),
+                    "rms_mm": float(np.sqrt(np.mean(e**2))), "mean_sigma_mm": float(np.mean(sig)),
+                    "z_spread": float(np.sqrt(np.mean((e / sig) ** 2))),
+                    "within_0.5mm_pct": float(np.mean(np.abs(e) <= 0.5) * 100)}
+    return out
 
 
 def main():
@@ -93,17 +121,20 @@ def main():
     parser.add_argument("--bar-sigma", type=float,
                         help="pixel sigma of a refined bar-end click (px; default: the RMS of the refined ends "
                              "against their exact projections)")
-    parser.add_argument("--click-sigma", type=float, nargs="+", default=[0.05, 0.1, 0.3],
+    parser.add_argument("--click-sigma", type=float, nargs="+", default=[0.3, 1.0],
                         help="specimen click noise (px)")
     parser.add_argument("--housings", nargs="+", default=list(HOUSINGS), choices=HOUSINGS)
     args = parser.parse_args()
     work = Path(args.work)
-    results = []
-    for housing in args.housings:
-        rig = StereoRig.load_json(work / f"{housing}_joint_rig.json")
-        truth = StereoRig.from_dict(json.loads((work / f"{housing}_bar" / "ground_truth.json").read_text())["rig"])
-        results.append({"housing": housing, "bar": bar(work, housing, rig, args.bar_sigma),
-                        "specimens": [specimens(housing, truth, rig, s) for s in args.click_sigma]})
+    rigs = {h: (StereoRig.from_dict(json.loads((work / f"{h}_bar" / "ground_truth.json").read_text())["rig"]),
+                StereoRig.load_json(work / f"{h}_joint_rig.json")) for h in args.housings}
+    jobs = [(h, s) for h in args.housings for s in args.click_sigma]
+    sigmas = {k: DEFAULT_PIXEL_SIGMA_PX[k] for k in ("top", "plane")}
+    with ProcessPoolExecutor() as pool:  # the fits take seconds per height: one job per housing and noise
+        heights = pool.map(specimens, *zip(*[(work, h, *rigs[h], s, sigmas) for h, s in jobs]))
+        heights = dict(zip(jobs, heights))
+    results = [{"housing": h, "bar": bar(work, h, rigs[h][1], args.bar_sigma),
+                "specimens": [heights[h, s] for s in args.click_sigma]} for h in args.housings]
     lines = ["| housing | click sigma (px) | 500 mm bar: mean abs / max error (%) | by distance: mean abs / max / "
              "mean sigma (%) | error / sigma spread (1 = honest) |", "|---|---:|---|---|---:|"]
     for r in results:
@@ -111,13 +142,19 @@ def main():
         bins = ", ".join(f"{k}: {v[0]:.3f} / {v[1]:.3f} / {v[2]:.3f}" for k, v in b["bins"].items())
         lines.append(f"| {r['housing']} | {b['pixel_sigma_px']:.3f} | {b['mean_abs_pct']:.3f} / {b['max_abs_pct']:.3f} "
                      f"| {bins} | {b['z_spread']:.2f} |")
-    lines += ["", "| housing | click noise (px) | specimen heights | error mean abs / max / RMS (mm) | within 0.5 mm "
-              "| mean sigma (mm) | error / sigma spread |", "|---|---:|---:|---|---:|---:|---:|"]
+    lines += ["", "| housing | click noise (px) | points | heights | error mean abs / max / RMS (mm) | within 0.5 mm "
+              "| mean sigma (mm) | error / sigma spread | fit offset: top / base (px RMS) |",
+              "|---|---:|---|---:|---|---:|---:|---:|---:|"]
     for r in results:
         for s in r["specimens"]:
-            lines.append(f"| {r['housing']} | {s['click_sigma_px']:g} | {s['heights']} | {s['mean_abs_mm']:.3f} / "
-                         f"{s['max_abs_mm']:.3f} / {s['rms_mm']:.3f} | {s['within_0.5mm_pct']:.0f} % "
-                         f"| {s['mean_sigma_mm']:.3f} | {s['z_spread']:.2f} |")
+            for how in ("clicked", "fitted"):
+                m = s[how]
+                offsets = (f"{s['top_offset_rms_px']:.3f} / {s['plane_offset_rms_px']:.3f}" if how == "fitted"
+                           else "-")
+                lines.append(f"| {r['housing']} | {s['click_sigma_px']:g} | {how} | {m['heights']} | "
+                             f"{m['mean_abs_mm']:.3f} / {m['max_abs_mm']:.3f} / {m['rms_mm']:.3f} | "
+                             f"{m['within_0.5mm_pct']:.0f} % | {m['mean_sigma_mm']:.3f} | {m['z_spread']:.2f} "
+                             f"| {offsets} |")
     table = "\n".join(lines)
     out = REPO / "benchmarks" / "results"
     (out / "measurement.json").write_text(json.dumps(results, indent=1) + "\n")

@@ -16,6 +16,8 @@ from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.imagesets import load_grey, single_pair
 from ..uw_stereo_addon.measurement import (check_clicks, epipolar_curve, fit_plane, measure_height, measure_polyline,
                                            quality_problems, refine_along_curve)
+from ..uw_stereo_addon.photometric import refine_height
+from ..uw_stereo_addon.project import DEFAULT_PIXEL_SIGMA_PX
 from ..uw_stereo_addon.tables import write_table
 from .rig_store import load_stored_rig, stored_rig_text
 
@@ -102,10 +104,11 @@ class _ClickInputs:
         q = parse_points(self.points)
         s = context.scene.uw_stereo
         warnings = []
-        if self.refine:
+        if self.refine or self._fits_images():
             if not (self.left_image and self.right_image):
-                raise UWStereoError("refining the right clicks needs the left and right images")
+                raise UWStereoError("refining the clicks needs the left and right images")
             left, right = load_grey(bpy.path.abspath(self.left_image)), load_grey(bpy.path.abspath(self.right_image))
+        if self.refine:
             for k in range(len(q)):
                 curve = epipolar_curve(rig, q[k, :2], CURVE_RANGE_M)
                 found, score = refine_along_curve(left, right, q[k, :2], curve, q[k, 2:])
@@ -113,10 +116,18 @@ class _ClickInputs:
                     warnings.append(f"point {k + 1}: the best match along the curve correlates only {score:.2f}; "
                                     f"check the right click")
                 q[k, 2:] = found
+        if self._fits_images():
+            ql, qr, fitted = refine_height(rig, left, right, q[:, :2], q[:, 2:])
+            q, warnings = np.hstack([ql, qr]), warnings + fitted
         return rig, q, warnings + check_clicks(rig, q[:, :2], q[:, 2:], max_curve_px=s.max_curve_px,
                                                depth_range_m=CURVE_RANGE_M)
 
+    def _fits_images(self) -> bool:
+        return False
+
     def _sigmas(self, context, n: int):
+        if not self.point_sigmas.strip() and self._fits_images():  # the fitted top, then the base points
+            return np.array([DEFAULT_PIXEL_SIGMA_PX["top"]] + [DEFAULT_PIXEL_SIGMA_PX["plane"]] * (n - 1))
         if not self.point_sigmas.strip():
             return context.scene.uw_stereo.pixel_sigma
         try:
@@ -185,6 +196,14 @@ class UWSTEREO_OT_measure_height(_ClickInputs, bpy.types.Operator):
     bl_idname = "uw_stereo.measure_height"
     bl_label = "Measure Height"
     bl_options = {'REGISTER', 'UNDO'}
+
+    fit_images: bpy.props.BoolProperty(
+        name="Fit Top and Base to the Images", default=False,
+        description="Fit the base plane to the images around the base points, and the top as a cone or dome "
+                    "standing on it (far finer than clicks; needs the images)")
+
+    def _fits_images(self) -> bool:
+        return self.fit_images
 
     def execute(self, context):
         q, h = self._measured(context, measure_height)

@@ -25,14 +25,17 @@ from .housing import water_index
 from .imagesets import load_grey, read_stereo_set
 from .measurement import (MeasurementError, check_clicks, epipolar_curve, measure_height, measure_polyline,
                           refine_along_curve, refine_saddle)
+from .photometric import refine_height
 from .rig import StereoRig
 from .tables import write_table
 
 PROJECT_FILE = "project.json"
 CLICK_COLUMNS = ("set", "pair", "measurement", "kind", "point", "refine", "x_left", "y_left", "x_right", "y_right")
-REFINE = ("none", "corner", "match")
-#: localisation noise (px) of a point as clicked, refined onto a checker corner, matched along the curve
-DEFAULT_PIXEL_SIGMA_PX = {"none": 0.3, "corner": 0.03, "match": 0.15}
+REFINE = ("none", "corner", "match", "plane", "top")
+#: localisation noise (px) of a point as clicked, refined onto a checker corner, matched along the
+#: curve, fitted on the base plane, fitted as a specimen's top (photometric.refine_height; the last
+#: two as measured by benchmarks/measurement.py on the renders)
+DEFAULT_PIXEL_SIGMA_PX = {"none": 0.3, "corner": 0.03, "match": 0.15, "plane": 0.05, "top": 0.05}
 CURVE_RANGE_M = (0.1, 30.0)
 MIN_MATCH_SCORE = 0.7
 
@@ -224,13 +227,23 @@ def check_clicked(clicked: list[Clicked], scenes: dict) -> None:
         if len(m.left) < need:
             raise ProjectError(f"clicks: {m.name} ({m.set}/{m.pair}): a {m.kind} needs at least {need} points, "
                                f"got {len(m.left)}")
+        for k, how in enumerate(m.refine):
+            if how == "top" and (m.kind != "height" or k > 0):
+                raise ProjectError(f"clicks: {m.name}, {m.points[k]}: refine 'top' is for a height's top (its "
+                                   f"first point)")
+            if how == "plane" and (m.kind != "height" or k == 0):
+                raise ProjectError(f"clicks: {m.name}, {m.points[k]}: refine 'plane' is for a height's base points")
+        if 0 < m.refine.count("plane") < 3:
+            raise ProjectError(f"clicks: {m.name}: the base plane is fitted around 3 or more 'plane' points, "
+                               f"{m.refine.count('plane')} given")
 
 
 def refine_clicks(rig: StereoRig, m: Clicked, left_image: np.ndarray, right_image: np.ndarray):
     """The clicks of ``m`` refined as each point asks: 'corner' moves both clicks onto the nearest
     checker corner (the saddle point: refine_saddle; e.g. a scale bar's targets), 'match' keeps the left click and
-    moves the right one to the best match along the left click's exact epipolar curve. Returns
-    (left (N, 2), right (N, 2), warnings)."""
+    moves the right one to the best match along the left click's exact epipolar curve; 'plane' (a
+    height's base points) and 'top' (its top) fit the substrate's plane and the specimen's top to
+    both images (photometric.refine_height). Returns (left (N, 2), right (N, 2), warnings)."""
     left, right = np.array(m.left, float), np.array(m.right, float)
     warnings = []
     for k, how in enumerate(m.refine):
@@ -245,6 +258,11 @@ def refine_clicks(rig: StereoRig, m: Clicked, left_image: np.ndarray, right_imag
             right[k], score = refine_along_curve(left_image, right_image, left[k], curve, right[k])
             if score < MIN_MATCH_SCORE:
                 warnings.append(f"{m.points[k]}: the best match along the curve correlates only {score:.2f}")
+    if "plane" in m.refine or "top" in m.refine:
+        left, right, fitted = refine_height(rig, left_image, right_image, left, right,
+                                            plane_points=[how == "plane" for how in m.refine[1:]],
+                                            top=m.refine[0] == "top")
+        warnings += fitted
     return left, right, warnings
 
 

@@ -354,6 +354,19 @@ class Specimens:
     def outline(self) -> np.ndarray:
         return _corners(0.0, 0.0, *self.plate_m)
 
+    def base_ring(self, index: int, margin_m: float = 0.020, count: int = 8) -> np.ndarray:
+        """Plate points (M <= count, 3) m around specimen ``index`` (cones, then domes), ``margin_m``
+        beyond its base: where a user clicks its base plane. Points on another specimen (within 5
+        mm of it) or within 10 mm of the plate's edge are left out."""
+        items = list(self.cones) + list(self.domes)
+        x, y, _, radius = items[index]
+        a = np.radians(np.arange(count) * 360.0 / count + 180.0 / count)
+        ring = np.column_stack([x + (radius + margin_m) * np.cos(a), y + (radius + margin_m) * np.sin(a),
+                                np.zeros(count)])
+        free = np.all([np.hypot(ring[:, 0] - ox, ring[:, 1] - oy) > r + 0.005 for ox, oy, _, r in items], axis=0)
+        inside = np.all((ring[:, :2] > 0.01) & (ring[:, :2] < np.array(self.plate_m) - 0.01), axis=1)
+        return ring[free & inside]
+
     def mesh(self, segments: int = 64, rings: int = 16) -> TargetMesh:
         parts = [_rect(0.0, 0.0, *self.plate_m, TEXTURED, z=0.0)]
         a = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)

@@ -51,7 +51,7 @@ SETS = {  # folder: (in water, target, poses, near m, far m, max tilt deg, seed)
     "specimens": (True, "specimens", 4, 0.5, 0.9, 30, 4),
 }
 #: plate points (target frame, m) clicked around each specimen for its base plane
-BASE_RING_M = 0.020  # beyond the specimen's base radius; points on another specimen or off the plate are left out
+BASE_RING_M = 0.020  # beyond the specimen's base radius (Specimens.base_ring)
 
 
 def render(samples: int, work: Path, only=None) -> None:
@@ -108,24 +108,18 @@ def write_clicks(click_sigma: float, seed: int = 5) -> None:
     gt = json.loads((HERE / "specimens" / "ground_truth.json").read_text())
     rig, plate = StereoRig.from_dict(gt["rig"]), Specimens()
     items = [("cone", c) for c in plate.cones] + [("dome", d) for d in plate.domes]
-    a = np.radians(np.arange(8) * 45.0 + 22.5)
     for image in gt["images"]:
         pose = Pose(R=np.array(image["left_from_target"]["R"]), t=np.array(image["left_from_target"]["t_m"]))
         for k, (kind, (x, y, height, radius)) in enumerate(items):
             name = f"{kind} {k + 1}"
-            ring = np.column_stack([x + (radius + BASE_RING_M) * np.cos(a), y + (radius + BASE_RING_M) * np.sin(a),
-                                    np.zeros(len(a))])
-            free = np.all([np.hypot(ring[:, 0] - ox, ring[:, 1] - oy) > r + 0.005 for _, (ox, oy, _, r) in items], axis=0)
-            inside = np.all((ring[:, :2] > 0.01) & (ring[:, :2] < np.array(plate.plate_m) - 0.01), axis=1)
-            ring = ring[free & inside]
+            ring = plate.base_ring(k, BASE_RING_M)
             pts = np.vstack([[[x, y, -height]], ring])
             pl, pr = _project(rig, pose, pts)
             if not (np.all(np.isfinite(pl)) and np.all(np.isfinite(pr))):
                 continue
             for j in range(len(pts)):
-                # no patch around a specimen's top looks alike from both cameras (the surface falls
-                # away on every side): tops are clicked in both images, plate points matched
-                refine = "none" if j == 0 else "match"
+                # the top and the base plane are fitted to both images (photometric.refine_height)
+                refine = "top" if j == 0 else "plane"
                 add("specimens", image["name"], name, "height", "apex" if j == 0 else f"base {j}", refine,
                     pl[j], pr[j])
             truth[f"{name} ({Path(image['name']).stem})"] = {"kind": "height", "value_mm": height * 1e3}

@@ -196,3 +196,40 @@ def test_export_leaves_unknown_sigmas_empty(addon, tmp_path):
     row = next(csv.DictReader(open(tmp_path / "m.csv")))
     assert float(row["value_mm"]) == pytest.approx(500.0) and row["sigma_mm"] == "" and row["source"] == "m"
     assert len(s.measurements) == 1
+
+
+def test_height_fitted_to_the_images_equals_the_core(addon, tmp_path):
+    """The sample's first dome, clicked at 0.3 px: "Fit Top and Base to the Images" gives the core's
+    refined height (photometric.refine_height) and its sigma, within 0.5 mm of the truth."""
+    import json
+
+    from conftest import REPO as repo
+    from uw_stereo_addon.measurement import measure_height
+    from uw_stereo_addon.photometric import refine_height
+    from uw_stereo_addon.imagesets import load_grey
+    from uw_stereo_addon.rig import StereoRig
+    from uw_stereo_addon.synthetic import Pose
+    from uw_stereo_addon.targets import Specimens
+
+    folder = repo / "sample_projects" / "flat_port_pair" / "specimens"
+    gt = json.loads((folder / "ground_truth.json").read_text())
+    rig = StereoRig.from_dict(gt["rig"])
+    bpy.ops.uw_stereo.load_rig(filepath=str(rig.save_json(tmp_path / "rig.json")))
+    image = gt["images"][0]
+    pose = Pose(R=np.array(image["left_from_target"]["R"]), t=np.array(image["left_from_target"]["t_m"]))
+    X = pose.apply(np.vstack([Specimens().points[2], Specimens().base_ring(2)]))
+    pl, pr, _ = clicks(rig, X)
+    rng = np.random.default_rng(4)
+    pl, pr = pl + rng.normal(0, 0.3, pl.shape), pr + rng.normal(0, 0.3, pr.shape)
+    text = "; ".join(" ".join(f"{v:.6f}" for v in (*a, *b)) for a, b in zip(pl, pr))
+    left, right = folder / "left" / image["name"], folder / "right" / image["name"]
+    assert bpy.ops.uw_stereo.measure_height(left_image=str(left), right_image=str(right), points=text,
+                                            fit_images=True) == {'FINISHED'}
+    item = bpy.context.scene.uw_stereo.measurements[-1]
+    ql, qr, _ = refine_height(rig, load_grey(left), load_grey(right), np.round(pl, 6), np.round(pr, 6))
+    core = measure_height(rig, ql, qr, pixel_sigma=[0.05] * len(ql))
+    assert item.value_mm == pytest.approx(core.height_m * 1e3, rel=1e-6)
+    assert item.sigma_mm == pytest.approx(core.sigma_m * 1e3, rel=1e-5)
+    assert abs(item.value_mm - Specimens().heights_m[2] * 1e3) < 0.5
+    with pytest.raises(RuntimeError, match="needs the left and right images"):
+        bpy.ops.uw_stereo.measure_height(points=text, fit_images=True)

@@ -72,7 +72,7 @@ def test_not_a_project(tmp_path):
 @pytest.mark.parametrize("row, message", [
     ("dive,0000.png,fish,length,a,none,1,2,3,4", "set 'dive' is not one of the project's scene sets"),
     ("bar,0000.png,fish,area,a,none,1,2,3,4", "kind must be length or height"),
-    ("bar,0000.png,fish,length,a,snap,1,2,3,4", "kind must be length or height and refine one of none, corner, match"),
+    ("bar,0000.png,fish,length,a,snap,1,2,3,4", "kind must be length or height and refine one of none, corner, match, plane, top"),
     ("bar,0000.png,fish,length,a,none,1,two,3,4", "the pixel columns must be numbers"),
     ("bar,0000.png,fish,length,a,corner,nan,2,3,4", "the pixel columns must be finite numbers"),
 ])
@@ -197,6 +197,56 @@ def test_clicks_are_checked_before_any_work(tmp_path):
     with pytest.raises(UWStereoError, match=r"fish \(bar/0000.png\): left click 1 at \(-40.0, 2.0\) px is outside"):
         measure_clicks(rig, read_clicks(path, {"bar": SAMPLE / "bar"}), {"bar": SAMPLE / "bar"},
                        pixel_sigma={"none": 0.3, "corner": 0.03, "match": 0.15})
+
+
+@pytest.mark.parametrize("refines, message", [
+    (("top", "none"), "fish, a: refine 'top' is for a height's top"),
+    (("none", "plane"), "fish, b: refine 'plane' is for a height's base points"),
+])
+def test_photometric_refinement_of_a_length_is_refused(tmp_path, refines, message):
+    from uw_stereo_addon.project import check_clicked
+
+    path = tmp_path / "clicks.csv"
+    path.write_text("set,pair,measurement,kind,point,refine,x_left,y_left,x_right,y_right\n"
+                    f"bar,0000.png,fish,length,a,{refines[0]},1,2,3,4\nbar,0000.png,fish,length,b,{refines[1]},5,6,7,8\n")
+    with pytest.raises(ProjectError, match=message):
+        check_clicked(read_clicks(path, {"bar": SAMPLE / "bar"}), {"bar": SAMPLE / "bar"})
+
+
+def test_a_height_fitted_to_the_images_needs_its_points_in_place(tmp_path):
+    """'top' only on a height's first point, 'plane' on 3 or more of its base points."""
+    from uw_stereo_addon.project import check_clicked
+
+    def clicks(refines):
+        path = tmp_path / "clicks.csv"
+        path.write_text("set,pair,measurement,kind,point,refine,x_left,y_left,x_right,y_right\n" + "".join(
+            f"specimens,0000.png,dome,height,p{k},{how},{10 + k},20,5,20\n" for k, how in enumerate(refines)))
+        return read_clicks(path, {"specimens": SAMPLE / "specimens"})
+
+    sets = {"specimens": SAMPLE / "specimens"}
+    with pytest.raises(ProjectError, match="dome, p1: refine 'top' is for a height's top"):
+        check_clicked(clicks(["none", "top", "none", "none"]), sets)
+    with pytest.raises(ProjectError, match="dome, p0: refine 'plane' is for a height's base points"):
+        check_clicked(clicks(["plane", "plane", "plane", "plane"]), sets)
+    with pytest.raises(ProjectError, match="fitted around 3 or more 'plane' points, 2 given"):
+        check_clicked(clicks(["top", "plane", "plane", "match"]), sets)
+    check_clicked(clicks(["top", "plane", "plane", "plane"]), sets)
+
+
+def test_refine_modes_plane_and_top_fit_the_sample_heights():
+    """The sample's first specimen pair, clicked at 0.3 px: every height within 0.5 mm once its top
+    and base plane are fitted to the images (with the renders' rig)."""
+    from uw_stereo_addon.project import DEFAULT_PIXEL_SIGMA_PX, measure_clicks
+
+    p = load_project(SAMPLE)
+    truth = json.loads((SAMPLE / "truth.json").read_text())
+    rig = StereoRig.from_dict(truth["rig"])
+    heights = [m for m in read_clicks(p.clicks, p.scenes) if m.kind == "height" and m.pair == "0000.png"]
+    assert heights and all(m.refine == ["top"] + ["plane"] * (len(m.refine) - 1) for m in heights)
+    results = measure_clicks(rig, heights, p.scenes, pixel_sigma=DEFAULT_PIXEL_SIGMA_PX,
+                             truth=truth["measurements"])
+    errors = np.array([r.error_mm for r in results])
+    assert np.all(np.abs(errors) < 0.5), errors
 
 
 def test_truth_and_output_folder_errors(tmp_path):
