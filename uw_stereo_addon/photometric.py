@@ -72,21 +72,26 @@ def _sample(image: np.ndarray, px: np.ndarray) -> np.ndarray:
 
 
 def _disagreement(rig: StereoRig, left: np.ndarray, right: np.ndarray, X: np.ndarray, groups: np.ndarray,
-                  n_groups: int) -> np.ndarray:
+                  n_groups: int, weights: np.ndarray | None = None) -> np.ndarray:
     """Per sample point X (N, 3): left minus right intensity, each normalised to zero mean and unit
-    variance within its group (a patch); 0 where a point is not imaged in both."""
+    variance within its group (a patch), times the sample's weight (default 1; the statistics are
+    weighted alike, so a sample fading out changes the residuals smoothly); 0 where a point is not
+    imaged in both."""
     a = _sample(left, rig.left.project(X).pixels)
     b = _sample(right, rig.right.project(rig.right_from_left(X)).pixels)
-    ok = np.isfinite(a) & np.isfinite(b)
+    w = np.ones(len(X)) if weights is None else weights
+    ok = np.isfinite(a) & np.isfinite(b) & (w > 0)
     out = np.zeros(len(X))
     for g in range(n_groups):
         m = ok & (groups == g)
         if m.sum() < 8:
             continue
-        sa, sb = a[m].std(), b[m].std()
+        wm = w[m] / w[m].sum()
+        za, zb = a[m] - wm @ a[m], b[m] - wm @ b[m]
+        sa, sb = np.sqrt(wm @ za**2), np.sqrt(wm @ zb**2)
         if sa <= 1e-9 or sb <= 1e-9:
             continue
-        out[m] = (a[m] - a[m].mean()) / sa - (b[m] - b[m].mean()) / sb
+        out[m] = w[m] * (za / sa - zb / sb)
     return out
 
 
@@ -110,34 +115,45 @@ def _frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(normal, e1)
 
 
+def _water_index(rig: StereoRig) -> float:
+    return rig.left.port.n_water if rig.left.port is not None else 1.0
+
+
 def _footprint_m(rig: StereoRig, point: np.ndarray) -> float:
     """The size (m) of one left-image pixel at ``point`` (left frame), in water (about: the port
     magnifies by the water's index)."""
-    n = rig.left.port.n_water if rig.left.port is not None else 1.0
-    return float(np.linalg.norm(point)) / (rig.left.pinhole.fx * n)
+    return float(np.linalg.norm(point)) / (rig.left.pinhole.fx * _water_index(rig))
 
 
-#: samples seen more obliquely than this by either camera (or from behind) are left out
-GRAZING_DEG = 75.0
+#: samples seen more obliquely than the first angle (deg from the surface normal) by either camera
+#: (or from behind) are left out; their weight rises smoothly to 1 at the second
+GRAZING_DEG = (75.0, 60.0)
 
 
 def _seen_by_both(rig: StereoRig, X: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """Whether each surface point X (N, 3) (left frame, m) with outward ``normal`` (N, 3) faces
-    both cameras less obliquely than GRAZING_DEG (seen from its centre of projection: the port
-    bends the ray by far less than this margin)."""
+    """The weight (N,) in [0, 1] of each surface point X (N, 3) (left frame, m) with outward
+    ``normal`` (N, 3): how squarely both cameras see it (from their centres of projection: the port
+    bends the rays by far less than these margins)."""
     unit = normal / np.linalg.norm(normal, axis=1, keepdims=True)
-    seen = np.ones(len(X), dtype=bool)
+    lo, hi = np.cos(np.radians(GRAZING_DEG))
+    weight = np.ones(len(X))
     for centre in (np.zeros(3), rig.left_from_right(np.zeros(3))):
         view = centre - X
         cos = np.einsum("ni,ni->n", unit, view) / np.linalg.norm(view, axis=1)
-        seen &= cos > np.cos(np.radians(GRAZING_DEG))
-    return seen
+        t = np.clip((cos - lo) / (hi - lo), 0.0, 1.0)
+        weight *= t * t * (3 - 2 * t)  # smoothstep
+    return weight
+
+
+def _mean_square(r: np.ndarray) -> float:
+    """Mean square of the residuals of the samples used (inf when none was)."""
+    used = r != 0
+    return float(np.mean(r[used] ** 2)) if used.any() else float("inf")
 
 
 def _correlation(r: np.ndarray) -> float:
     # for unit-variance a and b, mean((a - b)^2) = 2 (1 - ncc)
-    used = r != 0
-    return float(1.0 - np.mean(r[used] ** 2) / 2.0) if used.any() else float("nan")
+    return 1.0 - _mean_square(r) / 2.0
 
 
 def fit_plane_photometric(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarray, left_px, plane: Plane,
@@ -199,8 +215,8 @@ PROFILES = {
     "cone": lambda r, rho, p: p * r / rho,
     "dome": lambda r, rho, p: _sphere_drop(r, rho**2 / (2 * np.clip(p, 1e-6, rho / 2))),
 }
-#: the start of each profile's parameter, as a fraction of the clicked height
-START = {"cone": 0.6, "dome": 0.3}
+#: the starts of the profile's parameter scanned, as fractions of the clicked height
+DROP_SCAN = (0.1, 0.2, 0.3, 0.45, 0.6, 0.8)
 
 
 def _sphere_drop(r: np.ndarray, radius: float) -> np.ndarray:
@@ -248,12 +264,25 @@ def fit_top(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarray, top
         drop = profile(r_mm, rho_mm, p[3]) * 1e-3
         X = top + p[:3] * 1e-3 + np.outer(u, e1) + np.outer(v, e2) - np.outer(drop, n)
         slope = (profile(r_mm + 1e-3, rho_mm, p[3]) - profile(r_mm, rho_mm, p[3])) / 1e-3
-        return np.where(_seen_by_both(rig, X, n + slope[:, None] * outward)[:, None], X, np.nan)
+        return X, _seen_by_both(rig, X, n + slope[:, None] * outward)
 
-    fits = {name: _least_squares(lambda p, f=PROFILES[name]: _disagreement(rig, L, R, samples(p, f), groups, 1),
-                                 np.array([0.0, 0.0, 0.0, START[name] * height_mm])) for name in profiles}
-    name = min(fits, key=lambda k: fits[k].cost)
+    # the clicked top's depth is the uncertain part (a 1 px disparity error is millimetres): the
+    # start is the best of a scan along the left click's ray, +-3 px of disparity in 0.5 px steps
+    ray = top / np.linalg.norm(top)
+    depth_per_px = float(np.linalg.norm(top)) ** 2 / (rig.left.pinhole.fx * _water_index(rig) * rig.baseline_m)
+    scan = np.arange(-3.0, 3.01, 0.5) * depth_per_px * 1e3  # mm along the ray
+    fits = {}
+    for name in profiles:
+        def residuals(p, f=PROFILES[name]):
+            X, weights = samples(p, f)
+            return _disagreement(rig, L, R, X, groups, 1, weights)
+
+        starts = [np.concatenate([t * ray, [f * height_mm]]) for t in scan for f in DROP_SCAN]
+        start = min(starts, key=lambda p: _mean_square(residuals(p)))
+        fits[name] = _least_squares(residuals, start)
+    name = min(fits, key=lambda k: _mean_square(fits[k].fun))  # not the cost: the samples seen differ
     fit = fits[name]
+
     X = (top + fit.x[:3] * 1e-3).reshape(1, 3)
     return TopFit(points=X, left_px=rig.left.project(X).pixels,
                   right_px=rig.right.project(rig.right_from_left(X)).pixels, correlation=_correlation(fit.fun), samples=int(np.count_nonzero(fit.fun)), profile=name,
