@@ -34,8 +34,8 @@ CLICK_COLUMNS = ("set", "pair", "measurement", "kind", "point", "refine", "x_lef
 REFINE = ("none", "corner", "match", "plane", "top")
 #: localisation noise (px) of a point as clicked, refined onto a checker corner, matched along the
 #: curve, fitted on the base plane, fitted as a specimen's top (photometric.refine_height; the last
-#: two as measured by benchmarks/measurement.py on the renders)
-DEFAULT_PIXEL_SIGMA_PX = {"none": 0.3, "corner": 0.03, "match": 0.15, "plane": 0.05, "top": 0.05}
+#: two such that the standardised height errors of benchmarks/measurement.py spread near 1)
+DEFAULT_PIXEL_SIGMA_PX = {"none": 0.3, "corner": 0.03, "match": 0.15, "plane": 0.03, "top": 0.03}
 CURVE_RANGE_M = (0.1, 30.0)
 MIN_MATCH_SCORE = 0.7
 

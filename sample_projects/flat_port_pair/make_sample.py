@@ -11,10 +11,9 @@ The rig of rig.json at half size (800x600) photographs, through Cycles renders:
 clicks.csv holds what a user would click for the measurements: both ends of the bar in every bar
 pair (refined onto the targets' checker corners by the main job), and per specimen its apex plus
 up to eight points on the plate around it. Each click is drawn around its exact projection with a
-careful user's noise (``--click-sigma`` px); the right clicks the main job refines by matching along
-the epipolar curve (the plate points) get twice that. The tops are clicked in both images: no
-patch around a specimen's top looks alike from both cameras (matching them put dome tops 0.2-1
-px off, always too far). truth.json holds the true lengths and heights and the rendered rig,
+careful user's noise (``--click-sigma`` px); the right clicks the main job refines get twice that.
+The plate points and the tops are refined by fitting the plate's plane and the specimen to both
+images (refine 'plane' and 'top': photometric.refine_height). truth.json holds the true lengths and heights and the rendered rig,
 which only the main job's error columns read.
 
     .venv/bin/python sample_projects/flat_port_pair/make_sample.py [--samples 16] [--clicks-only] [--only SET ...]

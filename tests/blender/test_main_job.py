@@ -47,7 +47,7 @@ def test_the_job_prints_the_table_and_writes_everything(job):
     assert np.mean(np.abs(err)) / 500 * 100 < 0.5  # % of the 500 mm bar
     assert np.sqrt(np.mean(err**2)) < np.sqrt(np.mean(pinhole**2))  # refraction modelled beats absorbing it
     heights = np.array([float(r["error_mm"]) for r in table if r["kind"] == "height"])
-    assert np.mean(np.abs(heights)) < 2.0
+    assert np.mean(np.abs(heights)) < 0.2 and np.max(np.abs(heights)) < 0.5  # tops and plate fitted to the images
     z = np.array([float(r["error_mm"]) / float(r["sigma_mm"]) for r in table])
     assert 0.5 < np.sqrt(np.mean(z**2)) < 2.5  # the sigmas are of the right size
 

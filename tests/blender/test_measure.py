@@ -227,7 +227,7 @@ def test_height_fitted_to_the_images_equals_the_core(addon, tmp_path):
                                             fit_images=True) == {'FINISHED'}
     item = bpy.context.scene.uw_stereo.measurements[-1]
     ql, qr, _ = refine_height(rig, load_grey(left), load_grey(right), np.round(pl, 6), np.round(pr, 6))
-    core = measure_height(rig, ql, qr, pixel_sigma=[0.05] * len(ql))
+    core = measure_height(rig, ql, qr, pixel_sigma=[0.03] * len(ql))
     assert item.value_mm == pytest.approx(core.height_m * 1e3, rel=1e-6)
     assert item.sigma_mm == pytest.approx(core.sigma_m * 1e3, rel=1e-5)
     assert abs(item.value_mm - Specimens().heights_m[2] * 1e3) < 0.5
