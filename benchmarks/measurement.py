@@ -80,7 +80,7 @@ def specimens(work: Path, housing: str, truth: StereoRig, rig: StereoRig, click_
     target = Specimens()
     rng = np.random.default_rng(7)
     rows = {"clicked": [], "fitted": []}
-    top_off, plane_off = [], []
+    top_off, plane_off, cases = [], [], []
     for image in gt["images"]:
         left_image = load_grey(folder / "left" / image["name"])
         right_image = load_grey(folder / "right" / image["name"])
@@ -97,6 +97,9 @@ def specimens(work: Path, housing: str, truth: StereoRig, rig: StereoRig, click_
             ql, qr, _ = refine_height(rig, left_image, right_image, pl, pr)
             m = measure_height(rig, ql, qr, pixel_sigma=[sigmas["top"]] + [sigmas["plane"]] * (len(ql) - 1))
             rows["fitted"].append(((m.height_m - true_h) * 1e3, m.sigma_m * 1e3))
+            view = np.degrees(np.arccos(abs(pose.R[:, 2] @ X[0]) / np.linalg.norm(X[0])))
+            cases.append({"image": image["name"], "specimen": k + 1, "range_m": float(np.linalg.norm(X[0])),
+                          "view_off_axis_deg": float(view), "error_mm": rows["fitted"][-1][0]})
             top_off += [ql[0] - exact_l[0], qr[0] - exact_r[0]]
             normal = pose.R[:, 2]
             rays = truth.left.backproject(pl[1:])
@@ -105,7 +108,8 @@ def specimens(work: Path, housing: str, truth: StereoRig, rig: StereoRig, click_
             plane_off += list(qr[1:] - truth.right.project(truth.right_from_left(on_plane)).pixels)
     out = {"click_sigma_px": click_sigma, "sigmas_px": sigmas,
            "top_offset_rms_px": float(np.sqrt(np.mean(np.square(top_off)))),
-           "plane_offset_rms_px": float(np.sqrt(np.mean(np.square(plane_off))))}
+           "plane_offset_rms_px": float(np.sqrt(np.mean(np.square(plane_off)))),
+           "fitted_beyond_0.5mm": [c for c in cases if abs(c["error_mm"]) > 0.5]}
     for how, values in rows.items():
         e, sig = (np.array(v) for v in zip(*values))
         out[how] = {"heights": len(e), "mean_abs_mm": float(np.mean(np.abs(e))), "max_abs_mm": float(np.max(np.abs(e))),
