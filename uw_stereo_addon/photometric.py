@@ -47,9 +47,9 @@ class PhotometricFit:
 
 
 def _smoothed(image: np.ndarray, blur_px: float) -> np.ndarray:
-    """The image as float, smoothed by a Gaussian of ``blur_px`` (none when 0: smoothing in the
-    image blurs each view's own foreshortening of the surface, which biases the fits; 0.5 px cost
-    0.02 mm of height on the renders)."""
+    """The image as float, smoothed by a Gaussian of ``blur_px`` (none when 0, the default:
+    smoothing in the image blurs each view's own foreshortening of the surface, which biases the
+    fits)."""
     import cv2
 
     if blur_px <= 0:
@@ -282,11 +282,10 @@ def fit_top(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarray, top
         fits[name] = _least_squares(residuals, start)
     name = min(fits, key=lambda k: _mean_square(fits[k].fun))  # not the cost: the samples seen differ
     fit = fits[name]
-
     X = (top + fit.x[:3] * 1e-3).reshape(1, 3)
     return TopFit(points=X, left_px=rig.left.project(X).pixels,
-                  right_px=rig.right.project(rig.right_from_left(X)).pixels, correlation=_correlation(fit.fun), samples=int(np.count_nonzero(fit.fun)), profile=name,
-                  drop_mm=float(fit.x[3]))
+                  right_px=rig.right.project(rig.right_from_left(X)).pixels, correlation=_correlation(fit.fun),
+                  samples=int(np.count_nonzero(fit.fun)), profile=name, drop_mm=float(fit.x[3]))
 
 
 #: fits whose two images agree less than this (normalised cross-correlation) are reported
