@@ -316,17 +316,17 @@ def refine_height(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarra
     if not tri.valid.all():
         raise MeasurementError("point(s) " + ", ".join(str(i + 1) for i in np.flatnonzero(~tri.valid))
                                + " do not triangulate in the water: check the clicks")
-    plane = fit_plane(tri.points[1:])
     base = np.flatnonzero(marked) + 1
-    if len(base) >= 3:
-        plane, fit = fit_plane_photometric(rig, left_image, right_image, ql[base], fit_plane(tri.points[base]))
+    if 0 < len(base) < 3:
+        raise MeasurementError(f"the base plane is fitted around 3 or more base points, {len(base)} are marked")
+    if len(base):
+        _, fit = fit_plane_photometric(rig, left_image, right_image, ql[base], fit_plane(tri.points[base]))
         qr[base] = fit.right_px
         if fit.correlation < MIN_CORRELATION:
             warnings.append(f"the images agree only {fit.correlation:.2f} on the base plane around the base points "
                             f"(not a plane there?)")
-        plane = fit_plane(triangulate(rig, ql[1:], qr[1:]).points)
-    elif len(base):
-        raise MeasurementError(f"the base plane is fitted around 3 or more base points, {len(base)} are marked")
+    # the plane of all base points as measure_height will fit it (the marked ones now on the fitted plane)
+    plane = fit_plane(triangulate(rig, ql[1:], qr[1:]).points) if len(base) else fit_plane(tri.points[1:])
     if top:
         apex = tri.points[0]
         offsets = tri.points[1:] - apex
