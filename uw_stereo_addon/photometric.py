@@ -36,14 +36,13 @@ STEP_MM = 0.01
 @dataclass(frozen=True)
 class PhotometricFit:
     """A fitted surface point set: ``points`` (N, 3) m, left camera frame, their ``left_px`` and
-    ``right_px`` (N, 2) projections, the normalised cross-correlation of the two images over the
-    fitted surface (1 = identical) and the number of samples it used."""
+    ``right_px`` (N, 2) projections and the normalised cross-correlation of the two images over the
+    fitted surface (1 = identical)."""
 
     points: np.ndarray
     left_px: np.ndarray
     right_px: np.ndarray
     correlation: float
-    samples: int
 
 
 def _smoothed(image: np.ndarray, blur_px: float) -> np.ndarray:
@@ -200,7 +199,7 @@ def fit_plane_photometric(rig: StereoRig, left_image: np.ndarray, right_image: n
     fitted = Plane(normal=n, d=float(d), rms_m=0.0, mean_abs_m=0.0, max_abs_m=0.0, count=len(q))
     return fitted, PhotometricFit(points=centres, left_px=q.copy(),
                                   right_px=rig.right.project(rig.right_from_left(centres)).pixels,
-                                  correlation=_correlation(fit.fun), samples=int(np.count_nonzero(fit.fun)))
+                                  correlation=_correlation(fit.fun))
 
 
 def _ray_plane(rays, n: np.ndarray, d: float) -> np.ndarray:
@@ -226,10 +225,9 @@ def _sphere_drop(r: np.ndarray, radius: float) -> np.ndarray:
 @dataclass(frozen=True)
 class TopFit(PhotometricFit):
     """:class:`PhotometricFit` of a specimen's top, with the profile that fitted best (a key of
-    PROFILES) and its parameter (mm: the drop below the top at the fit radius)."""
+    PROFILES)."""
 
     profile: str = ""
-    drop_mm: float = float("nan")
 
 
 def fit_top(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarray, top, plane: Plane, radius_m: float, *,
@@ -285,7 +283,7 @@ def fit_top(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarray, top
     X = (top + fit.x[:3] * 1e-3).reshape(1, 3)
     return TopFit(points=X, left_px=rig.left.project(X).pixels,
                   right_px=rig.right.project(rig.right_from_left(X)).pixels, correlation=_correlation(fit.fun),
-                  samples=int(np.count_nonzero(fit.fun)), profile=name, drop_mm=float(fit.x[3]))
+                  profile=name)
 
 
 #: fits whose two images agree less than this (normalised cross-correlation) are reported
