@@ -33,11 +33,11 @@ from uw_stereo_addon.calibration.baselines import pinhole_underwater  # noqa: E4
 from uw_stereo_addon.calibration.observations import detect_set  # noqa: E402
 from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refractive  # noqa: E402
 from uw_stereo_addon.calibration.selfcal import self_calibrate  # noqa: E402
-from uw_stereo_addon.examples import example_rig  # noqa: E402
-from uw_stereo_addon.imagesets import load_grey, read_stereo_set  # noqa: E402
-from uw_stereo_addon.measurement import refine_saddle  # noqa: E402
-from uw_stereo_addon.targets import parse_target  # noqa: E402
-from uw_stereo_addon.triangulation import triangulate_midpoint  # noqa: E402
+from uw_stereo_addon.geometry.examples import example_rig  # noqa: E402
+from uw_stereo_addon.imaging.imagesets import load_grey, read_stereo_set  # noqa: E402
+from uw_stereo_addon.imaging.targets import parse_target  # noqa: E402
+from uw_stereo_addon.measurement.measures import refine_saddle  # noqa: E402
+from uw_stereo_addon.reconstruction.triangulation import triangulate_midpoint  # noqa: E402
 
 HOUSINGS = ("thin_close", "thick_far")
 SETS = {  # name: (rig, target, poses, near, far, max tilt, seed)

@@ -32,16 +32,16 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from calibration_accuracy import HOUSINGS, render_arguments  # noqa: E402
+from calibration_accuracy import render_arguments  # noqa: E402
 
 from uw_stereo_addon.calibration.observations import detect_set  # noqa: E402
-from uw_stereo_addon.correction import rectify  # noqa: E402
-from uw_stereo_addon.examples import example_rig  # noqa: E402
-from uw_stereo_addon.imagesets import read_stereo_set  # noqa: E402
-from uw_stereo_addon.rectified_images import StereoMaps, residual_stats  # noqa: E402
-from uw_stereo_addon.refractive import RefractiveCamera  # noqa: E402
-from uw_stereo_addon.rig import StereoRig  # noqa: E402
-from uw_stereo_addon.targets import parse_target  # noqa: E402
+from uw_stereo_addon.geometry.examples import example_rig  # noqa: E402
+from uw_stereo_addon.geometry.refractive import RefractiveCamera  # noqa: E402
+from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
+from uw_stereo_addon.imaging.imagesets import read_stereo_set  # noqa: E402
+from uw_stereo_addon.imaging.targets import parse_target  # noqa: E402
+from uw_stereo_addon.rectification.correction import rectify  # noqa: E402
+from uw_stereo_addon.rectification.images import StereoMaps, residual_stats  # noqa: E402
 
 RANGE_M = (0.5, 4.0)
 SETS = {"range": ("chessboard:9x6:40", 14, 0.5, 4.0, 5), "near": ("chessboard:9x6:20", 10, 0.5, 1.5, 6)}

@@ -33,13 +33,14 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 from calibration_accuracy import HOUSINGS, bar_ends  # noqa: E402
-from uw_stereo_addon.imagesets import load_grey  # noqa: E402
-from uw_stereo_addon.measurement import measure_height, measure_polyline  # noqa: E402
-from uw_stereo_addon.photometric import refine_height  # noqa: E402
-from uw_stereo_addon.project import DEFAULT_PIXEL_SIGMA_PX  # noqa: E402
-from uw_stereo_addon.rig import StereoRig  # noqa: E402
-from uw_stereo_addon.synthetic import Pose  # noqa: E402
-from uw_stereo_addon.targets import Specimens  # noqa: E402
+
+from uw_stereo_addon.geometry.poses import Pose  # noqa: E402
+from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
+from uw_stereo_addon.imaging.imagesets import load_grey  # noqa: E402
+from uw_stereo_addon.imaging.targets import Specimens  # noqa: E402
+from uw_stereo_addon.measurement.measures import measure_height, measure_polyline  # noqa: E402
+from uw_stereo_addon.measurement.photometric import refine_height  # noqa: E402
+from uw_stereo_addon.project.config import DEFAULT_PIXEL_SIGMA_PX  # noqa: E402
 
 BINS_M = ((0.8, 1.5), (1.5, 2.5), (2.5, 3.6))
 

@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from uw_stereo_addon import StereoRig  # noqa: E402
-from uw_stereo_addon.fermat import fermat_project  # noqa: E402
+from uw_stereo_addon.geometry.fermat import fermat_project  # noqa: E402
 
 
 def random_points(cam, n, rng):

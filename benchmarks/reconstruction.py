@@ -29,14 +29,16 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from uw_stereo_addon.correction import rectify  # noqa: E402
-from uw_stereo_addon.imagesets import load_grey  # noqa: E402
-from uw_stereo_addon.imagesets import read_stereo_set  # noqa: E402
-from uw_stereo_addon.reconstruction import disparity_search, reconstruct_pair  # noqa: E402
-from uw_stereo_addon.sfm import reconstruct_set  # noqa: E402
-from uw_stereo_addon.rectified_images import StereoMaps  # noqa: E402
-from uw_stereo_addon.rig import StereoRig  # noqa: E402
-from uw_stereo_addon.targets import Specimens, Surface  # noqa: E402
+from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
+from uw_stereo_addon.imaging.imagesets import (
+    load_grey,  # noqa: E402
+    read_stereo_set,  # noqa: E402
+)
+from uw_stereo_addon.imaging.targets import Specimens, Surface  # noqa: E402
+from uw_stereo_addon.reconstruction.dense import disparity_search, reconstruct_pair  # noqa: E402
+from uw_stereo_addon.reconstruction.sfm import reconstruct_set  # noqa: E402
+from uw_stereo_addon.rectification.correction import rectify  # noqa: E402
+from uw_stereo_addon.rectification.images import StereoMaps  # noqa: E402
 
 
 def surface_error(target, X: np.ndarray) -> np.ndarray:

@@ -32,7 +32,7 @@ def detect_errors(folder: Path, target) -> list:
     import cv2
     import numpy as np
 
-    from uw_stereo_addon.detection import detect
+    from uw_stereo_addon.imaging.detection import detect
 
     gt = json.loads((folder / "ground_truth.json").read_text())
     errors = []
@@ -57,8 +57,8 @@ def main():
     import bpy
     import numpy as np
 
-    from uw_stereo_addon.examples import HOUSINGS, example_rig
-    from uw_stereo_addon.targets import parse_target
+    from uw_stereo_addon.geometry.examples import HOUSINGS, example_rig
+    from uw_stereo_addon.imaging.targets import parse_target
 
     board = parse_target("chessboard:9x6:40")
     rows = []

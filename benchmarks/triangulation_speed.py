@@ -18,8 +18,8 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 from projection_throughput import best_time  # noqa: E402
 
-from uw_stereo_addon.examples import example_rig  # noqa: E402
-from uw_stereo_addon.triangulation import triangulate, triangulate_midpoint  # noqa: E402
+from uw_stereo_addon.geometry.examples import example_rig  # noqa: E402
+from uw_stereo_addon.reconstruction.triangulation import triangulate, triangulate_midpoint  # noqa: E402
 
 
 def main():

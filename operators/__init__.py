@@ -2,8 +2,19 @@
 
 import bpy
 
-from . import (calibrate_ops, click_tool, correct_ops, import_ops, measure_ops, overlay, preferences, properties,
-               reconstruct_ops, rig_ops, scene_ops)
+from . import (
+    calibrate_ops,
+    click_tool,
+    correct_ops,
+    import_ops,
+    measure_ops,
+    overlay,
+    preferences,
+    properties,
+    reconstruct_ops,
+    rig_ops,
+    scene_ops,
+)
 
 classes = (properties.classes + import_ops.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
            + reconstruct_ops.classes + measure_ops.classes + click_tool.classes + preferences.classes)

@@ -11,7 +11,7 @@ import numpy as np
 from gpu_extras.batch import batch_for_shader
 
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.measurement import epipolar_curve
+from ..uw_stereo_addon.measurement.measures import epipolar_curve
 from .rig_store import load_stored_rig
 
 

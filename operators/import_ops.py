@@ -8,9 +8,9 @@ from pathlib import Path
 import bpy
 
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.imagesets import pair_by_pattern, read_stereo_set
-from ..uw_stereo_addon.pairing import pair_by_index, pair_by_time
-from ..uw_stereo_addon.video import extract_pairs, flash_offset
+from ..uw_stereo_addon.imaging.imagesets import pair_by_pattern, read_stereo_set
+from ..uw_stereo_addon.imaging.pairing import pair_by_index, pair_by_time
+from ..uw_stereo_addon.imaging.video import extract_pairs, flash_offset
 
 
 def _load_image(path: Path, pack: bool):

@@ -13,12 +13,19 @@ import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.imagesets import load_grey, single_pair
-from ..uw_stereo_addon.measurement import (check_clicks, epipolar_curve, fit_plane, measure_height, measure_polyline,
-                                           quality_problems, refine_along_curve)
-from ..uw_stereo_addon.photometric import refine_height
-from ..uw_stereo_addon.project import DEFAULT_PIXEL_SIGMA_PX
-from ..uw_stereo_addon.tables import write_table
+from ..uw_stereo_addon.imaging.imagesets import load_grey, single_pair
+from ..uw_stereo_addon.io.tables import write_table
+from ..uw_stereo_addon.measurement.measures import (
+    check_clicks,
+    epipolar_curve,
+    fit_plane,
+    measure_height,
+    measure_polyline,
+    quality_problems,
+    refine_along_curve,
+)
+from ..uw_stereo_addon.measurement.photometric import refine_height
+from ..uw_stereo_addon.project.config import DEFAULT_PIXEL_SIGMA_PX
 from .rig_store import load_stored_rig, stored_rig_text
 
 COLLECTION = "UW Measurements"

@@ -11,7 +11,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.reconstruction import read_ply
+from ..uw_stereo_addon.io.ply import read_ply
 from .cli_job import CliJobOperator
 
 COLLECTION = "UW Reconstruction"

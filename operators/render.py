@@ -15,8 +15,9 @@ from pathlib import Path
 import bpy
 
 from ..uw_stereo_addon import StereoRig, UWStereoError
-from ..uw_stereo_addon.files import OutputExistsError, atomic_output_path, atomic_write_text
-from ..uw_stereo_addon.synthetic import Pose, distortion_canvas
+from ..uw_stereo_addon.geometry.poses import Pose
+from ..uw_stereo_addon.imaging.synthetic import distortion_canvas
+from ..uw_stereo_addon.io.files import OutputExistsError, atomic_output_path, atomic_write_text
 from .node_trees import node_tree
 from .rig_builder import SIDES, apply_render_settings, blender_intrinsics
 from .scene_builder import place_target

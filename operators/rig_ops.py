@@ -3,8 +3,8 @@
 import bpy
 
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.refraction_table import format_table, refraction_table
-from ..uw_stereo_addon.rig import StereoRig, describe_camera
+from ..uw_stereo_addon.geometry.refraction_table import format_table, refraction_table
+from ..uw_stereo_addon.geometry.rig import StereoRig, describe_camera
 from .rig_store import load_stored_rig, store_rig, stored_rig_text
 
 

@@ -11,8 +11,8 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from ..uw_stereo_addon.synthetic import Pose
-from ..uw_stereo_addon.targets import BLACK, GREY, TEXTURED, WHITE
+from ..uw_stereo_addon.geometry.poses import Pose
+from ..uw_stereo_addon.imaging.targets import BLACK, GREY, TEXTURED, WHITE
 from .node_trees import node_tree
 from .rig_builder import ROOT, RigBuildError
 

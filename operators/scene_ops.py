@@ -7,8 +7,9 @@ import bpy
 import numpy as np
 
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.synthetic import Pose, sample_poses
-from ..uw_stereo_addon.targets import parse_target
+from ..uw_stereo_addon.geometry.poses import Pose
+from ..uw_stereo_addon.imaging.synthetic import sample_poses
+from ..uw_stereo_addon.imaging.targets import parse_target
 from . import render, rig_builder, scene_builder, water
 from .rig_store import load_stored_rig, store_rig, stored_rig_text
 

@@ -4,7 +4,7 @@ import bpy
 
 from ..operators.rig_store import load_stored_rig, stored_rig_text
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.rig import describe_camera
+from ..uw_stereo_addon.geometry.rig import describe_camera
 from .sidebar import SidebarPanel
 
 

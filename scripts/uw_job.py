@@ -39,9 +39,9 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
     returns the disagreements between the operators and the core (empty when they agree)."""
     import numpy as np
 
-    from uw_stereo_addon.imagesets import read_stereo_set
-    from uw_stereo_addon.reconstruction import read_ply
-    from uw_stereo_addon.triangulation import triangulate
+    from uw_stereo_addon.imaging.imagesets import read_stereo_set
+    from uw_stereo_addon.io.ply import read_ply
+    from uw_stereo_addon.reconstruction.triangulation import triangulate
 
     ops, s = bpy.ops.uw_stereo, bpy.context.scene.uw_stereo
     ops.load_rig(filepath=str((out / "calibration" / "rig.json").resolve()), replace_existing=True)
@@ -97,7 +97,8 @@ def main(argv) -> int:
     if not hasattr(bpy.types.Scene, "uw_stereo"):
         dev_blender.enable_extension()
     from uw_stereo_addon import UWStereoError
-    from uw_stereo_addon.project import check_output, load_project, run_project
+    from uw_stereo_addon.project.config import check_output, load_project
+    from uw_stereo_addon.project.job import run_project
 
     try:
         project = load_project(args.project)

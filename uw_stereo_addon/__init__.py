@@ -17,12 +17,11 @@ Conventions (docs/conventions.md): metres, OpenCV camera frame (x right, y down,
 pixels ((0, 0) is the centre of the top-left pixel), X_right = R @ X_left + T.
 """
 
-from .camera import PinholeCamera
-from .errors import (CalibrationError, CameraModelError, HousingGeometryError, RigFileError, ShapeError,
-                     UWStereoError)
-from .housing import FlatPort, normal_from_tilt, water_index
-from .refractive import Projection, Rays, RefractiveCamera, refract
-from .rig import StereoRig
+from .errors import CalibrationError, CameraModelError, HousingGeometryError, RigFileError, ShapeError, UWStereoError
+from .geometry.camera import PinholeCamera
+from .geometry.ports import FlatPort, normal_from_tilt, water_index
+from .geometry.refractive import Projection, Rays, RefractiveCamera, refract
+from .geometry.rig import StereoRig
 
 __all__ = [
     "CalibrationError", "CameraModelError", "FlatPort", "HousingGeometryError", "PinholeCamera", "Projection", "Rays",

@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UWStereoError
-from .housing import water_index
-from .refraction_table import format_table, points_at_depth, refraction_table
-from .rig import StereoRig, describe_camera
+from .geometry.ports import water_index
+from .geometry.refraction_table import format_table, points_at_depth, refraction_table
+from .geometry.rig import StereoRig, describe_camera
 
 DEFAULT_DISTANCES_M = (0.5, 0.8, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0)
 
@@ -56,7 +56,8 @@ def _print_tables(rig: StereoRig, distances, reference_m: float) -> None:
 
 
 def cmd_run(args) -> int:
-    from .project import load_project, run_project
+    from .project.config import load_project
+    from .project.job import run_project
 
     project = load_project(args.project)
     out = Path(args.out) if args.out else Path("runs") / project.folder.resolve().name
@@ -96,7 +97,7 @@ def cmd_water_index(args) -> int:
 
 
 def _stereo_set(folder: str, pattern: str | None):
-    from .imagesets import pair_by_pattern, read_stereo_set
+    from .imaging.imagesets import pair_by_pattern, read_stereo_set
 
     if pattern:
         left_glob, _, right_glob = pattern.partition(",")
@@ -107,7 +108,7 @@ def _stereo_set(folder: str, pattern: str | None):
 def cmd_calibrate(args) -> int:
     from .calibration.pipeline import calibrate_sets, write_outcome
     from .calibration.refractive import HousingFacts
-    from .targets import parse_target
+    from .imaging.targets import parse_target
 
     if args.n_water is not None:
         n_water = args.n_water
@@ -150,8 +151,8 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_correct(args) -> int:
-    from .imagesets import single_pair
-    from .rectified_images import correct_set
+    from .imaging.imagesets import single_pair
+    from .rectification.images import correct_set
 
     rig = StereoRig.load_json(args.rig)
     if args.set:
@@ -178,9 +179,9 @@ PAIR_COLUMNS = ("xl", "yl", "xr", "yr")
 
 
 def cmd_triangulate(args) -> int:
-    from .tables import read_columns, write_table
-    from .triangulation import triangulate
-    from .uncertainty import calibration_sigma
+    from .io.tables import read_columns, write_table
+    from .reconstruction.triangulation import triangulate
+    from .reconstruction.uncertainty import calibration_sigma
 
     rig = StereoRig.load_json(args.rig)
     c = read_columns(args.pairs, PAIR_COLUMNS)
@@ -206,8 +207,10 @@ def cmd_triangulate(args) -> int:
 
 
 def cmd_measure_clicks(args) -> int:
-    from .project import DEFAULT_PIXEL_SIGMA_PX, check_clicked, measure_clicks, read_clicks, results_columns, results_table
-    from .tables import write_table
+    from .io.tables import write_table
+    from .project.clicks import check_clicked, read_clicks
+    from .project.config import DEFAULT_PIXEL_SIGMA_PX
+    from .project.results import measure_clicks, results_columns, results_table
 
     rig = StereoRig.load_json(args.rig)
     scenes = {}
@@ -227,8 +230,8 @@ def cmd_measure_clicks(args) -> int:
 
 
 def cmd_measure(args) -> int:
-    from .measurement import MeasurementError, measure_polyline
-    from .tables import read_columns, write_table
+    from .io.tables import read_columns, write_table
+    from .measurement.measures import MeasurementError, measure_polyline
 
     if (args.points is None) == (args.clicks is None):
         raise UWStereoError("give either --points (end pairs) or --clicks (a clicks CSV, with --sets)")
@@ -262,10 +265,11 @@ def cmd_measure(args) -> int:
 
 
 def cmd_reconstruct(args) -> int:
-    from .correction import rectify
-    from .imagesets import load_grey, single_pair
-    from .reconstruction import reconstruct_pair, write_ply
-    from .rectified_images import StereoMaps
+    from .imaging.imagesets import load_grey, single_pair
+    from .io.ply import write_ply
+    from .reconstruction.dense import reconstruct_pair
+    from .rectification.correction import rectify
+    from .rectification.images import StereoMaps
 
     rig = StereoRig.load_json(args.rig)
     pair = single_pair(args.left, args.right)
@@ -286,9 +290,9 @@ def cmd_reconstruct(args) -> int:
 def cmd_sfm(args) -> int:
     import json
 
-    from .files import atomic_write_text, OutputExistsError
-    from .reconstruction import write_ply
-    from .sfm import reconstruct_set
+    from .io.files import OutputExistsError, atomic_write_text
+    from .io.ply import write_ply
+    from .reconstruction.sfm import reconstruct_set
 
     rig = StereoRig.load_json(args.rig)
     stereo_set = _stereo_set(args.set, args.pattern)
@@ -318,7 +322,7 @@ def cmd_sfm(args) -> int:
 
 
 def cmd_video_frames(args) -> int:
-    from .video import extract_pairs, flash_offset
+    from .imaging.video import extract_pairs, flash_offset
 
     offset = flash_offset(args.left, args.right) if args.flash else args.offset
     print(f"frame offset {offset:+d}" + (" (found from the flash)" if args.flash else ""), flush=True)

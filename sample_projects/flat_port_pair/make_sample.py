@@ -37,10 +37,11 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(HERE))
 
 from make_rig import make_rig  # noqa: E402
-from uw_stereo_addon.refractive import RefractiveCamera  # noqa: E402
-from uw_stereo_addon.rig import StereoRig  # noqa: E402
-from uw_stereo_addon.synthetic import Pose  # noqa: E402
-from uw_stereo_addon.targets import Specimens  # noqa: E402
+
+from uw_stereo_addon.geometry.poses import Pose  # noqa: E402
+from uw_stereo_addon.geometry.refractive import RefractiveCamera  # noqa: E402
+from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
+from uw_stereo_addon.imaging.targets import Specimens  # noqa: E402
 
 SCALE = 0.5
 SETS = {  # folder: (in water, target, poses, near m, far m, max tilt deg, seed)

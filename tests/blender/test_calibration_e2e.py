@@ -8,11 +8,10 @@ import subprocess
 import sys
 
 import pytest
-
 from conftest import REPO, bpy
 
 from uw_stereo_addon import StereoRig
-from uw_stereo_addon.examples import example_rig
+from uw_stereo_addon.geometry.examples import example_rig
 
 
 def render(tmp_path, housing, name, depth, tilt):

@@ -9,11 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ADDON, REPO, addon_utils, bpy
 
 from uw_stereo_addon import StereoRig
-from uw_stereo_addon.refraction_table import format_table, refraction_table
+from uw_stereo_addon.geometry.refraction_table import format_table, refraction_table
 
 SAMPLE_RIG = REPO / "sample_projects" / "flat_port_pair" / "rig.json"
 OPERATORS = ("load_rig", "export_rig", "refraction_report", "build_rig", "rig_from_scene", "set_water", "add_target",

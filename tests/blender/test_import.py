@@ -3,11 +3,10 @@ refer to the files (not packed unless asked), the set kept in the .blend, and cl
 
 import numpy as np
 import pytest
-
 from conftest import bpy
 from test_extension import _draw
 
-from uw_stereo_addon.rectified_images import write_image
+from uw_stereo_addon.rectification.images import write_image
 
 
 def make_set(folder, names=("0001.png", "0002.png", "0003.png")):

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO, bpy
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"

@@ -8,14 +8,13 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from conftest import REPO, bpy
 from test_extension import _draw
 
-from uw_stereo_addon.examples import example_rig
-from uw_stereo_addon.measurement import measure_polyline
-from uw_stereo_addon.rectified_images import write_image
-from uw_stereo_addon.tables import read_columns, write_table
+from uw_stereo_addon.geometry.examples import example_rig
+from uw_stereo_addon.io.tables import read_columns, write_table
+from uw_stereo_addon.measurement.measures import measure_polyline
+from uw_stereo_addon.rectification.images import write_image
 
 COV = {"names": ["left.d_m", "right.d_m", "left.fx"], "matrix": np.diag([1e-6, 1e-6, 0.25]).tolist()}
 
@@ -204,12 +203,13 @@ def test_height_fitted_to_the_images_equals_the_core(addon, tmp_path):
     import json
 
     from conftest import REPO as repo
-    from uw_stereo_addon.measurement import measure_height
-    from uw_stereo_addon.photometric import refine_height
-    from uw_stereo_addon.imagesets import load_grey
-    from uw_stereo_addon.rig import StereoRig
-    from uw_stereo_addon.synthetic import Pose
-    from uw_stereo_addon.targets import Specimens
+
+    from uw_stereo_addon.geometry.poses import Pose
+    from uw_stereo_addon.geometry.rig import StereoRig
+    from uw_stereo_addon.imaging.imagesets import load_grey
+    from uw_stereo_addon.imaging.targets import Specimens
+    from uw_stereo_addon.measurement.measures import measure_height
+    from uw_stereo_addon.measurement.photometric import refine_height
 
     folder = repo / "sample_projects" / "flat_port_pair" / "specimens"
     gt = json.loads((folder / "ground_truth.json").read_text())

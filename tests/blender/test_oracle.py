@@ -11,12 +11,11 @@ import json
 import cv2
 import numpy as np
 import pytest
-
 from conftest import bpy
 
-from uw_stereo_addon.detection import detect
-from uw_stereo_addon.examples import HOUSINGS, example_rig
-from uw_stereo_addon.targets import parse_target
+from uw_stereo_addon.geometry.examples import HOUSINGS, example_rig
+from uw_stereo_addon.imaging.detection import detect
+from uw_stereo_addon.imaging.targets import parse_target
 
 SCALE = 0.5
 BOARD = "chessboard:9x6:40"

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO, bpy
 from test_extension import _draw
-from uw_stereo_addon.reconstruction import read_ply
-from uw_stereo_addon.rig import StereoRig
-from uw_stereo_addon.targets import Specimens
+
+from uw_stereo_addon.geometry.rig import StereoRig
+from uw_stereo_addon.imaging.targets import Specimens
+from uw_stereo_addon.io.ply import read_ply
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"
 

@@ -7,12 +7,11 @@ import json
 import cv2
 import numpy as np
 import pytest
-
 from conftest import bpy
 
-from uw_stereo_addon.examples import example_rig
-from uw_stereo_addon.detection import detect
-from uw_stereo_addon.targets import parse_target
+from uw_stereo_addon.geometry.examples import example_rig
+from uw_stereo_addon.imaging.detection import detect
+from uw_stereo_addon.imaging.targets import parse_target
 
 
 def render(tmp_path, housing, spec, *, scale=0.5, poses=1, depth=(0.9, 1.4), samples=32, emissive=True,

@@ -7,13 +7,12 @@ from importlib import import_module
 import cv2
 import numpy as np
 import pytest
-from mathutils import Vector
-
 from conftest import ADDON, bpy
+from mathutils import Vector
 from test_extension import _draw
 
 from uw_stereo_addon import PinholeCamera, RefractiveCamera, StereoRig
-from uw_stereo_addon.examples import HOUSINGS, example_rig
+from uw_stereo_addon.geometry.examples import HOUSINGS, example_rig
 
 
 def bridge():

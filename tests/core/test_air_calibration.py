@@ -7,12 +7,13 @@ import pytest
 
 from uw_stereo_addon import PinholeCamera, RefractiveCamera, StereoRig
 from uw_stereo_addon.calibration.air import calibrate_air
-from uw_stereo_addon.errors import CalibrationError
 from uw_stereo_addon.calibration.observations import DetectionResult, detect_image, detect_set
-from uw_stereo_addon.detection import Detection
-from uw_stereo_addon.imagesets import ImageSetError, pair_by_pattern, read_stereo_set
-from uw_stereo_addon.synthetic import rotation_from_axis_angle, sample_poses
-from uw_stereo_addon.targets import Chessboard, CircleGrid, TwoPlane
+from uw_stereo_addon.errors import CalibrationError
+from uw_stereo_addon.geometry.poses import rotation_from_axis_angle
+from uw_stereo_addon.imaging.detection import Detection
+from uw_stereo_addon.imaging.imagesets import ImageSetError, pair_by_pattern, read_stereo_set
+from uw_stereo_addon.imaging.synthetic import sample_poses
+from uw_stereo_addon.imaging.targets import Chessboard, CircleGrid, TwoPlane
 
 BOARD = Chessboard(cols=9, rows=6, square_m=0.040)
 

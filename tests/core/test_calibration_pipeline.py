@@ -6,9 +6,9 @@ import pytest
 from uw_stereo_addon.calibration.pipeline import calibrate_sets
 from uw_stereo_addon.calibration.refractive import HousingFacts
 from uw_stereo_addon.errors import CalibrationError
-from uw_stereo_addon.imagesets import read_stereo_set
-from uw_stereo_addon.rectified_images import write_image
-from uw_stereo_addon.targets import parse_target
+from uw_stereo_addon.imaging.imagesets import read_stereo_set
+from uw_stereo_addon.imaging.targets import parse_target
+from uw_stereo_addon.rectification.images import write_image
 
 FACTS = (HousingFacts(glass_thickness_m=0.01, n_glass=1.5, n_water=1.34),) * 2
 

@@ -4,7 +4,6 @@ import subprocess
 import sys
 
 import cv2
-
 from conftest import REPO
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"

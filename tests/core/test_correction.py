@@ -6,17 +6,22 @@ import sys
 
 import numpy as np
 import pytest
-
-from uw_stereo_addon.correction import (CorrectionError, map_interpolation_error, rectification_from_dict, rectify,
-                                        residual_map, virtual_camera)
-from uw_stereo_addon.examples import example_rig
-from uw_stereo_addon.files import OutputExistsError
-from uw_stereo_addon.imagesets import load_image, read_stereo_set, single_pair
-from uw_stereo_addon.rectified_images import StereoMaps, correct_set, write_image
-from uw_stereo_addon.refractive import RefractiveCamera
-from uw_stereo_addon.rig import StereoRig
-
 from conftest import REPO
+
+from uw_stereo_addon.geometry.examples import example_rig
+from uw_stereo_addon.geometry.refractive import RefractiveCamera
+from uw_stereo_addon.geometry.rig import StereoRig
+from uw_stereo_addon.imaging.imagesets import load_image, read_stereo_set, single_pair
+from uw_stereo_addon.io.files import OutputExistsError
+from uw_stereo_addon.rectification.correction import (
+    CorrectionError,
+    map_interpolation_error,
+    rectification_from_dict,
+    rectify,
+    residual_map,
+    virtual_camera,
+)
+from uw_stereo_addon.rectification.images import StereoMaps, correct_set, write_image
 
 HOUSINGS = ("thin_close", "thick_far", "tilted")
 
@@ -218,7 +223,7 @@ def test_cli_correct_pair_and_errors(tmp_path, rng):
 
 
 def test_single_pair_errors(tmp_path):
-    from uw_stereo_addon.imagesets import ImageSetError
+    from uw_stereo_addon.imaging.imagesets import ImageSetError
 
     a = write_image(tmp_path / "a.png", np.zeros((10, 20), np.uint8))
     b = write_image(tmp_path / "b.png", np.zeros((12, 20), np.uint8))

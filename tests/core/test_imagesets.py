@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from uw_stereo_addon import UWStereoError
-from uw_stereo_addon.imagesets import ImageSetError, StereoSet, load_grey, pair_by_pattern, read_stereo_set
+from uw_stereo_addon.imaging.imagesets import ImageSetError, StereoSet, load_grey, pair_by_pattern, read_stereo_set
 
 
 def _write(path, size=(64, 48), params=()):

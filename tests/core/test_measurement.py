@@ -7,15 +7,21 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from conftest import REPO
 
-from uw_stereo_addon.examples import example_rig
-from uw_stereo_addon.measurement import (MeasurementError, curve_distance_px, epipolar_curve, fit_plane, heights_above,
-                                         measure_polyline, refine_along_curve)
-from uw_stereo_addon.tables import TableError, read_columns, write_table
-from uw_stereo_addon.triangulation import triangulate
-from uw_stereo_addon.uncertainty import calibration_sigma, perturbed
+from uw_stereo_addon.geometry.examples import example_rig
+from uw_stereo_addon.io.tables import TableError, read_columns, write_table
+from uw_stereo_addon.measurement.measures import (
+    MeasurementError,
+    curve_distance_px,
+    epipolar_curve,
+    fit_plane,
+    heights_above,
+    measure_polyline,
+    refine_along_curve,
+)
+from uw_stereo_addon.reconstruction.triangulation import triangulate
+from uw_stereo_addon.reconstruction.uncertainty import calibration_sigma, perturbed
 
 
 def project_pair(rig, X):
@@ -221,7 +227,7 @@ def test_repeated_point_is_refused():
 
 
 def test_height_sigma_matches_monte_carlo(rng):
-    from uw_stereo_addon.measurement import measure_height
+    from uw_stereo_addon.measurement.measures import measure_height
 
     rig = example_rig("thin_close")
     base = np.array([[0.0, 0.0, 1.0], [0.2, 0.0, 1.05], [0.0, 0.15, 1.0], [0.2, 0.15, 1.05]])

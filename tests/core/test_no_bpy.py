@@ -27,7 +27,7 @@ def test_core_imports_with_blender_modules_blocked():
     code = (
         "import sys\n"
         f"for m in {sorted(BLENDER_MODULES)!r}: sys.modules[m] = None\n"
-        "import uw_stereo_addon, uw_stereo_addon.__main__, uw_stereo_addon.fermat, uw_stereo_addon.refraction_table\n"
+        "import uw_stereo_addon, uw_stereo_addon.__main__, uw_stereo_addon.geometry.fermat, uw_stereo_addon.geometry.refraction_table\n"
         "print('ok')\n"
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)

@@ -8,10 +8,10 @@ import cv2
 import numpy as np
 import pytest
 
-from uw_stereo_addon.imagesets import ImageSetError, read_stereo_set
-from uw_stereo_addon.pairing import exif_time, pair_by_index, pair_by_time
-from uw_stereo_addon.rectified_images import write_image
-from uw_stereo_addon.video import VideoError, extract_pairs, flash_offset
+from uw_stereo_addon.imaging.imagesets import ImageSetError, read_stereo_set
+from uw_stereo_addon.imaging.pairing import exif_time, pair_by_index, pair_by_time
+from uw_stereo_addon.imaging.video import VideoError, extract_pairs, flash_offset
+from uw_stereo_addon.rectification.images import write_image
 
 
 def jpeg_with_time(path, stamp: float, image=None):
@@ -108,7 +108,7 @@ def test_video_pairs_with_flash_offset(tmp_path):
     s = read_stereo_set(tmp_path / "set")
     assert len(s) == 6 and s.image_size == (64, 48)
     # the flash frame of the left video pairs with the flash frame of the right one
-    from uw_stereo_addon.imagesets import load_grey
+    from uw_stereo_addon.imaging.imagesets import load_grey
 
     assert load_grey(s.left_paths[2]).mean() > 100 and load_grey(s.right_paths[2]).mean() > 100
     with pytest.raises(VideoError, match="cannot open"):

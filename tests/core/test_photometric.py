@@ -7,12 +7,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uw_stereo_addon.imagesets import load_grey
-from uw_stereo_addon.measurement import MeasurementError, Plane, fit_plane, heights_above, measure_height
-from uw_stereo_addon.photometric import _sample, _seen_by_both, fit_plane_photometric, fit_top, refine_height
-from uw_stereo_addon.rig import StereoRig
-from uw_stereo_addon.synthetic import Pose
-from uw_stereo_addon.targets import Specimens
+from uw_stereo_addon.geometry.poses import Pose
+from uw_stereo_addon.geometry.rig import StereoRig
+from uw_stereo_addon.imaging.imagesets import load_grey
+from uw_stereo_addon.imaging.targets import Specimens
+from uw_stereo_addon.measurement.measures import MeasurementError, Plane, fit_plane, heights_above, measure_height
+from uw_stereo_addon.measurement.photometric import (
+    _sample,
+    _seen_by_both,
+    fit_plane_photometric,
+    fit_top,
+    refine_height,
+)
 
 SPECIMENS = Path(__file__).resolve().parents[2] / "sample_projects" / "flat_port_pair" / "specimens"
 

@@ -9,12 +9,14 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import REPO
-from uw_stereo_addon.project import Clicked, ProjectError, Result, load_project, read_clicks, refine_clicks, results_table
+
 from uw_stereo_addon.errors import UWStereoError
-from uw_stereo_addon.imagesets import load_grey
-from uw_stereo_addon.rig import StereoRig
+from uw_stereo_addon.geometry.rig import StereoRig
+from uw_stereo_addon.imaging.imagesets import load_grey
+from uw_stereo_addon.project.clicks import Clicked, read_clicks, refine_clicks
+from uw_stereo_addon.project.config import ProjectError, load_project
+from uw_stereo_addon.project.results import Result, results_table
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"
 
@@ -106,8 +108,9 @@ def test_refinement_moves_clicks_onto_the_truth():
 def test_saddle_refinement_on_a_synthetic_checker_corner_and_its_refusal():
     """A blurred 2x2 checker with its corner at a known sub-pixel place: found within 0.02 px from a
     click 1.5 px off; a plain bright spot has no saddle and is refused."""
-    from uw_stereo_addon.measurement import MeasurementError, refine_saddle
     import cv2
+
+    from uw_stereo_addon.measurement.measures import MeasurementError, refine_saddle
 
     corner = np.array([40.40625, 31.78125])  # halfway between two samples of the 16x supersampled grid
     # supersampled checker: dark where (x - cx) and (y - cy) have the same sign
@@ -182,7 +185,8 @@ def test_surface_settings_are_checked(tmp_path, surfaces, message):
 def test_clicks_are_checked_before_any_work(tmp_path):
     """A pair that is not in its set, a length of one point, a click outside the image: named errors
     (the first two before calibrating)."""
-    from uw_stereo_addon.project import check_clicked, measure_clicks
+    from uw_stereo_addon.project.clicks import check_clicked
+    from uw_stereo_addon.project.results import measure_clicks
 
     header = "set,pair,measurement,kind,point,refine,x_left,y_left,x_right,y_right"
     path = tmp_path / "clicks.csv"
@@ -204,7 +208,7 @@ def test_clicks_are_checked_before_any_work(tmp_path):
     (("none", "plane"), "fish, b: refine 'plane' is for a height's base points"),
 ])
 def test_photometric_refinement_of_a_length_is_refused(tmp_path, refines, message):
-    from uw_stereo_addon.project import check_clicked
+    from uw_stereo_addon.project.clicks import check_clicked
 
     path = tmp_path / "clicks.csv"
     path.write_text("set,pair,measurement,kind,point,refine,x_left,y_left,x_right,y_right\n"
@@ -215,7 +219,7 @@ def test_photometric_refinement_of_a_length_is_refused(tmp_path, refines, messag
 
 def test_a_height_fitted_to_the_images_needs_its_points_in_place(tmp_path):
     """'top' only on a height's first point, 'plane' on 3 or more of its base points."""
-    from uw_stereo_addon.project import check_clicked
+    from uw_stereo_addon.project.clicks import check_clicked
 
     def clicks(refines):
         path = tmp_path / "clicks.csv"
@@ -236,7 +240,8 @@ def test_a_height_fitted_to_the_images_needs_its_points_in_place(tmp_path):
 def test_refine_modes_plane_and_top_fit_the_sample_heights():
     """The sample's first specimen pair, clicked at 0.3 px: every height within 0.5 mm once its top
     and base plane are fitted to the images (with the renders' rig)."""
-    from uw_stereo_addon.project import DEFAULT_PIXEL_SIGMA_PX, measure_clicks
+    from uw_stereo_addon.project.config import DEFAULT_PIXEL_SIGMA_PX
+    from uw_stereo_addon.project.results import measure_clicks
 
     p = load_project(SAMPLE)
     truth = json.loads((SAMPLE / "truth.json").read_text())
@@ -250,7 +255,7 @@ def test_refine_modes_plane_and_top_fit_the_sample_heights():
 
 
 def test_truth_and_output_folder_errors(tmp_path):
-    from uw_stereo_addon.project import check_output, read_truth
+    from uw_stereo_addon.project.config import check_output, read_truth
 
     (tmp_path / "truth.json").write_text('{"measurements": {"bar": {"kind": "length"}}}')
     with pytest.raises(ProjectError, match="cannot read it"):

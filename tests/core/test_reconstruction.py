@@ -5,14 +5,15 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import REPO
-from uw_stereo_addon.correction import rectify
-from uw_stereo_addon.imagesets import load_grey
-from uw_stereo_addon.reconstruction import ReconstructionError, grid_faces, read_ply, reconstruct_pair, write_ply
-from uw_stereo_addon.rectified_images import StereoMaps
-from uw_stereo_addon.rig import StereoRig
-from uw_stereo_addon.targets import Specimens
+
+from uw_stereo_addon.geometry.rig import StereoRig
+from uw_stereo_addon.imaging.imagesets import load_grey
+from uw_stereo_addon.imaging.targets import Specimens
+from uw_stereo_addon.io.ply import PlyError, read_ply, write_ply
+from uw_stereo_addon.reconstruction.dense import ReconstructionError, grid_faces, reconstruct_pair
+from uw_stereo_addon.rectification.correction import rectify
+from uw_stereo_addon.rectification.images import StereoMaps
 
 SPECIMENS = REPO / "sample_projects" / "flat_port_pair" / "specimens"
 
@@ -49,7 +50,7 @@ def test_ply_round_trip_and_no_silent_overwrite(surface, tmp_path):
     with pytest.raises(Exception, match="already exists"):
         write_ply(path, s.points, s.grey, s.faces)
     (tmp_path / "bad.ply").write_bytes(b"not a ply")
-    with pytest.raises(ReconstructionError, match="not a PLY"):
+    with pytest.raises(PlyError, match="not a PLY"):
         read_ply(tmp_path / "bad.ply")
 
 
@@ -72,8 +73,8 @@ def test_no_faces_across_depth_jumps():
 def test_the_sets_pairs_in_one_model():
     """COLMAP on the rectified sample pairs with the rig known: every pair registered, the points
     (triangulated exactly, moved into the reference pair's frame) lie on the plate."""
-    from uw_stereo_addon.imagesets import read_stereo_set
-    from uw_stereo_addon.sfm import SfmError, reconstruct_set
+    from uw_stereo_addon.imaging.imagesets import read_stereo_set
+    from uw_stereo_addon.reconstruction.sfm import SfmError, reconstruct_set
 
     gt = json.loads((SPECIMENS / "ground_truth.json").read_text())
     rig = StereoRig.from_dict(gt["rig"])

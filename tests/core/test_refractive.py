@@ -3,8 +3,8 @@
 import numpy as np
 
 from uw_stereo_addon import FlatPort, PinholeCamera, RefractiveCamera, normal_from_tilt, refract
-from uw_stereo_addon.fermat import fermat_project
-from uw_stereo_addon.refraction_table import points_at_depth
+from uw_stereo_addon.geometry.fermat import fermat_project
+from uw_stereo_addon.geometry.refraction_table import points_at_depth
 
 K = [[1400.0, 0.0, 803.2], [0.0, 1395.0, 596.7], [0.0, 0.0, 1.0]]
 DIST = (-0.08, 0.03, 0.0006, -0.0004, 0.005)

@@ -10,9 +10,9 @@ import pytest
 
 from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refractive
 from uw_stereo_addon.errors import CalibrationError
-from uw_stereo_addon.examples import example_rig
-from uw_stereo_addon.synthetic import sample_poses
-from uw_stereo_addon.targets import parse_target
+from uw_stereo_addon.geometry.examples import example_rig
+from uw_stereo_addon.imaging.synthetic import sample_poses
+from uw_stereo_addon.imaging.targets import parse_target
 
 BOARD = parse_target("chessboard:9x6:40")
 
@@ -102,7 +102,7 @@ def test_refractive_beats_the_pinhole_baseline_away_from_the_boards(rng):
     500 mm bar at 0.8-3.5 m from boards at 1-2.5 m (the bar's ends imaged without noise, so what is
     compared is the calibrations' error alone)."""
     from uw_stereo_addon.calibration.baselines import pinhole_underwater
-    from uw_stereo_addon.triangulation import triangulate_midpoint
+    from uw_stereo_addon.reconstruction.triangulation import triangulate_midpoint
 
     rig = example_rig("thick_far")
     views = views_of(rig, 15, rng, depth=(1.0, 2.5))

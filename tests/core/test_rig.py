@@ -5,11 +5,10 @@ import json
 import cv2
 import numpy as np
 import pytest
+from conftest import REPO
 
 from uw_stereo_addon import RigFileError, StereoRig
-from uw_stereo_addon.files import OutputExistsError
-
-from conftest import REPO
+from uw_stereo_addon.io.files import OutputExistsError
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair" / "rig.json"
 

@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 
 from uw_stereo_addon.calibration.selfcal import self_calibrate
-from uw_stereo_addon.camera import PinholeCamera
 from uw_stereo_addon.errors import CalibrationError
-from uw_stereo_addon.imagesets import read_stereo_set
-from uw_stereo_addon.rectified_images import write_image
-from uw_stereo_addon.refractive import RefractiveCamera
-from uw_stereo_addon.rig import StereoRig
-from uw_stereo_addon.synthetic import rotation_from_axis_angle
+from uw_stereo_addon.geometry.camera import PinholeCamera
+from uw_stereo_addon.geometry.poses import rotation_from_axis_angle
+from uw_stereo_addon.geometry.refractive import RefractiveCamera
+from uw_stereo_addon.geometry.rig import StereoRig
+from uw_stereo_addon.imaging.imagesets import read_stereo_set
+from uw_stereo_addon.rectification.images import write_image
 
 
 def texture(rng, size=1024):

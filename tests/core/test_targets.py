@@ -4,10 +4,18 @@ import cv2
 import numpy as np
 import pytest
 
-from uw_stereo_addon.examples import example_rig
-from uw_stereo_addon.synthetic import distortion_canvas, sample_poses, visible_in_both
-from uw_stereo_addon.targets import (BLACK, Charuco, Chessboard, CircleGrid, Specimens, Surface,
-                                     TargetSpecError, parse_target)
+from uw_stereo_addon.geometry.examples import example_rig
+from uw_stereo_addon.imaging.synthetic import distortion_canvas, sample_poses, visible_in_both
+from uw_stereo_addon.imaging.targets import (
+    BLACK,
+    Charuco,
+    Chessboard,
+    CircleGrid,
+    Specimens,
+    Surface,
+    TargetSpecError,
+    parse_target,
+)
 
 SPECS = ["chessboard:9x6:40", "charuco:11x8:40", "twoplane:9x6:40", "circles:7x5:40", "scalebar:500", "specimens", "surface:400"]
 

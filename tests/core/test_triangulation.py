@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from uw_stereo_addon.examples import example_rig
-from uw_stereo_addon.triangulation import triangulate_midpoint
+from uw_stereo_addon.geometry.examples import example_rig
+from uw_stereo_addon.reconstruction.triangulation import triangulate_midpoint
 
 
 def test_exact_projections_triangulate_back(rng):
@@ -33,7 +33,7 @@ def test_per_point_pixel_sigmas_scale_each_covariance():
     import pytest
 
     from uw_stereo_addon.errors import ShapeError
-    from uw_stereo_addon.triangulation import triangulate
+    from uw_stereo_addon.reconstruction.triangulation import triangulate
 
     rig = example_rig("thin_close")
     X = np.array([[0.1, 0.05, 1.5], [-0.2, 0.1, 2.5]])

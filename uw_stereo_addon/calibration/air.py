@@ -17,11 +17,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..camera import PinholeCamera
 from ..errors import CalibrationError
-from ..refractive import RefractiveCamera
-from ..rig import StereoRig
-from ..synthetic import Pose
+from ..geometry.camera import PinholeCamera
+from ..geometry.poses import Pose
+from ..geometry.refractive import RefractiveCamera
+from ..geometry.rig import StereoRig
 from .observations import DetectionResult, MonoView
 
 #: Fewest views: Zhang's method needs 3 views of the board at different orientations to separate

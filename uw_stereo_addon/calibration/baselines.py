@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera import PinholeCamera
-from ..refractive import RefractiveCamera
-from ..rig import StereoRig
 from ..errors import CalibrationError
+from ..geometry.camera import PinholeCamera
+from ..geometry.refractive import RefractiveCamera
+from ..geometry.rig import StereoRig
 
 
 @dataclass(frozen=True)

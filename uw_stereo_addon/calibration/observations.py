@@ -29,10 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..detection import Detection, detect
 from ..errors import ShapeError, UWStereoError
-from ..imagesets import ImageSetError, StereoSet, load_grey
-from ..targets import Chessboard, CircleGrid
+from ..imaging.detection import Detection, detect
+from ..imaging.imagesets import ImageSetError, StereoSet, load_grey
+from ..imaging.targets import Chessboard, CircleGrid
 
 #: Fewest points an image needs to count as a view (a homography needs 4, with 2 to spare).
 MIN_VIEW_POINTS = 6

@@ -10,13 +10,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import CalibrationError
-from ..imagesets import StereoSet, load_grey
+from ..imaging.imagesets import StereoSet, load_grey
 from .air import AirCalibration, calibrate_air
 from .baselines import PinholeBaseline, pinhole_underwater
 from .observations import DetectionResult, detect_image, detect_set
 from .refractive import HousingFacts, RefractiveCalibration, calibrate_refractive
-from .selfcal import SelfCalibration, self_calibrate
 from .report import write_report
+from .selfcal import SelfCalibration, self_calibrate
 
 
 @dataclass(frozen=True)

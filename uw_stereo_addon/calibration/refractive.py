@@ -38,11 +38,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..camera import PinholeCamera
 from ..errors import CalibrationError, CameraModelError, HousingGeometryError
-from ..housing import FlatPort
-from ..refractive import RefractiveCamera
-from ..rig import StereoRig
+from ..geometry.camera import PinholeCamera
+from ..geometry.ports import FlatPort
+from ..geometry.refractive import RefractiveCamera
+from ..geometry.rig import StereoRig
 
 #: Residual (px) given to a point that the current parameters cannot image at all.
 UNIMAGEABLE_PX = 1000.0

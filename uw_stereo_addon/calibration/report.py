@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import CalibrationError
-from ..files import atomic_output_path, atomic_write_text
-from ..rig import StereoRig
-from ..triangulation import triangulate_midpoint
+from ..geometry.rig import StereoRig
+from ..io.files import atomic_output_path, atomic_write_text
+from ..reconstruction.triangulation import triangulate_midpoint
 
 RESIDUAL_GAIN = 200.0
 

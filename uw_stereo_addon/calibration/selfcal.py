@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..camera import PinholeCamera
 from ..errors import CalibrationError
-from ..imagesets import StereoSet
-from ..refractive import RefractiveCamera
-from ..rig import StereoRig
+from ..geometry.camera import PinholeCamera
+from ..geometry.refractive import RefractiveCamera
+from ..geometry.rig import StereoRig
+from ..imaging.imagesets import StereoSet
 
 MIN_PAIRS = 2
 

@@ -1,0 +1,283 @@
+"""Stereo rig: two refractive cameras and the pose of the right camera relative to the left.
+
+Convention (cv2.stereoCalibrate's): the left camera frame is the rig frame and a point X_left in it
+has right-camera coordinates ``X_right = R @ X_left + T`` (T in metres). Each camera's housing is in
+that camera's own frame.
+
+Files:
+
+- JSON (``save_json`` / ``load_json``), ``schema_version`` 1, floats written with ``repr`` precision
+  so a save/load round trip is exact; every field is validated on load with an error naming it;
+- OpenCV FileStorage YAML (``export_opencv_yaml``) of the pinhole parts (K1, D1, K2, D2, R, T,
+  image sizes) that ``cv2.FileStorage`` reads back; the housings have no OpenCV counterpart and are
+  written as plain numbers beside them for reference.
+
+See docs/file-formats.md for the JSON layout.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import RigFileError, UWStereoError
+from ..io.files import atomic_output_path, atomic_write_text
+from .camera import PinholeCamera
+from .ports import FlatPort
+from .refractive import RefractiveCamera
+
+SCHEMA_VERSION = 1
+FILE_KIND = "uw_stereo.rig"
+
+
+def _check_rotation(R: np.ndarray, name: str = "R") -> np.ndarray:
+    R = np.array(R, dtype=float)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise RigFileError(f"{name}: expected a finite 3x3 rotation matrix, got shape {R.shape}")
+    err = np.abs(R @ R.T - np.eye(3)).max()
+    if err > 1e-9 or np.linalg.det(R) < 0:
+        raise RigFileError(
+            f"{name}: not a rotation matrix (|R R^T - I| = {err:.2g}, det = {np.linalg.det(R):.6g})"
+        )
+    R.setflags(write=False)
+    return R
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class StereoRig:
+    """Two refractive cameras and ``X_right = R @ X_left + T`` (T in metres)."""
+
+    left: RefractiveCamera
+    right: RefractiveCamera
+    R: np.ndarray = field(default_factory=lambda: np.eye(3))
+    T: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "R", _check_rotation(self.R))
+        T = np.array(self.T, dtype=float).ravel()
+        if T.shape != (3,) or not np.all(np.isfinite(T)):
+            raise RigFileError(f"T: expected 3 finite numbers (metres), got {self.T!r}")
+        T.setflags(write=False)
+        object.__setattr__(self, "T", T)
+
+    @property
+    def baseline_m(self) -> float:
+        """Distance between the two centres of projection, metres."""
+        return float(np.linalg.norm(self.T))
+
+    def right_from_left(self, points_left) -> np.ndarray:
+        """Points (..., 3) in the left camera frame -> the right camera frame (metres)."""
+        return np.asarray(points_left, dtype=float) @ self.R.T + self.T
+
+    def left_from_right(self, points_right) -> np.ndarray:
+        """Points (..., 3) in the right camera frame -> the left camera frame (metres)."""
+        return (np.asarray(points_right, dtype=float) - self.T) @ self.R
+
+    def scaled(self, factor: float) -> "StereoRig":
+        """The same rig for images resized by ``factor`` (see :meth:`PinholeCamera.scaled`)."""
+        return StereoRig(
+            left=RefractiveCamera(pinhole=self.left.pinhole.scaled(factor), port=self.left.port),
+            right=RefractiveCamera(pinhole=self.right.pinhole.scaled(factor), port=self.right.port),
+            R=self.R, T=self.T, metadata=dict(self.metadata))
+
+    def equals(self, other: "StereoRig") -> bool:
+        """Exact equality of every parameter (metadata included)."""
+        return (
+            isinstance(other, StereoRig)
+            and self.left.equals(other.left)
+            and self.right.equals(other.right)
+            and np.array_equal(self.R, other.R)
+            and np.array_equal(self.T, other.T)
+            and self.metadata == other.metadata
+        )
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        return {
+            "schema_version": SCHEMA_VERSION,
+            "kind": FILE_KIND,
+            "units": {"length": "m", "pixels": "OpenCV, (0, 0) = centre of the top-left pixel"},
+            "left": _camera_to_dict(self.left),
+            "right": _camera_to_dict(self.right),
+            "right_from_left": {"R": self.R.tolist(), "T_m": self.T.tolist()},
+            "metadata": self.metadata,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any) -> "StereoRig":
+        if not isinstance(data, dict):
+            raise RigFileError("rig: expected a JSON object at the top level")
+        version = _get(data, "schema_version", "")
+        if type(version) is not int or version != SCHEMA_VERSION:
+            raise RigFileError(
+                f"schema_version: this version of uw-stereo reads rig files of schema_version "
+                f"{SCHEMA_VERSION}, the file has {version!r}"
+            )
+        kind = data.get("kind", FILE_KIND)
+        if kind != FILE_KIND:
+            raise RigFileError(f"kind: expected {FILE_KIND!r}, got {kind!r} (is this a rig file?)")
+        pose = _get(data, "right_from_left", "")
+        metadata = data.get("metadata", {})
+        if not isinstance(metadata, dict):
+            raise RigFileError("metadata: expected a JSON object")
+        R = _check_rotation(_matrix(_get(pose, "R", "right_from_left."), "right_from_left.R", (3, 3)),
+                            "right_from_left.R")
+        return cls(
+            left=_camera_from_dict(_get(data, "left", ""), "left"),
+            right=_camera_from_dict(_get(data, "right", ""), "right"),
+            R=R,
+            T=_matrix(_get(pose, "T_m", "right_from_left."), "right_from_left.T_m", (3,)),
+            metadata=metadata,
+        )
+
+    def save_json(self, path, *, overwrite: bool = False) -> Path:
+        """Write the rig as JSON atomically; refuses to replace an existing file unless ``overwrite``."""
+        text = json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
+        return atomic_write_text(path, text, overwrite=overwrite)
+
+    @classmethod
+    def load_json(cls, path) -> "StereoRig":
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as e:
+            raise RigFileError(f"{path}: cannot read the rig file ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise RigFileError(f"{path}: not a text (UTF-8 JSON) file; is this a rig file?") from None
+        try:
+            data = json.loads(text, parse_constant=_reject_constant)
+        except json.JSONDecodeError as e:
+            raise RigFileError(f"{path}: not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})") from None
+        try:
+            return cls.from_dict(data)
+        except UWStereoError as e:
+            raise RigFileError(f"{path}: {e}") from None
+
+    # ------------------------------------------------------------------ OpenCV YAML
+    def export_opencv_yaml(self, path, *, overwrite: bool = False) -> Path:
+        """Write the pinhole parts as an OpenCV FileStorage YAML (K1, D1, K2, D2, R, T in metres,
+        image sizes), plus the flat-port numbers as ``port1_*`` / ``port2_*`` for reference."""
+        import cv2
+
+        with atomic_output_path(path, overwrite=overwrite) as tmp:
+            fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
+            if not fs.isOpened():
+                raise RigFileError(f"{path}: OpenCV cannot open it for writing")
+            for i, cam in ((1, self.left), (2, self.right)):
+                fs.write(f"K{i}", cam.pinhole.K)
+                fs.write(f"D{i}", cam.pinhole.dist.reshape(1, -1))
+                fs.write(f"image_size{i}", np.array(cam.image_size, dtype=np.int32).reshape(1, 2))
+                if cam.port is not None:
+                    p = cam.port
+                    fs.write(f"port{i}_normal", p.normal.reshape(1, 3))
+                    for name in ("interface_distance_m", "glass_thickness_m", "n_air", "n_glass", "n_water"):
+                        fs.write(f"port{i}_{name}", float(getattr(p, name)))
+            fs.write("R", self.R)
+            fs.write("T", self.T.reshape(3, 1))
+            fs.release()
+        return Path(path)
+
+
+def describe_camera(name: str, cam: RefractiveCamera) -> str:
+    """One line for a user: image size, focal lengths and principal point (px), port (mm, deg)."""
+    p = cam.pinhole
+    text = (f"{name}: {p.image_size[0]}x{p.image_size[1]} px, fx={p.fx:.1f} fy={p.fy:.1f} "
+            f"cx={p.cx:.1f} cy={p.cy:.1f} px")
+    if cam.port is None:
+        return text + ", in air (no housing)"
+    port = cam.port
+    return (text + f"; flat port d={port.interface_distance_m * 1e3:.1f} mm, "
+            f"t={port.glass_thickness_m * 1e3:.1f} mm, tilt={port.tilt_deg:.2f} deg, "
+            f"n_glass={port.n_glass:.4f}, n_water={port.n_water:.4f}")
+
+
+# ---------------------------------------------------------------------- (de)serialisation helpers
+def _reject_constant(name):
+    raise RigFileError(f"the file contains {name}; every number in a rig file must be finite")
+
+
+def _get(obj: Any, key: str, prefix: str):
+    if not isinstance(obj, dict):
+        raise RigFileError(f"{prefix.rstrip('.') or 'rig'}: expected a JSON object")
+    if key not in obj:
+        raise RigFileError(f"{prefix}{key}: missing field")
+    return obj[key]
+
+
+def _matrix(value: Any, name: str, shape: tuple) -> np.ndarray:
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RigFileError(f"{name}: expected numbers of shape {shape}, got {value!r}") from None
+    if a.shape != shape:
+        raise RigFileError(f"{name}: expected shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise RigFileError(f"{name}: contains NaN or infinite values")
+    return a
+
+
+def _number(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise RigFileError(f"{name}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _camera_to_dict(cam: RefractiveCamera) -> dict:
+    out = {
+        "image_size_px": list(cam.image_size),
+        "K": cam.pinhole.K.tolist(),
+        "distortion": {"model": "opencv", "coefficients": cam.pinhole.dist.tolist()},
+        "port": None,
+    }
+    if cam.port is not None:
+        p = cam.port
+        out["port"] = {
+            "type": "flat",
+            "normal": p.normal.tolist(),
+            "interface_distance_m": p.interface_distance_m,
+            "glass_thickness_m": p.glass_thickness_m,
+            "n_air": p.n_air,
+            "n_glass": p.n_glass,
+            "n_water": p.n_water,
+        }
+    return out
+
+
+def _camera_from_dict(d: Any, name: str) -> RefractiveCamera:
+    size = _get(d, "image_size_px", f"{name}.")
+    if not (isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) and not isinstance(v, bool)
+                                                               and v > 0 for v in size)):
+        raise RigFileError(f"{name}.image_size_px: expected [width, height] positive integers, got {size!r}")
+    K = _matrix(_get(d, "K", f"{name}."), f"{name}.K", (3, 3))
+    dist_block = _get(d, "distortion", f"{name}.")
+    model = _get(dist_block, "model", f"{name}.distortion.")
+    if model != "opencv":
+        raise RigFileError(f"{name}.distortion.model: only 'opencv' is supported, got {model!r}")
+    coeffs = _get(dist_block, "coefficients", f"{name}.distortion.")
+    if not isinstance(coeffs, list):
+        raise RigFileError(f"{name}.distortion.coefficients: expected a list of numbers")
+    coeffs = [_number(c, f"{name}.distortion.coefficients[{i}]") for i, c in enumerate(coeffs)]
+    try:
+        pinhole = PinholeCamera(K=K, image_size=tuple(size), dist=coeffs)
+    except UWStereoError as e:
+        raise RigFileError(f"{name}.{e}") from None
+    port_d = _get(d, "port", f"{name}.")
+    port = None
+    if port_d is not None:
+        ptype = _get(port_d, "type", f"{name}.port.")
+        if ptype != "flat":
+            raise RigFileError(f"{name}.port.type: only 'flat' ports are supported, got {ptype!r}")
+        kwargs = {"normal": _matrix(_get(port_d, "normal", f"{name}.port."), f"{name}.port.normal", (3,))}
+        for key in ("interface_distance_m", "glass_thickness_m", "n_air", "n_glass", "n_water"):
+            kwargs[key] = _number(_get(port_d, key, f"{name}.port."), f"{name}.port.{key}")
+        try:
+            port = FlatPort(**kwargs)
+        except UWStereoError as e:
+            raise RigFileError(f"{name}.port.{e}") from None
+    return RefractiveCamera(pinhole=pinhole, port=port)

@@ -1,0 +1,66 @@
+"""Atomic file output: write to a temporary file beside the target, then rename over it.
+
+Nothing the user owns is replaced silently: an existing target is an error unless the caller
+passes ``overwrite=True`` (which the UI and CLI only do when the user asked for it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+from ..errors import UWStereoError
+
+
+class OutputExistsError(UWStereoError, FileExistsError):
+    """The output file exists and overwriting was not requested."""
+
+
+def _check_target(path: Path, overwrite: bool) -> None:
+    if path.exists() and not overwrite:
+        raise OutputExistsError(f"{path}: already exists; choose another name or allow overwriting")
+    if not path.parent.is_dir():
+        raise UWStereoError(f"{path.parent}: the output folder does not exist")
+
+
+@contextlib.contextmanager
+def atomic_output_path(path, *, overwrite: bool = False):
+    """Context manager yielding a temporary path (same folder, same suffix) to write; on success it
+    is renamed onto ``path``, on error it is removed and ``path`` is untouched."""
+    path = Path(path)
+    _check_target(path, overwrite)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    except OSError as e:
+        raise UWStereoError(f"{path.parent}: cannot write there ({e.strerror})") from None
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; give the usual permissions
+        os.replace(tmp, path)
+    except OSError as e:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise UWStereoError(f"{path}: cannot write it ({e.strerror})") from None
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write_text(path, text: str, *, overwrite: bool = False) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; see :func:`atomic_output_path`."""
+    with atomic_output_path(path, overwrite=overwrite) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+    return Path(path)

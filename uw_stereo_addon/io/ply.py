@@ -1,0 +1,67 @@
+"""Binary PLY files of surfaces and point clouds (docs/file-formats.md): vertices in metres with a
+grey value, triangles; written atomically, read strictly.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UWStereoError
+from .files import atomic_output_path
+
+
+class PlyError(UWStereoError, ValueError):
+    """A file that is not a uw-stereo PLY, or is cut short."""
+
+
+PLY_PROPERTIES = ["property float x", "property float y", "property float z", "property uchar red",
+                  "property uchar green", "property uchar blue", "property list uchar int vertex_indices"]
+
+
+def write_ply(path, points: np.ndarray, grey: np.ndarray, faces: np.ndarray | None = None, *,
+              overwrite: bool = False) -> Path:
+    """Binary little-endian PLY: vertices x, y, z (float32, m, left camera frame) with the grey
+    value (N,) as red, green and blue, and triangles (F, 3) (none: a point cloud); written atomically."""
+    faces = np.zeros((0, 3), np.int64) if faces is None else faces
+    n, f = len(points), len(faces)
+    vertex_props, face_props = "\n".join(PLY_PROPERTIES[:6]), PLY_PROPERTIES[6]
+    header = ("ply\nformat binary_little_endian 1.0\ncomment uw-stereo surface, metres, left camera frame\n"
+              f"element vertex {n}\n{vertex_props}\nelement face {f}\n{face_props}\nend_header\n").encode("ascii")
+    vertex = np.zeros(n, dtype=[("xyz", "<f4", 3), ("rgb", "u1", 3)])
+    vertex["xyz"] = points
+    vertex["rgb"] = np.repeat(np.asarray(grey)[:, None], 3, axis=1)
+    face = np.zeros(f, dtype=[("n", "u1"), ("v", "<i4", 3)])
+    face["n"], face["v"] = 3, faces
+    with atomic_output_path(path, overwrite=overwrite) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(header)
+            fh.write(vertex.tobytes())
+            fh.write(face.tobytes())
+    return Path(path)
+
+
+def read_ply(path) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (N, 3), triangles (F, 3)) of a PLY written by :func:`write_ply`."""
+    data = Path(path).read_bytes()
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\n") or end < 0:
+        raise PlyError(f"{path}: not a PLY file")
+    header = [line for line in data[:end].decode("ascii", "replace").splitlines() if not line.startswith("comment")]
+    try:
+        counts = {line.split()[1]: int(line.split()[2]) for line in header if line.startswith("element ")}
+    except (IndexError, ValueError):
+        counts = {}
+    properties = [line for line in header if line.startswith("property")]
+    if (set(counts) != {"vertex", "face"} or "format binary_little_endian 1.0" not in header
+            or properties != PLY_PROPERTIES):
+        raise PlyError(f"{path}: not a uw-stereo PLY (binary x y z float, red green blue uchar, triangles)")
+    body = data[end + len(b"end_header\n"):]
+    if len(body) != 15 * counts["vertex"] + 13 * counts["face"]:
+        raise PlyError(f"{path}: truncated or padded ({len(body)} bytes of data for {counts['vertex']} "
+                                  f"vertices and {counts['face']} triangles)")
+    vertex = np.frombuffer(body, dtype=[("xyz", "<f4", 3), ("rgb", "u1", 3)], count=counts["vertex"])
+    face = np.frombuffer(body, dtype=[("n", "u1"), ("v", "<i4", 3)], count=counts["face"], offset=vertex.nbytes)
+    return vertex["xyz"].astype(float), face["v"].astype(np.int64)
+

@@ -1,0 +1,153 @@
+"""Measurements of a project's clicks and their tables: each result in mm with its sigma (pixel
+and calibration parts), range, ray gap, warnings, and the truth and baseline (a) where known.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry.rig import StereoRig
+from ..imaging.imagesets import load_grey, read_stereo_set
+from ..measurement.measures import MeasurementError, check_clicks, measure_height, measure_polyline
+from .clicks import Clicked, refine_clicks
+from .config import CURVE_RANGE_M
+
+
+@dataclass
+class Result:
+    """One measurement's outcome; value and sigmas in mm."""
+
+    clicked: Clicked
+    left: np.ndarray
+    right: np.ndarray
+    value_mm: float
+    sigma_mm: float
+    sigma_pixels_mm: float
+    sigma_calibration_mm: float | None
+    range_m: float
+    gap_mm: float
+    warnings: list
+    true_mm: float | None = None
+    pinhole_mm: float | None = None
+
+    @property
+    def error_mm(self) -> float | None:
+        return None if self.true_mm is None else self.value_mm - self.true_mm
+
+
+def measure(rig: StereoRig, left: np.ndarray, right: np.ndarray, kind: str, pixel_sigma):
+    """``pixel_sigma`` px (one or per point) -> (value mm, sigma mm, pixel part mm, calibration part
+    mm or None, range m, gap mm). Heights are signed: positive on the cameras' side of the plane."""
+    if kind == "length":
+        m = measure_polyline(rig, left, right, pixel_sigma=pixel_sigma)
+        return (m.length_m * 1e3, m.sigma_m * 1e3, m.sigma_pixels_m * 1e3,
+                None if m.sigma_calibration_m is None else m.sigma_calibration_m * 1e3,
+                float(np.mean(m.range_m)), m.max_gap_m * 1e3)
+    h = measure_height(rig, left, right, pixel_sigma=pixel_sigma)
+    return (h.height_m * 1e3, h.sigma_m * 1e3, h.sigma_pixels_m * 1e3,
+            None if h.sigma_calibration_m is None else h.sigma_calibration_m * 1e3,
+            float(np.linalg.norm(h.top)), h.max_gap_m * 1e3)
+
+
+def measure_clicks(rig: StereoRig, clicked: list[Clicked], scenes: dict, *, pixel_sigma: dict,
+                   truth: dict | None = None, pinhole_rig: StereoRig | None = None) -> list[Result]:
+    """Refine, check and measure every clicked measurement on the ORIGINAL images of its set
+    (``clicked`` passed :func:`check_clicked`); ``pixel_sigma`` {refine mode: px} gives each
+    point's noise."""
+    results, cache, sets = [], {}, {}
+    for m in clicked:
+        key = (m.set, m.pair)
+        if key not in cache:
+            if m.set not in sets:
+                sets[m.set] = read_stereo_set(scenes[m.set])
+            stereo_set = sets[m.set]
+            k = stereo_set.names.index(m.pair)  # the caller ran check_clicked
+            cache = {key: (load_grey(stereo_set.left_paths[k]), load_grey(stereo_set.right_paths[k]))}
+        sigmas = np.array([pixel_sigma[how] for how in m.refine])
+        try:
+            check_clicks(rig, np.array(m.left), np.array(m.right), max_curve_px=np.inf)  # inside the images
+            left, right, warnings = refine_clicks(rig, m, *cache[key])
+            warnings += check_clicks(rig, left, right, depth_range_m=CURVE_RANGE_M)
+            value, sigma, s_px, s_cal, rng, gap = measure(rig, left, right, m.kind, sigmas)
+        except MeasurementError as e:
+            raise MeasurementError(f"{m.name} ({m.set}/{m.pair}): {e}") from None
+        r = Result(m, left, right, value, sigma, s_px, s_cal, rng, gap, warnings)
+        if truth and m.name in truth:
+            r.true_mm = float(truth[m.name]["value_mm"])
+        if pinhole_rig is not None:
+            try:
+                r.pinhole_mm = measure(pinhole_rig, left, right, m.kind, sigmas)[0]
+            except MeasurementError:  # the baseline cannot triangulate it: no comparison for this one
+                r.warnings.append("baseline (a) cannot measure it")
+        results.append(r)
+    return results
+
+
+def _fmt(v, spec=".2f", none="-"):
+    return none if v is None else format(v, spec)
+
+
+def results_table(results: list[Result]) -> str:
+    """The measurements as a Markdown table, then summary lines per kind (where truth is known)."""
+    lines = ["| measurement | range (m) | measured (mm) | sigma (mm) | true (mm) | error (mm) | error / sigma "
+             "| pinhole (a) error (mm) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in results:
+        e = r.error_mm
+        pin = None if r.pinhole_mm is None or r.true_mm is None else r.pinhole_mm - r.true_mm
+        lines.append(f"| {r.clicked.name} | {r.range_m:.2f} | {r.value_mm:.2f} | {r.sigma_mm:.2f} | {_fmt(r.true_mm)} "
+                     f"| {_fmt(e, '+.2f')} | {_fmt(None if e is None else e / r.sigma_mm, '+.2f')} | {_fmt(pin, '+.2f')} |")
+    for kind in ("length", "height"):
+        rs = [r for r in results if r.clicked.kind == kind and r.true_mm is not None]
+        if not rs:
+            continue
+        e = np.array([r.error_mm for r in rs])
+        z = e / np.array([r.sigma_mm for r in rs])
+        lines.append("")
+        if kind == "length":
+            pct = np.abs(e) / np.array([r.true_mm for r in rs]) * 100
+            pin = [abs(r.pinhole_mm - r.true_mm) / r.true_mm * 100 for r in rs if r.pinhole_mm is not None]
+            lines.append(f"lengths: {len(rs)}, error mean abs {pct.mean():.3f} %, max {pct.max():.3f} %"
+                         + (f" (pinhole (a): mean abs {np.mean(pin):.3f} %, max {np.max(pin):.3f} %)" if pin else "")
+                         + f"; error / sigma spread {np.sqrt(np.mean(z**2)):.2f}")
+        else:
+            lines.append(f"heights: {len(rs)}, error mean abs {np.mean(np.abs(e)):.2f} mm, max {np.max(np.abs(e)):.2f} mm, "
+                         f"{np.mean(np.abs(e) <= 0.5) * 100:.0f} % within 0.5 mm; error / sigma spread "
+                         f"{np.sqrt(np.mean(z**2)):.2f}")
+    return "\n".join(lines)
+
+
+def results_columns(results: list[Result]) -> dict:
+    """The CSV columns of measurements.csv."""
+    def col(f):
+        return [f(r) for r in results]
+    nan = float("nan")
+    return {"set": col(lambda r: r.clicked.set), "pair": col(lambda r: r.clicked.pair),
+            "measurement": col(lambda r: r.clicked.name), "kind": col(lambda r: r.clicked.kind),
+            "value_mm": col(lambda r: r.value_mm), "sigma_mm": col(lambda r: r.sigma_mm),
+            "sigma_pixels_mm": col(lambda r: r.sigma_pixels_mm),
+            "sigma_calibration_mm": col(lambda r: nan if r.sigma_calibration_mm is None else r.sigma_calibration_mm),
+            "range_m": col(lambda r: r.range_m), "gap_mm": col(lambda r: r.gap_mm),
+            "true_mm": col(lambda r: nan if r.true_mm is None else r.true_mm),
+            "error_mm": col(lambda r: nan if r.true_mm is None else r.error_mm),
+            "pinhole_a_mm": col(lambda r: nan if r.pinhole_mm is None else r.pinhole_mm),
+            "pixels": col(lambda r: json.dumps(np.column_stack([r.left, r.right]).round(3).tolist())),
+            "warnings": col(lambda r: "; ".join(r.warnings))}
+
+
+def _calibration_lines(outcome, truth_rig: StereoRig | None) -> list[str]:
+    r, a = outcome.refractive, outcome.air
+    lines = [f"calibration: in air RMS {a.rms_stereo_px:.3f} px ({len(outcome.air_detections.stereo_views)} pairs), "
+             f"underwater RMS {r.rms_px:.3f} px ({len(outcome.water_detections.stereo_views)} pairs)"]
+    for side in ("left", "right"):
+        d, sd = r.parameters[f"{side}.interface_distance_m"]
+        tilt, st = r.parameters[f"{side}.tilt_deg"]
+        true = ""
+        if truth_rig is not None:
+            port = getattr(truth_rig, side).port
+            true = f" (true {port.interface_distance_m * 1e3:.2f} mm, {port.tilt_deg:.2f} deg)"
+        lines.append(f"  {side} port: d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg{true}")
+    return lines + [f"  warning: {w}" for w in r.warnings]
+

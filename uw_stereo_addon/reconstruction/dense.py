@@ -1,0 +1,143 @@
+"""Dense reconstruction of a stereo pair through its housings: semi-global matching (OpenCV SGBM)
+on the rectified pair, every match mapped back to its ORIGINAL pixels exactly and triangulated with
+the exact refractive rays (so the rectification's residual only costs matches, never accuracy); a
+triangle mesh over the matched grid; binary PLY files.
+
+Frames and units: points in metres in the LEFT camera frame (OpenCV: x right, y down, z forward).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import UWStereoError
+from ..rectification.correction import Rectification
+from .triangulation import triangulate
+
+
+class ReconstructionError(UWStereoError, ValueError):
+    """A pair that cannot be reconstructed as asked (no overlap, no matches, bad settings)."""
+
+
+@dataclass(frozen=True)
+class DenseSurface:
+    """``points`` (N, 3) m (left camera frame), ``faces`` (F, 3) vertex indices, ``grey`` (N,) uint8
+    (the left image), ``pixels_left`` (N, 2) ORIGINAL pixels, ``gap_m`` (N,) rays' closest
+    approach, ``disparities`` (min, max) px searched."""
+
+    points: np.ndarray
+    faces: np.ndarray
+    grey: np.ndarray
+    pixels_left: np.ndarray
+    gap_m: np.ndarray
+    disparities: tuple
+
+
+def disparity_search(rectification: Rectification, margin_px: float = 8.0) -> tuple[int, int]:
+    """(minDisparity, numDisparities) of SGBM for the rectification's distance range: the disparity
+    f B / z of the virtual pair at the far and near ends, widened by ``margin_px`` (the residual)."""
+    f = float(rectification.left.K[0, 0])
+    near, far = rectification.depth_range_m
+    lo = int(np.floor(f * rectification.baseline_m / far - margin_px))
+    hi = f * rectification.baseline_m / near + margin_px
+    return lo, int(np.ceil((hi - lo) / 16.0)) * 16
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    import cv2
+
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.dtype != np.uint8:
+        image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    return image
+
+
+def local_contrast(image: np.ndarray, size_px: int) -> np.ndarray:
+    """Standard deviation of the grey values in a ``size_px`` square around each pixel (grey levels):
+    where it is near zero there is nothing to match (flat or black areas give arbitrary disparities)."""
+    import cv2
+
+    g = image.astype(np.float32)
+    mean = cv2.boxFilter(g, -1, (size_px, size_px))
+    return np.sqrt(np.maximum(cv2.boxFilter(g * g, -1, (size_px, size_px)) - mean * mean, 0.0))
+
+
+def grid_faces(index: np.ndarray, depth: np.ndarray, max_jump: float) -> np.ndarray:
+    """Two triangles per grid cell whose four corners are points (``index`` >= 0) and whose depths
+    (``depth``, same grid) differ by less than ``max_jump`` times their mean (no faces across
+    occlusion edges). Returns (F, 3) indices."""
+    a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, :-1], index[1:, 1:]
+    za, zb, zc, zd = depth[:-1, :-1], depth[:-1, 1:], depth[1:, :-1], depth[1:, 1:]
+    quad = np.stack([za, zb, zc, zd])
+    ok = (a >= 0) & (b >= 0) & (c >= 0) & (d >= 0)
+    with np.errstate(invalid="ignore"):  # NaN depths only where a corner is missing, already excluded
+        ok &= (quad.max(axis=0) - quad.min(axis=0)) < max_jump * quad.mean(axis=0)
+    tris = [np.stack([a[ok], c[ok], b[ok]], -1), np.stack([b[ok], c[ok], d[ok]], -1)]
+    return np.concatenate(tris).astype(np.int64)
+
+
+def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray, right_image: np.ndarray, *,
+                     step_px: int = 2, block_px: int = 5, max_gap_mm: float = 2.0, max_jump: float = 0.05,
+                     min_contrast: float = 3.0) -> DenseSurface:
+    """The dense surface of one ORIGINAL image pair (grey or BGR, the calibrated size).
+
+    ``maps``: the :class:`rectified_images.StereoMaps` of ``rectification``; ``step_px``: a point
+    every so many rectified pixels; ``block_px``: SGBM's block (odd); points whose rays pass farther
+    apart than ``max_gap_mm`` or that lie outside the rectification's distance range (+-25 %) are
+    dropped, and so are points whose patch (2 blocks wide) has a grey-level standard deviation below
+    ``min_contrast`` in either image (nothing to match there); ``max_jump``: faces only where
+    neighbouring depths differ by less than this fraction."""
+    import cv2
+
+    if step_px < 1 or block_px < 1 or block_px % 2 == 0:
+        raise ReconstructionError(f"step must be >= 1 px and the block an odd number of px, got {step_px}, {block_px}")
+    left, right = maps.remap("left", _grey(left_image)), maps.remap("right", _grey(right_image))
+    lo, num = disparity_search(rectification)
+    sgbm = cv2.StereoSGBM_create(minDisparity=lo, numDisparities=num, blockSize=block_px, P1=8 * block_px**2,
+                                 P2=32 * block_px**2, disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100,
+                                 speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    # SGBM leaves the first minDisparity + numDisparities columns unmatched: pad both images on the
+    # left by that much (the padding matches nothing) and crop the disparities back
+    pad = max(lo + num, 0)
+    padded = [cv2.copyMakeBorder(img, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0) for img in (left, right)]
+    disparity = (sgbm.compute(*padded).astype(np.float32) / 16.0)[:, pad:]
+    # where the rectified left image shows the original one (black borders are not the scene)
+    inside = maps.remap("left", np.full(left_image.shape[:2], 255, np.uint8)) == 255
+    h, w = disparity.shape
+    ys, xs = np.mgrid[0:h:step_px, 0:w:step_px]
+    d = disparity[ys, xs]
+    contrast_left, contrast_right = local_contrast(left, 2 * block_px + 1), local_contrast(right, 2 * block_px + 1)
+    xr = np.clip(np.round(xs - np.where(np.isfinite(d), d, 0.0)).astype(int), 0, w - 1)
+    ok = (d >= lo) & inside[ys, xs] & (contrast_left[ys, xs] >= min_contrast) & (contrast_right[ys, xr] >= min_contrast)
+    rect_left = np.stack([xs, ys], -1).astype(float)
+    rect_right = rect_left - np.stack([d, np.zeros_like(d)], -1)
+    sel = np.flatnonzero(ok.ravel())
+    if len(sel) == 0:
+        raise ReconstructionError("no matches in this pair: check that both images show the same scene within "
+                                  f"the distance range {rectification.depth_range_m[0]:g}-"
+                                  f"{rectification.depth_range_m[1]:g} m")
+    ql = rectification.left.to_original(rect_left.reshape(-1, 2)[sel])
+    qr = rectification.right.to_original(rect_right.reshape(-1, 2)[sel])
+    finite = np.all(np.isfinite(ql), axis=1) & np.all(np.isfinite(qr), axis=1)
+    sel, ql, qr = sel[finite], ql[finite], qr[finite]
+    tri = triangulate(rectification.rig, ql, qr)
+    near, far = rectification.depth_range_m
+    z = tri.points[:, 2]
+    with np.errstate(invalid="ignore"):
+        keep = tri.valid & (tri.gap <= max_gap_mm * 1e-3) & (z > 0.8 * near) & (z < 1.25 * far)
+    sel, ql, X, gap = sel[keep], ql[keep], tri.points[keep], tri.gap[keep]
+    if len(sel) == 0:
+        raise ReconstructionError("every match failed the checks (ray gap, distance range): widen the range or "
+                                  "check the calibration")
+    index = np.full(ys.size, -1, np.int64)
+    index[sel] = np.arange(len(sel))
+    depth = np.full(ys.size, np.nan)
+    depth[sel] = X[:, 2]
+    faces = grid_faces(index.reshape(ys.shape), depth.reshape(ys.shape), max_jump)
+    grey = left[ys.ravel()[sel], xs.ravel()[sel]]
+    return DenseSurface(X, faces, grey, ql, gap, (lo, lo + num))
+
+

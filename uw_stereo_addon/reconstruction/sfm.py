@@ -1,0 +1,177 @@
+"""Several pairs into one model: COLMAP (pycolmap) structure from motion on the RECTIFIED images
+of a stereo set, with the calibrated rig as a known camera rig, then every scene point seen in both
+images of a pair triangulated again exactly through the housings.
+
+COLMAP assumes central cameras, so it gets the rectified virtual pinhole views (both with the same
+intrinsics K, the right one shifted by the virtual baseline along x: a rig with a known relative
+pose, so the model comes out in metres). COLMAP finds the poses of the pairs and the matches; the
+3-D points are then recomputed from their ORIGINAL pixels (mapped back exactly) with the refractive
+rays of the pair that sees them, and moved into the reference frame by that pair's pose.
+
+Frames and units: metres, the LEFT camera frame of the first registered pair (the reference pair).
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UWStereoError
+from ..geometry.rig import StereoRig
+from ..imaging.imagesets import StereoSet, load_grey
+from ..rectification.correction import rectify
+from ..rectification.images import StereoMaps, write_image
+from .triangulation import triangulate
+
+MIN_PAIRS = 2
+
+
+class SfmError(UWStereoError, ValueError):
+    """A set that does not give a multi-pair model (too few pairs, no overlap, no texture)."""
+
+
+@dataclass(frozen=True)
+class SfmModel:
+    """``points`` (N, 3) m in the reference pair's left camera frame, ``grey`` (N,) uint8,
+    ``left_from_reference`` {pair name: 4x4} for every registered pair (its left camera frame from
+    the reference frame; the reference pair's is the identity), ``reference`` pair name,
+    ``colmap_rms_px`` COLMAP's reprojection RMS in the rectified images, ``gap_m`` (N,) the exact
+    rays' closest approach of each point."""
+
+    points: np.ndarray
+    grey: np.ndarray
+    left_from_reference: dict
+    reference: str
+    colmap_rms_px: float
+    gap_m: np.ndarray
+
+
+def _rig_config(rectification, pycolmap):
+    """The rectified pair as a COLMAP rig: PINHOLE K (COLMAP's pixel centres at +0.5), the right
+    sensor B to the right of the left one (rectified frames: X_right = X_left - (B, 0, 0))."""
+    K = rectification.left.K
+    w, h = rectification.left.image_size
+    cam = pycolmap.Camera(model="PINHOLE", width=int(w), height=int(h),
+                          params=[K[0, 0], K[1, 1], K[0, 2] + 0.5, K[1, 2] + 0.5])
+    right_from_left = pycolmap.Rigid3d(pycolmap.Rotation3d(np.eye(3)),
+                                       np.array([-rectification.baseline_m, 0.0, 0.0]))
+    return pycolmap.RigConfig(cameras=[
+        pycolmap.RigConfigCamera(ref_sensor=True, image_prefix="left/", camera=cam),
+        pycolmap.RigConfigCamera(image_prefix="right/", camera=cam, cam_from_rig=right_from_left)]), cam
+
+
+def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, work_dir=None,
+                    progress=None) -> SfmModel:
+    """The multi-pair model of ``stereo_set`` (ORIGINAL images of the calibrated cameras) for scenes
+    within ``depth_range_m`` (the rectification's range). ``work_dir``: where the rectified images
+    and COLMAP's database go (default: a temporary folder, removed afterwards)."""
+    import pycolmap
+
+    if len(stereo_set) < MIN_PAIRS:
+        raise SfmError(f"{len(stereo_set)} pair(s): a multi-pair model needs at least {MIN_PAIRS} overlapping pairs")
+    if tuple(stereo_set.image_size) != tuple(rig.left.image_size):
+        raise SfmError(f"the images are {stereo_set.image_size[0]}x{stereo_set.image_size[1]} px, the calibration is "
+                       f"for {rig.left.image_size[0]}x{rig.left.image_size[1]} px")
+    rectification = rectify(rig, depth_range_m)
+    maps = StereoMaps(rectification)
+    tmp = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="uw_sfm_"))
+    log_level, pycolmap.logging.minloglevel = pycolmap.logging.minloglevel, 1  # COLMAP's warnings and errors only
+    try:
+        images, rectified = tmp / "images", {}
+        for k, name in enumerate(stereo_set.names):
+            stem = Path(name).stem
+            for side, path in (("left", stereo_set.left_paths[k]), ("right", stereo_set.right_paths[k])):
+                grey = maps.remap(side, load_grey(path))
+                rectified[(side, stem)] = grey
+                (images / side).mkdir(parents=True, exist_ok=True)
+                write_image(images / side / f"{stem}.png", grey, overwrite=True)
+        if progress:
+            progress(f"rectified {len(stereo_set)} pairs; COLMAP features, matches, mapping")
+        database = tmp / "database.db"
+        config, cam = _rig_config(rectification, pycolmap)
+        reader = pycolmap.ImageReaderOptions(camera_model="PINHOLE",
+                                             camera_params=",".join(f"{v:.9g}" for v in cam.params))
+        pycolmap.extract_features(database, images, camera_mode=pycolmap.CameraMode.PER_FOLDER,
+                                  reader_options=reader, device=pycolmap.Device.cpu)
+        db = pycolmap.Database.open(database)
+        try:
+            pycolmap.apply_rig_config([config], db)
+        finally:
+            db.close()
+        pycolmap.match_exhaustive(database, device=pycolmap.Device.cpu)
+        options = pycolmap.IncrementalPipelineOptions(ba_refine_focal_length=False, ba_refine_principal_point=False,
+                                                      ba_refine_extra_params=False, ba_refine_sensor_from_rig=False,
+                                                      multiple_models=False, num_threads=2, random_seed=0)
+        (tmp / "sparse").mkdir(exist_ok=True)
+        models = pycolmap.incremental_mapping(database, images, tmp / "sparse", options=options)
+        if not models:
+            raise SfmError("COLMAP found no model: the pairs need texture and overlap with each other")
+        rec = max(models.values(), key=lambda r: r.num_reg_images())
+        return _exact_model(rec, rectification, rectified)
+    finally:
+        pycolmap.logging.minloglevel = log_level
+        if work_dir is None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _rect_from_world(image) -> np.ndarray:
+    pose = image.cam_from_world()
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = np.array(pose.rotation.matrix()), np.array(pose.translation)
+    return M
+
+
+def _exact_model(rec, rectification, rectified: dict) -> SfmModel:
+    """Points seen in both images of a registered pair, triangulated exactly in that pair's left
+    camera frame and moved into the reference pair's."""
+    by_name = {im.name: im for im in rec.images.values() if im.has_pose}
+    pairs = sorted(Path(n).stem for n in by_name if n.startswith("left/") and f"right/{Path(n).name}" in by_name)
+    if len(pairs) < MIN_PAIRS:
+        raise SfmError(f"COLMAP registered both images of {len(pairs)} pair(s) only; at least {MIN_PAIRS} must "
+                       f"overlap (more texture, more overlap between the pairs)")
+    # left camera frame from rectified left frame: X_cam = R^T X_rect + C
+    vl = rectification.left
+    cam_from_rect = np.eye(4)
+    cam_from_rect[:3, :3], cam_from_rect[:3, 3] = vl.R.T, vl.centre_m
+    rect_from_world = {stem: _rect_from_world(by_name[f"left/{stem}.png"]) for stem in pairs}
+    reference = pairs[0]
+    world_from_ref = np.linalg.inv(cam_from_rect @ rect_from_world[reference])
+    left_from_reference = {stem: cam_from_rect @ rect_from_world[stem] @ world_from_ref for stem in pairs}
+    ids = {stem: (by_name[f"left/{stem}.png"].image_id, by_name[f"right/{stem}.png"].image_id) for stem in pairs}
+    side_of = {i: (stem, s) for stem, (li, ri) in ids.items() for s, i in (("left", li), ("right", ri))}
+    left_px, right_px, owner, grey = [], [], [], []
+    for p in rec.points3D.values():
+        seen = {}
+        for el in p.track.elements:
+            if el.image_id in side_of:
+                stem, side = side_of[el.image_id]
+                seen.setdefault(stem, {})[side] = np.array(rec.images[el.image_id].points2D[el.point2D_idx].xy) - 0.5
+        both = [stem for stem, s in seen.items() if len(s) == 2]
+        if not both:
+            continue
+        stem = both[0]
+        left_px.append(seen[stem]["left"])
+        right_px.append(seen[stem]["right"])
+        owner.append(stem)
+        x, y = np.clip(np.round(seen[stem]["left"]).astype(int), 0, np.array(rectified[("left", stem)].shape[::-1]) - 1)
+        grey.append(rectified[("left", stem)][y, x])
+    if not owner:
+        raise SfmError("no scene point was seen in both images of a pair")
+    ql = rectification.left.to_original(np.array(left_px))
+    qr = rectification.right.to_original(np.array(right_px))
+    tri = triangulate(rectification.rig, ql, qr)
+    owner = np.array(owner)
+    keep = tri.valid
+    X = np.full((len(owner), 3), np.nan)
+    for stem in pairs:
+        m = keep & (owner == stem)
+        ref_from_left = np.linalg.inv(left_from_reference[stem])
+        X[m] = tri.points[m] @ ref_from_left[:3, :3].T + ref_from_left[:3, 3]
+    errors = [p.error for p in rec.points3D.values()]
+    return SfmModel(points=X[keep], grey=np.array(grey, np.uint8)[keep], left_from_reference=left_from_reference,
+                    reference=reference, colmap_rms_px=float(np.sqrt(np.mean(np.square(errors)))),
+                    gap_m=tri.gap[keep])

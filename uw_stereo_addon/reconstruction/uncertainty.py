@@ -1,0 +1,101 @@
+"""The calibration's uncertainty, carried by the rig, and its propagation into measurements.
+
+A refractive calibration stores the covariance of its global parameters in the rig's metadata
+(``parameter_covariance``: ``names`` and ``matrix``, SI units; see calibration.refractive). Any
+measured quantity q(rig) then gets sigma^2 = J C J^T, with J = dq/dparameters from central
+differences: each parameter moved by +- its own sigma (the measurement is linear over that range).
+Parameter names: ``left.tilt_a``, ``left.tilt_b`` (port normal (a, b, 1) / |(a, b, 1)|), ``left.d_m``,
+the same for ``right``, ``n_water``, ``rig.rx`` .. ``rig.rz`` (rotation vector of R, rad),
+``rig.tx_m`` .. ``rig.tz_m``, ``left.fx`` .. ``left.k3`` and ``right.fx`` .. ``right.k3``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import RigFileError
+from ..geometry.camera import PinholeCamera
+from ..geometry.refractive import RefractiveCamera
+from ..geometry.rig import StereoRig
+
+_INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+
+
+def calibration_covariance(rig: StereoRig) -> tuple[list, np.ndarray] | None:
+    """(names, covariance (P, P)) stored with the rig, or None (no calibration covariance)."""
+    data = rig.metadata.get("parameter_covariance")
+    if data is None:
+        return None
+    try:
+        names, C = list(data["names"]), np.array(data["matrix"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        raise RigFileError("metadata.parameter_covariance: expected names and a square matrix") from None
+    if C.shape != (len(names), len(names)) or not np.all(np.isfinite(C)):
+        raise RigFileError(f"metadata.parameter_covariance: a {len(names)}x{len(names)} finite matrix expected, "
+                           f"got shape {C.shape}")
+    return names, C
+
+
+def _camera_with(cam: RefractiveCamera, key: str, delta: float) -> RefractiveCamera:
+    if key in _INTRINSICS:
+        K = cam.pinhole.K.copy()
+        dist = cam.pinhole.dist.copy()
+        where = {"fx": (0, 0), "fy": (1, 1), "cx": (0, 2), "cy": (1, 2)}
+        if key in where:
+            K[where[key]] += delta
+        else:
+            dist[{"k1": 0, "k2": 1, "p1": 2, "p2": 3, "k3": 4}[key]] += delta
+        return replace(cam, pinhole=PinholeCamera(K=K, image_size=cam.pinhole.image_size, dist=dist))
+    port = cam.port
+    if port is None:
+        raise RigFileError(f"parameter {key}: the camera has no port")
+    if key == "d_m":
+        return replace(cam, port=replace(port, interface_distance_m=port.interface_distance_m + delta))
+    n = port.normal
+    a, b = n[0] / n[2], n[1] / n[2]
+    a, b = (a + delta, b) if key == "tilt_a" else (a, b + delta)
+    return replace(cam, port=replace(port, normal=np.array([a, b, 1.0]) / np.sqrt(a * a + b * b + 1.0)))
+
+
+def perturbed(rig: StereoRig, name: str, delta: float) -> StereoRig:
+    """``rig`` with the parameter ``name`` (see the module docstring) moved by ``delta``."""
+    import cv2
+
+    if name == "n_water":
+        cams = [replace(c, port=replace(c.port, n_water=c.port.n_water + delta)) if c.port else c
+                for c in (rig.left, rig.right)]
+        return replace(rig, left=cams[0], right=cams[1])
+    if name.startswith("rig."):
+        key = name[4:]
+        if key in ("rx", "ry", "rz"):
+            v = cv2.Rodrigues(rig.R.copy())[0].ravel()
+            v["xyz".index(key[1])] += delta
+            return replace(rig, R=cv2.Rodrigues(v)[0])
+        T = rig.T.copy()
+        T["xyz".index(key[1])] += delta
+        return replace(rig, T=T)
+    side, _, key = name.partition(".")
+    if side not in ("left", "right"):
+        raise RigFileError(f"unknown calibration parameter {name!r}")
+    return replace(rig, **{side: _camera_with(getattr(rig, side), key, delta)})
+
+
+def calibration_sigma(rig: StereoRig, quantity) -> np.ndarray | None:
+    """Standard deviation (same shape as ``quantity(rig)``) of ``quantity`` from the calibration's
+    covariance, or None where the rig carries none."""
+    cov = calibration_covariance(rig)
+    if cov is None:
+        return None
+    names, C = cov
+    sig = np.sqrt(np.clip(np.diag(C), 0.0, None))
+    base = np.asarray(quantity(rig), dtype=float)
+    J = np.zeros(base.shape + (len(names),))
+    for j, (name, s) in enumerate(zip(names, sig)):
+        if s == 0.0:
+            continue
+        plus = np.asarray(quantity(perturbed(rig, name, s)), dtype=float)
+        minus = np.asarray(quantity(perturbed(rig, name, -s)), dtype=float)
+        J[..., j] = (plus - minus) / (2 * s)
+    return np.sqrt(np.einsum("...i,ij,...j->...", J, C, J))

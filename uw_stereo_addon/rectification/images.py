@@ -1,0 +1,176 @@
+"""Corrected and rectified images of a stereo set, written beside their maps and residual figures.
+
+:class:`StereoMaps` holds one ``cv2.remap`` map per camera (correction and rectification composed,
+fixed-point, built once); :func:`correct_set` writes, into an output folder that must not be an
+input folder:
+
+- ``left/<name>.png``, ``right/<name>.png``: the rectified images (PNG, lossless, the input's
+  channels and bit depth), written atomically, existing files only replaced when asked;
+- ``rectification.json``: the rig and both virtual views (:func:`correction.rectification_from_dict`
+  rebuilds the exact maps: any rectified pixel maps back to its original pixel);
+- ``residuals.png``: the residual map of each camera (worst misplacement over the distance range);
+- ``preview.png``: the first pair side by side with horizontal epipolar lines;
+- ``correction.json``: residual statistics and the list of images written.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry.rig import StereoRig
+from ..imaging.imagesets import StereoSet, load_image
+from ..io.files import atomic_output_path, atomic_write_text
+from .correction import MAP_GRID_PX, CorrectionError, Rectification, rectify, residual_map
+
+
+class StereoMaps:
+    """Both cameras' remap tables for ``rectification`` (fixed-point CV_16SC2 + interpolation
+    table, what cv2.remap runs fastest with; OpenCV's own bilinear remap quantises positions to
+    1/32 px whatever the map type)."""
+
+    def __init__(self, rectification: Rectification, *, grid_px: int = MAP_GRID_PX):
+        import cv2
+
+        self.rectification = rectification
+        self._maps = {}
+        for side in ("left", "right"):
+            mx, my = rectification.view(side).maps(grid_px=grid_px)
+            self._maps[side] = cv2.convertMaps(mx, my, cv2.CV_16SC2)
+
+    def fixed_point(self, side: str) -> tuple[np.ndarray, np.ndarray]:
+        """The cached cv2.remap tables of ``side`` (CV_16SC2 positions, CV_16UC1 interpolation)."""
+        return self._maps[side]
+
+    def remap(self, side: str, image: np.ndarray) -> np.ndarray:
+        """The rectified image of ``side`` from its original ``image`` (bilinear, black outside)."""
+        import cv2
+
+        size = self.rectification.view(side).camera.image_size
+        if (image.shape[1], image.shape[0]) != tuple(size):
+            raise CorrectionError(f"{side} image is {image.shape[1]}x{image.shape[0]} px, the calibration is for "
+                                  f"{size[0]}x{size[1]} px: use images from the calibrated cameras at that resolution")
+        m1, m2 = self.fixed_point(side)
+        return cv2.remap(image, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+
+
+def write_image(path, image: np.ndarray, *, overwrite: bool = False) -> Path:
+    """Write ``image`` as PNG at ``path`` atomically (see files.atomic_output_path)."""
+    import cv2
+
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise CorrectionError(f"{path}: OpenCV could not encode the image as PNG")
+    with atomic_output_path(path, overwrite=overwrite) as tmp:
+        data.tofile(str(tmp))
+    return Path(path)
+
+
+def epipolar_preview(left: np.ndarray, right: np.ndarray, *, lines: int = 24) -> np.ndarray:
+    """The rectified pair side by side (8-bit BGR) with ``lines`` horizontal lines across both."""
+    import cv2
+
+    pair = []
+    for image in (left, right):
+        if image.dtype != np.uint8:
+            image = (image / max(float(image.max()), 1.0) * 255).astype(np.uint8)
+        pair.append(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image[..., :3].copy())
+    out = np.concatenate(pair, axis=1)
+    h = out.shape[0]
+    for k, y in enumerate(np.linspace(0, h - 1, lines + 2)[1:-1]):
+        colour = ((0, 255, 0), (0, 128, 255), (255, 0, 255))[k % 3]
+        cv2.line(out, (0, int(round(y))), (out.shape[1] - 1, int(round(y))), colour, 1, cv2.LINE_AA)
+    return out
+
+
+def residual_picture(maps: dict, image_size, *, scale_px: float | None = None) -> np.ndarray:
+    """Colour picture (BGR) of the residual maps {side: (gh, gw) px}, side by side at image size,
+    with the colour scale (0 .. ``scale_px``, default the largest residual) written on it."""
+    import cv2
+
+    w, h = image_size
+    top = scale_px or max(float(np.nanmax(m)) for m in maps.values())
+    panels = []
+    for side, m in maps.items():
+        level = np.nan_to_num(np.clip(m / max(top, 1e-12), 0, 1) * 255).astype(np.uint8)
+        panel = cv2.applyColorMap(cv2.resize(level, (w, h), interpolation=cv2.INTER_NEAREST), cv2.COLORMAP_VIRIDIS)
+        panel[cv2.resize(np.isnan(m).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0] = 0
+        text = f"{side}: max {np.nanmax(m):.2f} px, 95% {np.nanpercentile(m, 95):.2f} px (scale 0-{top:.2f} px)"
+        cv2.putText(panel, text, (20, 50), cv2.FONT_HERSHEY_SIMPLEX, max(w / 1600, 0.5), (255, 255, 255), 2, cv2.LINE_AA)
+        panels.append(panel)
+    return np.concatenate(panels, axis=1)
+
+
+def residual_stats(rectification: Rectification) -> dict:
+    """{side: (map (gh, gw), {"max_px", "p95_px", "median_px"})} over the rectification's range."""
+    out = {}
+    for side in ("left", "right"):
+        m = residual_map(rectification.view(side), rectification.depth_range_m)
+        out[side] = (m, {"max_px": float(np.nanmax(m)), "p95_px": float(np.nanpercentile(m, 95)),
+                         "median_px": float(np.nanmedian(m))})
+    return out
+
+
+def _check_output_folder(out: Path, stereo_set: StereoSet) -> None:
+    inputs = {p.parent.resolve() for p in stereo_set.left_paths + stereo_set.right_paths}
+    for side in ("left", "right"):
+        if (out / side).resolve() in inputs or out.resolve() in inputs:
+            raise CorrectionError(f"{out}: holds the input images; choose another output folder (originals are "
+                                  f"never written over)")
+
+
+def correct_set(rig: StereoRig, stereo_set: StereoSet, out, *, depth_range_m, centre: str = "best-fit",
+                alpha: float = 0.0, overwrite: bool = False, progress=None, should_stop=None) -> dict:
+    """Write the rectified images of every pair of ``stereo_set`` and the files listed in the module
+    docstring into ``out``; returns the summary written to ``correction.json``.
+
+    :param progress: called as progress(done, total, name) after each pair (e.g. to print).
+    :param should_stop: called before each pair; True stops (the pairs written so far stay, the
+        summary lists them, ``"cancelled": true``).
+    """
+    if tuple(stereo_set.image_size) != tuple(rig.left.image_size) or tuple(stereo_set.image_size) != tuple(rig.right.image_size):
+        w, h = stereo_set.image_size
+        raise CorrectionError(f"the images are {w}x{h} px, the calibration is for {rig.left.image_size[0]}x"
+                              f"{rig.left.image_size[1]} px: use images from the calibrated cameras at that resolution")
+    out = Path(out)
+    _check_output_folder(out, stereo_set)
+    t0 = time.perf_counter()
+    rectification = rectify(rig, depth_range_m, centre=centre, alpha=alpha)
+    maps = StereoMaps(rectification)
+    t_maps = time.perf_counter() - t0
+    stats = residual_stats(rectification)
+    for side in ("left", "right"):
+        (out / side).mkdir(parents=True, exist_ok=True)
+    targets = [(out / side / (Path(name).stem + ".png")) for name in stereo_set.names for side in ("left", "right")]
+    if not overwrite:
+        existing = [p for p in targets + [out / f for f in ("rectification.json", "correction.json", "residuals.png",
+                                                             "preview.png")] if p.exists()]
+        if existing:
+            raise CorrectionError(f"{out}: {len(existing)} output file(s) exist already (e.g. {existing[0].name}); "
+                                  f"choose another folder or allow overwriting")
+    atomic_write_text(out / "rectification.json", json.dumps(rectification.to_dict(), indent=1), overwrite=overwrite)
+    write_image(out / "residuals.png", residual_picture({s: stats[s][0] for s in stats}, stereo_set.image_size),
+                overwrite=overwrite)
+    written, cancelled = [], False
+    for k, name in enumerate(stereo_set.names):
+        if should_stop is not None and should_stop():
+            cancelled = True
+            break
+        pair = {}
+        for side, path in (("left", stereo_set.left_paths[k]), ("right", stereo_set.right_paths[k])):
+            pair[side] = maps.remap(side, load_image(path))
+            write_image(out / side / (Path(name).stem + ".png"), pair[side], overwrite=overwrite)
+        if k == 0:
+            write_image(out / "preview.png", epipolar_preview(pair["left"], pair["right"]), overwrite=overwrite)
+        written.append(Path(name).stem + ".png")
+        if progress is not None:
+            progress(k + 1, len(stereo_set), name)
+    summary = {"schema_version": 1, "kind": "uw_stereo.correction", "pairs_written": written,
+               "cancelled": cancelled, "centre": centre, "depth_range_m": list(rectification.depth_range_m),
+               "reference_depth_m": rectification.left.reference_depth_m,
+               "residual_px": {side: stats[side][1] for side in stats}, "maps_seconds": t_maps}
+    atomic_write_text(out / "correction.json", json.dumps(summary, indent=1), overwrite=overwrite)
+    return summary
