@@ -4,7 +4,7 @@ rig, a 500 mm scale bar is measured at 0.8-3.5 m (so the range extrapolates, as 
 For each housing (a thin port close to the lens, a thick port far from it): one in-air set of the
 same cameras (boards at 0.5-1.2 m), an underwater board set (1-2.5 m) and a scale-bar set
 (0.8-3.5 m), rendered at 1600x1200 by scripts/render_stereo_set.py (skipped when the folders exist
-in --work). Calibrations compared: refractive joint (default), refractive two-step (seed 000),
+in --work). Calibrations compared: refractive joint (default), refractive two-step ([1], docs/references.md),
 baseline (a) pinhole fitted underwater, baseline (b) in-air unchanged, baseline (c) self-calibration
 (pycolmap) from a textured scene set (1-2.5 m) with the true baseline, and the true rig (what the
 bar-end localisation alone costs). The bar's two centres are triangulated with each rig from their
@@ -27,6 +27,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
+
+from accuracy_doc import write_section  # noqa: E402
 
 from uw_stereo_addon.calibration.air import calibrate_air  # noqa: E402
 from uw_stereo_addon.calibration.baselines import pinhole_underwater  # noqa: E402
@@ -209,8 +212,10 @@ def main():
     out = REPO / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
     (out / "calibration_accuracy.json").write_text(json.dumps(results, indent=1) + "\n")
-    (out / "calibration_accuracy.md").write_text(table + "\n\nMeasured by `python benchmarks/calibration_accuracy.py`"
-                                                 " on 1600x1200 Cycles renders (16 samples).\n")
+    md = (table + "\n\nMeasured by `python benchmarks/calibration_accuracy.py` on 1600x1200 Cycles renders "
+          "(16 samples).\n")
+    (out / "calibration_accuracy.md").write_text(md)
+    write_section("calibration_accuracy", md)
     plot(results, out / "calibration_accuracy.png")
     print(table)
 

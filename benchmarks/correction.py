@@ -5,8 +5,8 @@ sets are rendered at 1600x1200 by scripts/render_stereo_set.py (skipped when the
 --work): 40 mm squares over 0.5-4 m (whole boards in both views only fit from about 1.9 m) and 20 mm
 squares over 0.5-1.5 m, so the whole range is covered. The board corners are detected in the ORIGINAL images and mapped exactly into the
 rectified images; their vertical disparity (|y_left - y_right|, px) is the figure. Rectifications:
-corrected with the best-fit virtual centre (default), corrected with the camera centre (seed 000's
-reference-distance method), and the in-air pinhole model used unchanged (uncorrected; seed 000 Fig.
+corrected with the best-fit virtual centre (default), corrected with the camera centre ([1]'s
+reference-distance method), and the in-air pinhole model used unchanged (uncorrected; [1] Fig.
 10). Also with the corners' exact projections instead of the detections (the model's share alone).
 The true rig of the renders is used, so the figure is the correction's, not the calibration's.
 
@@ -32,6 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
+from accuracy_doc import write_section  # noqa: E402
 from calibration_accuracy import render_arguments  # noqa: E402
 
 from uw_stereo_addon.calibration.observations import detect_set  # noqa: E402
@@ -94,7 +95,7 @@ def accuracy(work: Path, housing: str, samples: int) -> dict:
     sets = [corners(f) for f in folders]
     c = {k: np.concatenate([s[k] for s in sets]) for k in sets[0]}
     methods = {"corrected, best-fit centre": rectify(rig, RANGE_M),
-               "corrected, camera centre (seed 000)": rectify(rig, RANGE_M, centre="camera"),
+               "corrected, camera centre ([1])": rectify(rig, RANGE_M, centre="camera"),
                "in-air pinhole model (uncorrected)": rectify(in_air(rig), RANGE_M, require_housings=False)}
     out = {"housing": housing, "corners": int(len(c["depth"])), "methods": {}}
     out["depth_m"] = [float(c["depth"].min()), float(c["depth"].max())]
@@ -189,9 +190,10 @@ def main():
     out = REPO / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
     (out / "correction.json").write_text(json.dumps({"accuracy": results, "speed": sp}, indent=1) + "\n")
-    (out / "correction.md").write_text(text + f"\n\nMeasured by `python benchmarks/correction.py` on 1600x1200 "
-                                       f"Cycles renders ({args.samples} samples), boards at "
-                                       f"{RANGE_M[0]:g}-{RANGE_M[1]:g} m, the renders' true rig.\n")
+    md = (text + f"\n\nMeasured by `python benchmarks/correction.py` on 1600x1200 Cycles renders ({args.samples} "
+          f"samples), boards at {RANGE_M[0]:g}-{RANGE_M[1]:g} m, the renders' true rig.\n")
+    (out / "correction.md").write_text(md)
+    write_section("correction", md)
     print(text)
 
 

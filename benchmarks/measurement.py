@@ -9,7 +9,7 @@ covariance) measures
   exactly; the error against 500 mm, the reported sigma (clicks at ``--bar-sigma`` px, by default
   the refined ends' own RMS offset from their exact projections, plus the calibration covariance),
   and the spread of the standardised errors error / sigma (near 1 when the sigma is honest);
-- specimen heights (seed 002's plate: cones 25 mm, domes 25 / 35 / 40 mm) on the rendered plate
+- specimen heights (O'Byrne et al. 2016's plate: cones 25 mm, domes 25 / 35 / 40 mm) on the rendered plate
   (10 poses at 0.6-1.5 m, the set ``<housing>_specimens``): the top and up to 8 plate points around
   each specimen "clicked" at their exact projections through the TRUE rig plus Gaussian click noise
   (``--click-sigma``), the height of the top above the plane through the plate points, as clicked
@@ -32,12 +32,13 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
+from accuracy_doc import write_section  # noqa: E402
 from calibration_accuracy import HOUSINGS, bar_ends  # noqa: E402
 
 from uw_stereo_addon.geometry.poses import Pose  # noqa: E402
 from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
 from uw_stereo_addon.imaging.imagesets import load_grey  # noqa: E402
-from uw_stereo_addon.imaging.targets import Specimens  # noqa: E402
+from uw_stereo_addon.imaging.specimens import Specimens  # noqa: E402
 from uw_stereo_addon.measurement.measures import measure_height, measure_polyline  # noqa: E402
 from uw_stereo_addon.measurement.photometric import refine_height  # noqa: E402
 from uw_stereo_addon.project.config import DEFAULT_PIXEL_SIGMA_PX  # noqa: E402
@@ -163,8 +164,10 @@ def main():
     table = "\n".join(lines)
     out = REPO / "benchmarks" / "results"
     (out / "measurement.json").write_text(json.dumps(results, indent=1) + "\n")
-    (out / "measurement.md").write_text(table + "\n\nMeasured by `python benchmarks/measurement.py` with the joint "
-                                        "calibrations of benchmarks/calibration_accuracy.py (1600x1200 renders).\n")
+    md = (table + "\n\nMeasured by `python benchmarks/measurement.py` with the joint calibrations of "
+          "benchmarks/calibration_accuracy.py (1600x1200 renders).\n")
+    (out / "measurement.md").write_text(md)
+    write_section("measurement", md)
     print(table)
 
 

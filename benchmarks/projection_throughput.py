@@ -23,6 +23,9 @@ import numpy as np  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
+
+from accuracy_doc import write_section  # noqa: E402
 
 from uw_stereo_addon import StereoRig  # noqa: E402
 from uw_stereo_addon.geometry.fermat import fermat_project  # noqa: E402
@@ -80,9 +83,10 @@ def main():
     meta = {"python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
             "cpu_count": os.cpu_count()}
     (out / "projection_throughput.json").write_text(json.dumps({"rows": rows, "meta": meta}, indent=2) + "\n")
-    (out / "projection_throughput.md").write_text(
-        f"{table}\n\nMeasured by `python benchmarks/projection_throughput.py` "
-        f"(numpy {meta['numpy']}, {meta['machine']}, one thread).\n")
+    md = (f"{table}\n\nMeasured by `python benchmarks/projection_throughput.py` "
+          f"(numpy {meta['numpy']}, {meta['machine']}, one thread).\n")
+    (out / "projection_throughput.md").write_text(md)
+    write_section("projection_throughput", md)
     print(table)
 
 

@@ -28,13 +28,16 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
+
+from accuracy_doc import write_section  # noqa: E402
 
 from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
 from uw_stereo_addon.imaging.imagesets import (
     load_grey,  # noqa: E402
     read_stereo_set,  # noqa: E402
 )
-from uw_stereo_addon.imaging.targets import Specimens, Surface  # noqa: E402
+from uw_stereo_addon.imaging.specimens import Specimens, Surface  # noqa: E402
 from uw_stereo_addon.reconstruction.dense import disparity_search, reconstruct_pair  # noqa: E402
 from uw_stereo_addon.reconstruction.sfm import reconstruct_set  # noqa: E402
 from uw_stereo_addon.rectification.correction import rectify  # noqa: E402
@@ -144,7 +147,9 @@ def main():
     table = "\n".join(lines)
     out = REPO / "benchmarks" / "results"
     (out / "reconstruction.json").write_text(json.dumps({"dense": results, "model": models}, indent=1) + "\n")
-    (out / "reconstruction.md").write_text(table + "\n\nMeasured by `python benchmarks/reconstruction.py`.\n")
+    md = table + "\n\nMeasured by `python benchmarks/reconstruction.py`.\n"
+    (out / "reconstruction.md").write_text(md)
+    write_section("reconstruction", md)
     print(table)
 
 

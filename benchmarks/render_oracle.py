@@ -22,8 +22,10 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
 sys.path.insert(0, str(REPO / "scripts"))
 
+from accuracy_doc import write_section  # noqa: E402
 from dev_blender import enable_extension  # noqa: E402
 
 
@@ -94,10 +96,11 @@ def main():
     out = REPO / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
     (out / "render_oracle.json").write_text(json.dumps({"rows": rows, "meta": meta}, indent=2) + "\n")
-    (out / "render_oracle.md").write_text(
-        f"{table}\n\n{w}x{h}, Cycles {args.samples} samples on the CPU ({os.cpu_count()} cores), "
-        f"{args.poses} board poses at 1-2.5 m, both cameras; measured by "
-        f"`python benchmarks/render_oracle.py`.\n")
+    md = (f"{table}\n\n{w}x{h}, Cycles {args.samples} samples on the CPU ({os.cpu_count()} cores), "
+          f"{args.poses} board poses at 1-2.5 m, both cameras; measured by "
+          f"`python benchmarks/render_oracle.py`.\n")
+    (out / "render_oracle.md").write_text(md)
+    write_section("render_oracle", md)
     print(table)
 
 

@@ -16,6 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
+from accuracy_doc import write_section  # noqa: E402
 from projection_throughput import best_time  # noqa: E402
 
 from uw_stereo_addon.geometry.examples import example_rig  # noqa: E402
@@ -52,8 +53,9 @@ def main():
              f"{np.sqrt(np.mean(z) / 3):.3f} (1 = honest covariance); exact pixels give the points back to "
              f"{np.max(np.abs(triangulate(rig, pl[:1000], pr[:1000]).points - X[:1000])):.1e} m."]
     text = "\n".join(lines)
-    (REPO / "benchmarks" / "results" / "triangulation_speed.md").write_text(
-        text + "\n\nMeasured by `python benchmarks/triangulation_speed.py` (numpy, one OpenCV thread).\n")
+    md = text + "\n\nMeasured by `python benchmarks/triangulation_speed.py` (numpy, one OpenCV thread).\n"
+    (REPO / "benchmarks" / "results" / "triangulation_speed.md").write_text(md)
+    write_section("triangulation_speed", md)
     print(text)
 
 

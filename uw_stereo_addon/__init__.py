@@ -1,30 +1,65 @@
-"""uw-stereo core: refractive (flat-port) underwater stereo photogrammetry.
+"""uw-stereo core: refractive underwater stereo photogrammetry, as plain Python + numpy.
 
-This package never imports bpy, mathutils, gpu or bmesh: it is plain Python + numpy (scipy, cv2 and
-pycolmap where a module needs them), usable from ``python -m uw_stereo_addon``, from tests and from
-the Blender operators, which are a thin layer over it (tests/core/test_no_bpy.py enforces this).
+``import uw_stereo_addon as uws`` gives what a user script needs (docs/api.md shows a whole job):
 
-Modules:
+- models: :class:`PinholeCamera`, :class:`FlatPort`, :class:`RefractiveCamera`, :class:`StereoRig`
+  (``StereoRig.load_json`` / ``save_json``), :func:`water_index`, :func:`normal_from_tilt`;
+- images: :func:`read_stereo_set`, :func:`pair_by_pattern`, :func:`load_grey`, :func:`parse_target`;
+- calibration: :func:`calibrate_sets` (in air, Zhang 2000; underwater, bundle adjustment of the exact
+  refractive projection; the baselines), :func:`write_outcome`, :class:`HousingFacts`;
+- correction: :func:`rectify`, :class:`StereoMaps`, :func:`correct_set` (virtual pinhole, rectified images);
+- 3-D: :func:`triangulate` (exact, through the ports), :func:`reconstruct_pair` (dense surface),
+  :func:`write_ply` / :func:`read_ply`;
+- measurement: :func:`measure_polyline`, :func:`measure_height`, :func:`fit_plane`;
+- projects: :func:`load_project`, :func:`read_clicks`, :func:`refine_clicks`, :func:`run_project`;
+- every error class, all derived from :class:`UWStereoError`.
 
-- ``camera``: PinholeCamera (K, OpenCV distortion, exact undistortion);
-- ``housing``: FlatPort (port normal, distance, glass thickness, indices), water index formula;
-- ``refractive``: RefractiveCamera, exact back- and forward projection through the port;
-- ``rig``: StereoRig (two cameras + R, T), JSON and OpenCV YAML files;
-- ``refraction_table``: how far refraction moves image points against a pinhole, over distance;
-- ``errors``, ``files``, ``arrays``: exceptions, atomic writes, shape checks.
+Units and frames (docs/conventions.md): metres and radians in the whole core API (millimetres and
+degrees only where a name says so, e.g. ``value_mm``, ``tilt_deg``), OpenCV camera frames (x right,
+y down, z forward), OpenCV pixels ((0, 0) is the centre of the top-left pixel), the left camera frame
+is the rig frame and X_right = R @ X_left + T.
 
-Conventions (docs/conventions.md): metres, OpenCV camera frame (x right, y down, z forward), OpenCV
-pixels ((0, 0) is the centre of the top-left pixel), X_right = R @ X_left + T.
+The package never imports bpy, mathutils, gpu or bmesh (tests/core/test_no_bpy.py); its folders are
+layers, each importing only lower ones (tests/core/test_layers.py, docs/architecture.md).
 """
 
+from .calibration.pipeline import CalibrationOutcome, calibrate_sets, write_outcome
+from .calibration.refractive import HousingFacts
 from .errors import CalibrationError, CameraModelError, HousingGeometryError, RigFileError, ShapeError, UWStereoError
 from .geometry.camera import PinholeCamera
 from .geometry.ports import FlatPort, normal_from_tilt, water_index
 from .geometry.refractive import Projection, Rays, RefractiveCamera, refract
 from .geometry.rig import StereoRig
+from .imaging.imagesets import ImageSetError, StereoSet, load_grey, pair_by_pattern, read_stereo_set
+from .imaging.targets import TargetSpecError, parse_target
+from .imaging.video import VideoError
+from .io.files import OutputExistsError
+from .io.ply import PlyError, read_ply, write_ply
+from .io.tables import TableError
+from .measurement.measures import MeasurementError, fit_plane, measure_height, measure_polyline
+from .project.clicks import read_clicks, refine_clicks
+from .project.config import ProjectError, load_project
+from .project.job import run_project
+from .reconstruction.dense import ReconstructionError, reconstruct_pair
+from .reconstruction.sfm import SfmError
+from .reconstruction.triangulation import triangulate
+from .rectification.correction import CorrectionError, rectify
+from .rectification.images import StereoMaps, correct_set
 
 __all__ = [
-    "CalibrationError", "CameraModelError", "FlatPort", "HousingGeometryError", "PinholeCamera", "Projection", "Rays",
-    "RefractiveCamera", "RigFileError", "ShapeError", "StereoRig", "UWStereoError", "normal_from_tilt",
+    # models
+    "FlatPort", "PinholeCamera", "Projection", "Rays", "RefractiveCamera", "StereoRig", "normal_from_tilt",
     "refract", "water_index",
+    # images
+    "StereoSet", "load_grey", "pair_by_pattern", "parse_target", "read_stereo_set",
+    # calibration, correction, 3-D, measurement, projects
+    "CalibrationOutcome", "HousingFacts", "calibrate_sets", "write_outcome",
+    "StereoMaps", "correct_set", "rectify",
+    "read_ply", "reconstruct_pair", "triangulate", "write_ply",
+    "fit_plane", "measure_height", "measure_polyline",
+    "load_project", "read_clicks", "refine_clicks", "run_project",
+    # errors
+    "CalibrationError", "CameraModelError", "CorrectionError", "HousingGeometryError", "ImageSetError",
+    "MeasurementError", "OutputExistsError", "PlyError", "ProjectError", "ReconstructionError", "RigFileError",
+    "SfmError", "ShapeError", "TableError", "TargetSpecError", "UWStereoError", "VideoError",
 ]

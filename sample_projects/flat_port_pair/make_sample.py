@@ -6,7 +6,7 @@ The rig of rig.json at half size (800x600) photographs, through Cycles renders:
   without housings), 0.7-1.6 m;
 - water/: the same board underwater, 0.6-3.0 m;
 - bar/: a 500 mm scale bar (two 2x2-checker targets), 0.8-3.0 m;
-- specimens/: seed 002's specimen plate (cones and domes on a textured plate), 0.5-0.9 m.
+- specimens/: the specimen plate of O'Byrne et al. 2016 (cones and domes on a textured plate), 0.5-0.9 m.
 
 clicks.csv holds what a user would click for the measurements: both ends of the bar in every bar
 pair (refined onto the targets' checker corners by the main job), and per specimen its apex plus
@@ -41,7 +41,7 @@ from make_rig import make_rig  # noqa: E402
 from uw_stereo_addon.geometry.poses import Pose  # noqa: E402
 from uw_stereo_addon.geometry.refractive import RefractiveCamera  # noqa: E402
 from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
-from uw_stereo_addon.imaging.targets import Specimens  # noqa: E402
+from uw_stereo_addon.imaging.specimens import Specimens  # noqa: E402
 
 SCALE = 0.5
 SETS = {  # folder: (in water, target, poses, near m, far m, max tilt deg, seed)

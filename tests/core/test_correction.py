@@ -65,7 +65,7 @@ def test_points_at_the_reference_depth_are_rectified_exactly(housing, rng):
 
 def test_vertical_disparity_thin_port_and_in_air_model(rng):
     """Exact correspondences at 0.5-4 m: tiny vertical disparity after correction with a port at the
-    lens; the in-air pinhole model (uncorrected) leaves pixels of it (seed 000 Fig. 10 vs 11)."""
+    lens; the in-air pinhole model (uncorrected) leaves pixels of it ([1] Fig. 10 vs 11)."""
     rig = example_rig("thin_close")
     _, pl, pr = scene_points(rig, rng)
     for rect, limit in ((rectify(rig, (0.5, 4.0)), 0.05), (rectify(in_air(rig), (0.5, 4.0), require_housings=False), None)):

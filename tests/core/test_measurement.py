@@ -21,7 +21,7 @@ from uw_stereo_addon.measurement.measures import (
     refine_along_curve,
 )
 from uw_stereo_addon.reconstruction.triangulation import triangulate
-from uw_stereo_addon.reconstruction.uncertainty import calibration_sigma, perturbed
+from uw_stereo_addon.reconstruction.uncertainty import calibration_covariance, calibration_sigma, perturbed
 
 
 def project_pair(rig, X):
@@ -70,7 +70,7 @@ def test_length_sigma_matches_monte_carlo(rng):
 
 def test_calibration_covariance_propagates(rng):
     rig = example_rig("thick_far")
-    names = ["left.d_m", "right.d_m", "left.fx", "right.cx", "rig.tx_m", "n_water", "left.tilt_a"]
+    names = ["left.interface_distance_m", "right.interface_distance_m", "left.fx", "right.cx", "rig.tx_m", "n_water", "left.tilt_a"]
     sig = np.array([1e-3, 1e-3, 0.5, 0.5, 2e-4, 2e-4, 1e-3])
     cov = {"names": names, "matrix": np.diag(sig**2).tolist()}
     rig_c = replace(rig, metadata={"parameter_covariance": cov})
@@ -205,7 +205,7 @@ def test_template_refinement_finds_the_match_on_the_curve(rng):
 
 def test_cli_triangulate_adds_the_calibration_share(tmp_path):
     rig = replace(example_rig("thick_far"), metadata={"parameter_covariance": {
-        "names": ["left.d_m", "left.fx"], "matrix": np.diag([4e-6, 1.0]).tolist()}})
+        "names": ["left.interface_distance_m", "left.fx"], "matrix": np.diag([4e-6, 1.0]).tolist()}})
     rig_file = rig.save_json(tmp_path / "rig.json")
     X = np.array([[0.1, 0.0, 1.5], [-0.2, 0.1, 2.5]])
     pl, pr = project_pair(rig, X)
@@ -259,3 +259,11 @@ def test_curve_matching_interpolates_below_its_step():
         found, _ = refine_along_curve(left, right, (100.0, 60.0), curve, (101.0, 60.0))
         errors.append(abs(found[0] - (100.0 + shift)))
     assert max(errors) < 0.05, errors
+
+
+def test_covariance_names_of_older_rig_files_are_read_as_today():
+    """Rig files written before the port distance had one name ('left.d_m') keep their covariance."""
+    old = {"names": ["left.d_m", "right.d_m"], "matrix": np.diag([4e-6, 1e-6]).tolist()}
+    rig = replace(example_rig("thick_far"), metadata={"parameter_covariance": old})
+    names, C = calibration_covariance(rig)
+    assert names == ["left.interface_distance_m", "right.interface_distance_m"] and C[0, 0] == 4e-6

@@ -10,7 +10,7 @@ import pytest
 from uw_stereo_addon.geometry.poses import Pose
 from uw_stereo_addon.geometry.rig import StereoRig
 from uw_stereo_addon.imaging.imagesets import load_grey
-from uw_stereo_addon.imaging.targets import Specimens
+from uw_stereo_addon.imaging.specimens import Specimens
 from uw_stereo_addon.measurement.measures import MeasurementError, Plane, fit_plane, heights_above, measure_height
 from uw_stereo_addon.measurement.photometric import (
     _sample,

@@ -9,7 +9,7 @@ from conftest import REPO
 
 from uw_stereo_addon.geometry.rig import StereoRig
 from uw_stereo_addon.imaging.imagesets import load_grey
-from uw_stereo_addon.imaging.targets import Specimens
+from uw_stereo_addon.imaging.specimens import Specimens
 from uw_stereo_addon.io.ply import PlyError, read_ply, write_ply
 from uw_stereo_addon.reconstruction.dense import ReconstructionError, grid_faces, reconstruct_pair
 from uw_stereo_addon.rectification.correction import rectify

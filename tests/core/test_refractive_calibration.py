@@ -50,7 +50,7 @@ def test_recovers_the_housings(housing, d_tol_mm, tilt_tol_deg, rng):
         assert abs(tilt - cam.port.tilt_deg) < tilt_tol_deg
         angle = np.degrees(np.arccos(np.clip(result.rig.left.port.normal @ rig.left.port.normal, -1, 1)))
         assert angle < tilt_tol_deg
-    assert result.correlations[("left.d_m", "right.d_m")] > 0.5  # DESIGN.md: the two d move together
+    assert result.correlations[("left.interface_distance_m", "right.interface_distance_m")] > 0.5  # DESIGN.md: the two d move together
 
 
 def test_water_index_can_be_estimated(rng):
@@ -108,7 +108,7 @@ def test_refractive_beats_the_pinhole_baseline_away_from_the_boards(rng):
     views = views_of(rig, 15, rng, depth=(1.0, 2.5))
     refractive = calibrate_refractive(rig.left.pinhole, rig.right.pinhole, rig.R, rig.T, views, facts_of(rig))
     baseline = pinhole_underwater(views, rig.left.image_size, rig.left.pinhole, rig.right.pinhole)
-    assert 1.25 < baseline.focal_ratio[0] < 1.45  # ~ n_water (seed 001 Table II)
+    assert 1.25 < baseline.focal_ratio[0] < 1.45  # ~ n_water ([2] Table II)
     errors = {"refractive": [], "pinhole": []}
     for depth in np.linspace(0.8, 3.5, 12):
         ends = np.array([[-0.25, 0.05, depth], [0.25, -0.05, depth + 0.05]])

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import CalibrationError
 from ..geometry.camera import PinholeCamera
-from ..geometry.poses import Pose
+from ..geometry.poses import Pose, rotation_from_axis_angle
 from ..geometry.refractive import RefractiveCamera
 from ..geometry.rig import StereoRig
 from .observations import DetectionResult, MonoView
@@ -50,7 +50,7 @@ class AirCalibration:
     :param std_left, std_right: standard deviation of every intrinsic, {name: sigma} (px for fx,
         fy, cx, cy; the coefficients' units), names from :data:`PARAMETERS`; 0 where held fixed.
     :param view_rms_left_px, view_rms_right_px: {view name: RMS px} of each camera's calibration.
-    :param board_poses: {left view name: :class:`~uw_stereo_addon.synthetic.Pose`}
+    :param board_poses: {left view name: :class:`~uw_stereo_addon.geometry.poses.Pose`}
         left_from_target (X_left = R @ X_target + t, metres) from the left camera's calibration
         (turned 180 deg about the board centre where the detector numbered the corners last to
         first, see :mod:`.observations`).
@@ -166,7 +166,7 @@ def _calibrate_camera(views, image_size, z0: float, dist_coeffs: int, flags: int
                                f"(boards all parallel, or points on a line): add views with the board tilted") from None
     poses = {}
     for v, rvec, tvec in zip(views, rvecs, tvecs):
-        R = cv2.Rodrigues(rvec)[0]
+        R = rotation_from_axis_angle(rvec)
         poses[v.name] = Pose(R, tvec.ravel() - R[:, 2] * z0)  # back from the plane z = 0 to the target frame
     return _Camera(camera=PinholeCamera(K=K, image_size=image_size, dist=dist.ravel()[:dist_coeffs]),
                    rms_px=float(rms), std=dict(zip(PARAMETERS[:4 + dist_coeffs], std.ravel().tolist())),

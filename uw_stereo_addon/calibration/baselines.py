@@ -23,7 +23,7 @@ from ..geometry.rig import StereoRig
 @dataclass(frozen=True)
 class PinholeBaseline:
     """Baseline (a): the rig, reprojection RMS per camera and of the stereo fit (px), and the
-    water/air focal ratio per camera (seed 001 Table II; ~n_water for a flat port)."""
+    water/air focal ratio per camera ([2] Table II; ~n_water for a flat port)."""
 
     rig: StereoRig
     rms_left_px: float

@@ -36,8 +36,8 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
     """Run every step; raises CalibrationError (or ImageSetError) with what to do when a step cannot.
 
     ``joint``: adjust the intrinsics and extrinsics with the housings, from the in-air and the
-    underwater views together (honest sigmas, better port distances); False: seed 000's two-step
-    method (in-air calibration kept fixed). ``scene_set`` and ``baseline_m`` (both or neither): a
+    underwater views together (honest sigmas, better port distances); False: the two-step
+    method of [1] (in-air calibration kept fixed; docs/references.md). ``scene_set`` and ``baseline_m`` (both or neither): a
     stereo set of a textured scene and the measured baseline for baseline (c), self-calibration."""
     if (scene_set is None) != (baseline_m is None):
         raise CalibrationError("self-calibration (baseline (c)) needs both a scene set and the measured baseline")

@@ -1,6 +1,9 @@
 """Underwater refractive calibration: housings, board poses (and optionally the stereo extrinsics and
-the water index) by bundle adjustment of the EXACT reprojection error (seed 000's two-step method:
-in-air intrinsics fixed, then the housing underwater).
+the water index) by bundle adjustment of the EXACT reprojection error. By default the adjustment is
+joint: the in-air views are adjusted with the underwater ones, so the intrinsics and extrinsics move
+with the housings and their uncertainty reaches the housings' sigmas (``air_views``). Without in-air
+views it is the two-step method of the exact-model binocular paper (docs/references.md [1]): in-air
+intrinsics (Zhang 2000) kept fixed, then the housings underwater.
 
 Parameters (all in the left camera / rig frame, metres):
 
@@ -24,7 +27,7 @@ is solved again (twice). Standard deviations: per parameter the larger of the cl
 ((J^T J)^-1 of the weighted problem times its residual variance) and the cluster-robust one with the
 views as clusters, which stays honest when detection errors are correlated within an image.
 
-Single-image mode (seed 000's Tsai-style step): one stereo view of a 3-D target (two-plane) is
+Single-image mode (the Tsai 1987-style step of [1]): one stereo view of a 3-D target (two-plane) is
 enough, since its depth range separates the port distance from the board distance.
 
 Initialisation needs no guesses: each board pose comes from solvePnP on the left image with the
@@ -38,11 +41,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import CalibrationError, CameraModelError, HousingGeometryError
+from ..errors import CalibrationError
 from ..geometry.camera import PinholeCamera
 from ..geometry.ports import FlatPort
+from ..geometry.poses import axis_angle_from_rotation, rotation_from_axis_angle
 from ..geometry.refractive import RefractiveCamera
 from ..geometry.rig import StereoRig
+from .least_squares import covariance, levenberg_marquardt
 
 #: Residual (px) given to a point that the current parameters cannot image at all.
 UNIMAGEABLE_PX = 1000.0
@@ -75,12 +80,6 @@ class RefractiveCalibration:
     iterations: int = 0
     cost: float = 0.0
     converged: bool = True
-
-
-def _rodrigues(v: np.ndarray) -> np.ndarray:
-    import cv2
-
-    return cv2.Rodrigues(np.asarray(v, dtype=float))[0]
 
 
 def _normal(a: float, b: float) -> np.ndarray:
@@ -120,7 +119,7 @@ class _Problem:
         self.views = list(views) + list(air_views)
         self.n_water_views = len(views)
         self.R0, self.T0 = R, T
-        self.names = ["left.tilt_a", "left.tilt_b", "left.d_m", "right.tilt_a", "right.tilt_b", "right.d_m"]
+        self.names = ["left.tilt_a", "left.tilt_b", "left.interface_distance_m", "right.tilt_a", "right.tilt_b", "right.interface_distance_m"]
         if estimate_water:
             self.names.append("n_water")
         if free_extrinsics:
@@ -154,13 +153,12 @@ class _Problem:
         return out
 
     def initial_globals(self) -> list:
-        import cv2
 
         g = [0.0, 0.0, self.facts[0].initial_distance_m, 0.0, 0.0, self.facts[1].initial_distance_m]
         if "n_water" in self.index:
             g.append(self.facts[0].n_water)
         if "rig.rx" in self.index:
-            g += list(cv2.Rodrigues(np.asarray(self.R0, dtype=float))[0].ravel()) + list(self.T0)
+            g += list(axis_angle_from_rotation(self.R0)) + list(self.T0)
         if "left.fx" in self.index:
             for cam in (self.left, self.right):
                 k1, k2, p1, p2, k3 = cam.dist[:5]
@@ -175,7 +173,7 @@ class _Problem:
         g = p[: self.n_global]
         if "rig.rx" in self.index:
             k = self.index["rig.rx"]
-            R, T = _rodrigues(g[k:k + 3]), g[k + 3:k + 6]
+            R, T = rotation_from_axis_angle(g[k:k + 3]), g[k + 3:k + 6]
         else:
             R, T = self.R0, self.T0
         cams = []
@@ -201,7 +199,7 @@ class _Problem:
         unless ``weighted`` is False."""
         left, right, R, T = self.cameras(p)
         in_air = (RefractiveCamera(pinhole=left.pinhole), RefractiveCamera(pinhole=right.pinhole))
-        X = [v.object_points @ _rodrigues(q[:3]).T + q[3:] for v, q in zip(self.views, self.poses(p))]
+        X = [v.object_points @ rotation_from_axis_angle(q[:3]).T + q[3:] for v, q in zip(self.views, self.poses(p))]
         out = []
         for group, (cam_l, cam_r) in ((slice(0, self.n_water_views), (left, right)),
                                       (slice(self.n_water_views, None), in_air)):
@@ -249,7 +247,8 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
                          max_iterations: int = 100) -> RefractiveCalibration:
     """Calibrate both housings (and the board poses) from underwater stereo views of a target.
 
-    :param left, right: in-air intrinsics (kept fixed).
+    :param left, right: in-air intrinsics (kept fixed without ``air_views``, the start of the joint
+        adjustment with them).
     :param R, T: in-air stereo extrinsics X_right = R X_left + T (T in m), kept unless ``free_extrinsics``.
     :param views: underwater stereo views (calibration.observations.StereoView: name, ids,
         object_points (N, 3) m in the target frame, left (N, 2) and right (N, 2) px).
@@ -289,81 +288,6 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
     return _result(problem, sol)
 
 
-@dataclass(frozen=True)
-class Solution:
-    x: np.ndarray
-    cost: float
-    iterations: int
-    converged: bool
-
-
-def soft_l1_weights(r: np.ndarray, f_scale: float) -> np.ndarray:
-    """IRLS weights of the soft-L1 loss rho(z) = 2 (sqrt(1 + z) - 1), z = (r / f_scale)^2, per
-    2-D residual (both coordinates of a point share the weight of its distance)."""
-    z = (r.reshape(-1, 2) ** 2).sum(axis=1) / f_scale**2
-    return np.repeat(1.0 / np.sqrt(1.0 + z), 2)
-
-
-def levenberg_marquardt(residuals, jacobian, p0, *, f_scale: float, max_iterations: int = 100,
-                        xtol: float = 1e-12) -> Solution:
-    """Robust (soft-L1, by iteratively reweighted least squares) Levenberg-Marquardt on the normal
-    equations, which are small here (globals + 6 per view) however many points there are."""
-    def cost(r):
-        z = (r.reshape(-1, 2) ** 2).sum(axis=1) / f_scale**2
-        return float(f_scale**2 * np.sum(np.sqrt(1.0 + z) - 1.0))
-
-    p, r = np.asarray(p0, dtype=float), residuals(p0)
-    c, lam = cost(r), 1e-3
-    for it in range(1, max_iterations + 1):
-        J = jacobian(p)
-        w = soft_l1_weights(r, f_scale)
-        A = J.T @ (w[:, None] * J)
-        g = J.T @ (w * r)
-        while True:
-            try:
-                step = -np.linalg.solve(A + lam * np.diag(np.diag(A)), g)
-            except np.linalg.LinAlgError:
-                step = np.full_like(p, np.nan)
-            if not np.all(np.isfinite(step)):
-                return Solution(p, c, it, False)
-            try:
-                r_new = residuals(p + step)
-                c_new = cost(r_new)
-            except (CameraModelError, HousingGeometryError):  # the step left the valid models (a non-invertible
-                # distortion, a water index below 1, ...)
-                c_new = np.inf
-            if c_new <= c:
-                p, r, c, lam = p + step, r_new, c_new, max(lam / 3.0, 1e-12)
-                break
-            lam *= 4.0
-            if lam > 1e12:
-                return Solution(p, c, it, True)  # no step lowers the cost: a minimum
-        if np.max(np.abs(step) / (1e-3 + np.abs(p))) < xtol:
-            return Solution(p, c, it, True)
-    return Solution(p, c, max_iterations, False)
-
-
-def _covariance(J: np.ndarray, r: np.ndarray, view_of_row: np.ndarray, n_params: int) -> np.ndarray:
-    """Parameter covariance: the larger (per parameter) of the classical (J^T J)^-1 s^2 and the
-    cluster-robust (sandwich) estimate with the views as clusters. Detection errors are correlated
-    within an image (a slightly mis-modelled blur, a board's foreshortening), which the classical
-    estimate, assuming independent points, misses: on renders it made port distances look 2-3x more
-    certain than they were. The sandwich B (sum_v s_v s_v^T) B, B = (J^T J)^-1, s_v = J_v^T r_v,
-    makes no assumption about the errors within a view (small-sample factor V / (V - 1))."""
-    dof = max(len(r) - n_params, 1)
-    bread = np.linalg.pinv(J.T @ J)  # pinv: an undetermined direction gets sigma 0, flagged by the caller
-    classical = bread * (float(r @ r) / dof)
-    views = np.unique(view_of_row)
-    if len(views) < 8:  # too few clusters for the sandwich to mean anything
-        return classical
-    scores = np.zeros((len(views), J.shape[1]))
-    np.add.at(scores, np.searchsorted(views, view_of_row), J * r[:, None])
-    robust = bread @ (scores.T @ scores) @ bread * (len(views) / (len(views) - 1))
-    # per parameter the larger variance, keeping the classical correlations
-    scale = np.sqrt(np.maximum(np.diag(robust), np.diag(classical)) / np.maximum(np.diag(classical), 1e-300))
-    return classical * np.outer(scale, scale)
-
-
 def _result(problem: _Problem, sol) -> RefractiveCalibration:
     left, right, R, T = problem.cameras(sol.x)
     res = problem.residuals(sol.x)  # weighted: the covariance is that of the weighted problem
@@ -375,7 +299,7 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
     keep = np.repeat(inliers, 2)
     view_of_row = np.repeat(np.arange(len(problem.views)), [4 * n for n in problem.counts])[keep]
     J, r = J[keep], res[keep]
-    cov = _covariance(J, r, view_of_row, len(sol.x))
+    cov = covariance(J, r, view_of_row, len(sol.x))
     sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     params, g = {}, sol.x
     for i, side in enumerate(("left", "right")):
@@ -417,7 +341,7 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
     if (~inliers).any():
         warnings.append(f"{int((~inliers).sum())} detected point(s) were treated as outliers (more than "
                         f"{outlier_px:.2f} px off)")
-    depths = np.array([np.median((v.object_points @ _rodrigues(q[:3]).T + q[3:])[:, 2]) for v, q in
+    depths = np.array([np.median((v.object_points @ rotation_from_axis_angle(q[:3]).T + q[3:])[:, 2]) for v, q in
                        zip(problem.views[:problem.n_water_views], problem.poses(sol.x))])
     if np.ptp(depths) < 0.3:
         warnings.append(f"the boards span only {np.ptp(depths) * 100:.0f} cm in distance: the port distance and "
@@ -428,7 +352,7 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
                             f"{params[f'{side}.interface_distance_m'][1] * 1e3:.1f} mm): add boards closer than 1 m "
                             f"and tilted boards")
     # the globals' covariance travels with the rig, so measurements can carry the calibration's
-    # uncertainty (uw_stereo_addon.uncertainty)
+    # uncertainty (reconstruction/uncertainty.py)
     metadata = {"calibration": "refractive bundle adjustment",
                 "parameter_covariance": {"names": list(problem.names), "matrix": cov[:n, :n].tolist()}}
     rig = StereoRig(left=left, right=right, R=R, T=T, metadata=metadata)

@@ -1,12 +1,12 @@
 """Calibration report: the statistics users compare (JSON + markdown) and two pictures per camera.
 
-- per view reprojection error mean / sigma / max, px (seed 001 Table IV), per camera;
+- per view reprojection error mean / sigma / max, px ([2] Table IV), per camera;
 - every estimated parameter +- its standard deviation;
-- baseline (a) (pinhole fitted underwater): its RMS and water/air focal ratio (seed 001 Table II);
-- board reconstruction error (seed 001 Table V): each view's points triangulated with the calibrated
+- baseline (a) (pinhole fitted underwater): its RMS and water/air focal ratio ([2] Table II);
+- board reconstruction error ([2] Table V): each view's points triangulated with the calibrated
   rig, rigidly aligned to the known board, mean / max / min / sigma of the distances, mm, for the
   refractive rig and the baselines;
-- ``coverage_<side>.png``: where the detected points lie in each image (seed 001: poor coverage
+- ``coverage_<side>.png``: where the detected points lie in each image ([2]: poor coverage
   spoils a calibration); ``residuals_<side>.png``: the reprojection residuals as vectors (x 200).
 """
 
@@ -67,7 +67,7 @@ def _rigid_fit(A: np.ndarray, B: np.ndarray):
 
 
 def board_reconstruction(rig: StereoRig, views) -> dict:
-    """Seed 001 Table V: distances (mm) between the known board points and the triangulated ones
+    """[2] Table V: distances (mm) between the known board points and the triangulated ones
     after a rigid alignment per view: mean, max, min, sigma, and the board scale error (%)."""
     errors, scale = [], []
     for view in views:

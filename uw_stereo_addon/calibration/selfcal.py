@@ -1,10 +1,10 @@
 """Baseline (c): self-calibration of a pinhole stereo rig from scene features and a known baseline
-(seed 002's alternative when no board was imaged).
+(O'Byrne et al. 2016's alternative when no board was imaged).
 
 Structure from motion (pycolmap, SIFT, exhaustive matching, incremental mapping) on all the images
 of a stereo set, one camera per folder: per camera a SIMPLE_RADIAL pinhole (one focal length, one
 radial coefficient, refraction absorbed as in baseline (a); the principal point stays at the image
-centre, seed 002), every image's pose, the scene points. The stereo pose R, T is the median over the
+centre, O'Byrne et al. 2016), every image's pose, the scene points. The stereo pose R, T is the median over the
 pairs of the right camera's pose relative to the left one; the reconstruction's scale comes from
 the measured baseline (the only metric input): |T| = ``baseline_m``. The scene must not move between
 a pair's two images (synchronised shots) and needs texture; several pairs from different places
@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import CalibrationError
 from ..geometry.camera import PinholeCamera
+from ..geometry.poses import nearest_rotation
 from ..geometry.refractive import RefractiveCamera
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import StereoSet
@@ -39,12 +40,6 @@ class SelfCalibration:
     pairs_used: int
     points: int
     parameters: dict
-
-
-def _median_rotation(Rs: np.ndarray) -> np.ndarray:
-    """The rotation nearest (Frobenius) to the element-wise median of rotations (N, 3, 3)."""
-    U, _, Vt = np.linalg.svd(np.median(Rs, axis=0))
-    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
 
 
 def self_calibrate(stereo_set: StereoSet, baseline_m: float, *, work_dir=None) -> SelfCalibration:
@@ -105,7 +100,7 @@ def _rig_from_reconstruction(rec, stereo_set: StereoSet, baseline_m: float) -> S
     if len(rel_R) < MIN_PAIRS:
         raise CalibrationError(f"self-calibration: only {len(rel_R)} pair(s) had both images registered; at least "
                                f"{MIN_PAIRS} are needed (more texture, more overlap between the pairs)")
-    R = _median_rotation(np.array(rel_R))
+    R = nearest_rotation(np.median(np.array(rel_R), axis=0))
     t = np.median(np.array(rel_t), axis=0)
     T = t / np.linalg.norm(t) * baseline_m
     cameras, params = [], {}

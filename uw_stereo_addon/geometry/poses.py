@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import RigFileError
+
 
 @dataclass(frozen=True)
 class Pose:
@@ -31,12 +33,34 @@ class Pose:
 
 
 def rotation_from_axis_angle(axis_angle) -> np.ndarray:
-    """Rodrigues: rotation vector (3,) in radians -> 3x3 rotation matrix."""
-    v = np.asarray(axis_angle, dtype=float)
-    theta = np.linalg.norm(v)
-    if theta < 1e-15:
-        return np.eye(3)
-    k = v / theta
-    Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + np.sin(theta) * Kx + (1 - np.cos(theta)) * Kx @ Kx
+    """Rotation vector (3,), radians (axis times angle) -> 3x3 rotation matrix (Rodrigues, by OpenCV)."""
+    import cv2
 
+    return cv2.Rodrigues(np.asarray(axis_angle, dtype=float).reshape(3, 1))[0]
+
+
+def axis_angle_from_rotation(R) -> np.ndarray:
+    """3x3 rotation matrix -> rotation vector (3,), radians (the inverse of :func:`rotation_from_axis_angle`)."""
+    import cv2
+
+    return cv2.Rodrigues(np.array(R, dtype=float))[0].ravel()
+
+
+def nearest_rotation(M) -> np.ndarray:
+    """The rotation closest to the 3x3 matrix M in the Frobenius norm (SVD; e.g. a float32 matrix, or
+    the element-wise median of rotations)."""
+    U, _, Vt = np.linalg.svd(np.asarray(M, dtype=float))
+    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+
+
+def check_rotation(R, name: str = "R") -> np.ndarray:
+    """R as a read-only float array, or a RigFileError naming ``name`` when it is not a finite 3x3
+    rotation matrix (orthonormal to 1e-9, determinant +1)."""
+    R = np.array(R, dtype=float)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise RigFileError(f"{name}: expected a finite 3x3 rotation matrix, got shape {R.shape}")
+    err = np.abs(R @ R.T - np.eye(3)).max()
+    if err > 1e-9 or np.linalg.det(R) < 0:
+        raise RigFileError(f"{name}: not a rotation matrix (|R R^T - I| = {err:.2g}, det = {np.linalg.det(R):.6g})")
+    R.setflags(write=False)
+    return R

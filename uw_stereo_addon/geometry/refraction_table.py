@@ -100,3 +100,35 @@ def format_table(rows: list[RefractionRow], *, reference_m: float) -> str:
         lines.append(f"| {r.distance_m:.2f} | {r.shift_mean_px:.1f} / {r.shift_max_px:.1f} "
                      f"| {r.absorbed_mean_px:.3f} / {r.absorbed_max_px:.3f} |")
     return "\n".join(lines)
+
+
+def round_trip_px(camera: RefractiveCamera, depths_m=(0.2, 1.0, 5.0, 20.0), *, grid_step_px: float = 10.0) -> float:
+    """Worst |project(backproject(px)) - px| (px) of the exact model over a grid of pixels every
+    ``grid_step_px`` covering the whole image, for points at each of ``depths_m`` (m along the port
+    normal, camera frame); depths not beyond the port's outer glass surface are skipped. A check of
+    the model's own consistency (about 1e-9 px for a sound camera)."""
+    px = camera.pinhole.pixel_grid(grid_step_px).reshape(-1, 2)
+    worst = 0.0
+    for depth in depths_m:
+        if camera.port is not None and depth <= camera.port.outer_distance_m:
+            continue
+        back = camera.project(points_at_depth(camera, px, depth)).pixels
+        worst = max(worst, float(np.nanmax(np.abs(back - px))))
+    return worst
+
+
+def rig_table_lines(rig, distances_m, *, reference_m: float = 1.5, grid_step_px: float = 40.0):
+    """The :func:`format_table` of each camera of ``rig`` (a :class:`StereoRig`), left then right, as
+    lines of text: for each camera a blank line, a heading, then its table (a camera without a housing
+    says so instead). Distances and ``reference_m`` in metres as in :func:`refraction_table`,
+    ``grid_step_px`` its pixel grid. A generator: each table is computed when its turn comes, so a
+    caller printing the lines shows the left camera's before the right one's is worked out (or
+    refused by :func:`refraction_table`)."""
+    for name, cam in (("left", rig.left), ("right", rig.right)):
+        yield ""
+        if cam.port is None:
+            yield f"{name} camera: no housing, no refraction."
+            continue
+        yield f"{name} camera: image displacement by the port, over the whole image (grid every {grid_step_px:g} px)"
+        yield format_table(refraction_table(cam, distances_m, reference_m=reference_m, grid_step_px=grid_step_px),
+                           reference_m=reference_m)

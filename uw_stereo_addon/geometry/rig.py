@@ -29,23 +29,11 @@ from ..errors import RigFileError, UWStereoError
 from ..io.files import atomic_output_path, atomic_write_text
 from .camera import PinholeCamera
 from .ports import FlatPort
+from .poses import check_rotation
 from .refractive import RefractiveCamera
 
 SCHEMA_VERSION = 1
 FILE_KIND = "uw_stereo.rig"
-
-
-def _check_rotation(R: np.ndarray, name: str = "R") -> np.ndarray:
-    R = np.array(R, dtype=float)
-    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
-        raise RigFileError(f"{name}: expected a finite 3x3 rotation matrix, got shape {R.shape}")
-    err = np.abs(R @ R.T - np.eye(3)).max()
-    if err > 1e-9 or np.linalg.det(R) < 0:
-        raise RigFileError(
-            f"{name}: not a rotation matrix (|R R^T - I| = {err:.2g}, det = {np.linalg.det(R):.6g})"
-        )
-    R.setflags(write=False)
-    return R
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -59,7 +47,7 @@ class StereoRig:
     metadata: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        object.__setattr__(self, "R", _check_rotation(self.R))
+        object.__setattr__(self, "R", check_rotation(self.R))
         T = np.array(self.T, dtype=float).ravel()
         if T.shape != (3,) or not np.all(np.isfinite(T)):
             raise RigFileError(f"T: expected 3 finite numbers (metres), got {self.T!r}")
@@ -126,7 +114,7 @@ class StereoRig:
         metadata = data.get("metadata", {})
         if not isinstance(metadata, dict):
             raise RigFileError("metadata: expected a JSON object")
-        R = _check_rotation(_matrix(_get(pose, "R", "right_from_left."), "right_from_left.R", (3, 3)),
+        R = check_rotation(_matrix(_get(pose, "R", "right_from_left."), "right_from_left.R", (3, 3)),
                             "right_from_left.R")
         return cls(
             left=_camera_from_dict(_get(data, "left", ""), "left"),

@@ -92,6 +92,16 @@ def pair_by_pattern(folder, left_glob: str = "left*", right_glob: str = "right*"
     return _pair(folder, *sides, (repr(left_glob), repr(right_glob)), [folder])
 
 
+def open_stereo_set(folder, pattern: str | None = None) -> StereoSet:
+    """The set in ``folder``: without ``pattern``, :func:`read_stereo_set` (``left/`` and ``right/``);
+    with ``pattern`` ``"LEFT_GLOB,RIGHT_GLOB"`` (e.g. ``"left*,right*"``, as the CLI's ``--pattern``
+    and the add-on's import field take it), :func:`pair_by_pattern` on the files of ``folder``."""
+    if pattern:
+        left_glob, _, right_glob = pattern.partition(",")
+        return pair_by_pattern(folder, left_glob, right_glob)
+    return read_stereo_set(folder)
+
+
 def load_grey(path) -> np.ndarray:
     """The image at ``path`` as 8-bit grey (H, W) uint8 (colour converted, 16 bits scaled down by
     OpenCV), EXIF orientation ignored. Raises :class:`ImageSetError` naming the file if it cannot

@@ -30,8 +30,7 @@ Spec strings (the command line, the UI and ground_truth.json use them):
                                 size); points: a 21 x 21 grid of surface points
 ==============================  =============================================================
 
-Mesh materials: 0 white, 1 black, 2 grey, 3 textured (a non-repeating procedural texture that
-dense matching can lock on to).
+Meshes and materials: target_mesh.py; the specimen plate and the height field: specimens.py.
 """
 
 from __future__ import annotations
@@ -40,58 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import UWStereoError
-
-WHITE, BLACK, GREY, TEXTURED = 0, 1, 2, 3
-
-
-class TargetSpecError(UWStereoError, ValueError):
-    """A target spec string or target dimensions that make no sense."""
-
-
-@dataclass(frozen=True)
-class TargetMesh:
-    """Vertices (V, 3) m in the target frame, faces (lists of vertex indices, counter-clockwise seen
-    from the printed side) and a material index per face."""
-
-    vertices: np.ndarray
-    faces: list
-    materials: np.ndarray
-
-    @staticmethod
-    def join(parts: list["TargetMesh"]) -> "TargetMesh":
-        verts, faces, mats, base = [], [], [], 0
-        for p in parts:
-            verts.append(p.vertices)
-            faces += [np.asarray(f) + base for f in p.faces]
-            mats.append(p.materials)
-            base += len(p.vertices)
-        return TargetMesh(np.concatenate(verts), faces, np.concatenate(mats))
-
-
-def cell_grid_mesh(dark: np.ndarray, cell_m: float, origin=(0.0, 0.0)) -> TargetMesh:
-    """Coplanar square cells (z = 0) of a binary pattern ``dark`` (rows, cols) of cells ``cell_m``
-    across, the top-left cell's outer corner at ``origin`` (x, y)."""
-    rows, cols = dark.shape
-    gx, gy = np.meshgrid(origin[0] + np.arange(cols + 1) * cell_m, origin[1] + np.arange(rows + 1) * cell_m)
-    vertices = np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=-1)
-    cc, rr = np.meshgrid(np.arange(cols), np.arange(rows))
-    v0 = (rr * (cols + 1) + cc).ravel()
-    quads = np.stack([v0, v0 + cols + 1, v0 + cols + 2, v0 + 1], axis=-1)  # faces -z
-    return TargetMesh(vertices, list(quads), np.where(dark.ravel(), BLACK, WHITE))
-
-
-def disk_mesh(centre, radius: float, material: int, z: float = 0.0, segments: int = 96) -> TargetMesh:
-    """A flat polygonal disk facing -z (area-exact radius: the polygon's area equals the circle's)."""
-    a = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
-    r = radius * np.sqrt(2 * np.pi / (segments * np.sin(2 * np.pi / segments)))
-    ring = np.stack([centre[0] + r * np.cos(a), centre[1] + r * np.sin(a), np.full(segments, z)], axis=-1)
-    return TargetMesh(ring, [np.arange(segments)[::-1]], np.array([material]))
-
-
-def _rect(x0, y0, x1, y1, material, z=0.0) -> TargetMesh:
-    v = np.array([[x0, y0, z], [x0, y1, z], [x1, y1, z], [x1, y0, z]])
-    return TargetMesh(v, [np.arange(4)], np.array([material]))
+from .specimens import Specimens, Surface
+from .target_mesh import BLACK, GREY, WHITE, TargetMesh, TargetSpecError, cell_grid_mesh, corners, disk_mesh, rect
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -122,7 +71,7 @@ class Chessboard:
     def outline(self) -> np.ndarray:
         """The 4 corners (4, 3) of the whole board including the margin, metres."""
         s, m = self.square_m, self.margin_squares
-        return _corners(-s * (1 + m), -s * (1 + m), s * (self.cols + m), s * (self.rows + m))
+        return corners(-s * (1 + m), -s * (1 + m), s * (self.cols + m), s * (self.rows + m))
 
     def mesh(self) -> TargetMesh:
         m = self.margin_squares
@@ -141,7 +90,7 @@ def _transform(mesh: TargetMesh, M: np.ndarray) -> TargetMesh:
 
 @dataclass(frozen=True, kw_only=True)
 class TwoPlane:
-    """Two chessboards on planes at right angles (seed 000's right-angle target): board A
+    """Two chessboards on planes at right angles (the right-angle target of [1]): board A
     (cols x rows) and board B ((cols - 2) x (rows - 2), so a detector tells them apart), each at
     45 deg to the z axis, meeting along the y axis (the spine), printed sides facing the camera."""
 
@@ -235,7 +184,7 @@ class Charuco:
     @property
     def outline(self) -> np.ndarray:
         s = self.square_m
-        return _corners(-s, -s, s * (self.cols + 1), s * (self.rows + 1))
+        return corners(-s, -s, s * (self.cols + 1), s * (self.rows + 1))
 
     def mesh(self) -> TargetMesh:
         n = self.CELLS_PER_SQUARE
@@ -275,11 +224,11 @@ class CircleGrid:
     @property
     def outline(self) -> np.ndarray:
         s = self.spacing_m
-        return _corners(-s, -s, s * self.cols, s * self.rows)
+        return corners(-s, -s, s * self.cols, s * self.rows)
 
     def mesh(self) -> TargetMesh:
         s = self.spacing_m
-        parts = [_rect(-s, -s, s * self.cols, s * self.rows, WHITE)]
+        parts = [rect(-s, -s, s * self.cols, s * self.rows, WHITE)]
         parts += [disk_mesh(p, s / 4, BLACK, z=self.DISK_OFFSET_M) for p in self.points]
         return TargetMesh.join(parts)
 
@@ -311,11 +260,11 @@ class ScaleBar:
     @property
     def outline(self) -> np.ndarray:
         h = self.target_m / 2
-        return _corners(-h, -h, self.length_m + h, h)
+        return corners(-h, -h, self.length_m + h, h)
 
     def mesh(self) -> TargetMesh:
         h, q = self.target_m / 2, self.target_m / 4
-        parts = [_rect(h, -q / 2, self.length_m - h, q / 2, GREY)]
+        parts = [rect(h, -q / 2, self.length_m - h, q / 2, GREY)]
         for x in (0.0, self.length_m):
             checker = cell_grid_mesh(np.array([[True, False], [False, True]]), h, (x - h, -h))
             parts.append(checker)
@@ -323,131 +272,6 @@ class ScaleBar:
 
     def to_dict(self) -> dict:
         return {"type": "scalebar", "spec": self.spec, "length_m": self.length_m, "target_m": self.target_m}
-
-
-@dataclass(frozen=True, kw_only=True)
-class Specimens:
-    """Seed 002's specimen plate: cones (barnacles) and spherical domes (anemones) on a flat plate
-    (z = 0); the specimens rise towards the camera (-z). Dimensions in metres."""
-
-    plate_m: tuple = (0.40, 0.30)
-    cones: tuple = ((0.08, 0.08, 0.025, 0.03), (0.32, 0.22, 0.025, 0.03))  # (x, y, height, base radius)
-    domes: tuple = ((0.20, 0.08, 0.025, 0.04), (0.09, 0.21, 0.035, 0.045), (0.24, 0.20, 0.040, 0.05))
-
-    @property
-    def spec(self) -> str:
-        return "specimens"
-
-    @property
-    def heights_m(self) -> np.ndarray:
-        return np.array([c[2] for c in self.cones] + [d[2] for d in self.domes])
-
-    @property
-    def points(self) -> np.ndarray:
-        """Apexes (cones, then domes), then the centres of their bases, metres."""
-        items = list(self.cones) + list(self.domes)
-        apex = np.array([[x, y, -hgt] for x, y, hgt, _ in items])
-        base = np.array([[x, y, 0.0] for x, y, _, _ in items])
-        return np.concatenate([apex, base])
-
-    @property
-    def outline(self) -> np.ndarray:
-        return _corners(0.0, 0.0, *self.plate_m)
-
-    def base_ring(self, index: int, margin_m: float = 0.020, count: int = 8) -> np.ndarray:
-        """Plate points (M <= count, 3) m around specimen ``index`` (cones, then domes), ``margin_m``
-        beyond its base: where a user clicks its base plane. Points on another specimen (within 5
-        mm of it) or within 10 mm of the plate's edge are left out."""
-        items = list(self.cones) + list(self.domes)
-        x, y, _, radius = items[index]
-        a = np.radians(np.arange(count) * 360.0 / count + 180.0 / count)
-        ring = np.column_stack([x + (radius + margin_m) * np.cos(a), y + (radius + margin_m) * np.sin(a),
-                                np.zeros(count)])
-        free = np.all([np.hypot(ring[:, 0] - ox, ring[:, 1] - oy) > r + 0.005 for ox, oy, _, r in items], axis=0)
-        inside = np.all((ring[:, :2] > 0.01) & (ring[:, :2] < np.array(self.plate_m) - 0.01), axis=1)
-        return ring[free & inside]
-
-    def mesh(self, segments: int = 64, rings: int = 16) -> TargetMesh:
-        parts = [_rect(0.0, 0.0, *self.plate_m, TEXTURED, z=0.0)]
-        a = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
-        for x, y, hgt, radius in self.cones:
-            base = np.stack([x + radius * np.cos(a), y + radius * np.sin(a), np.full(segments, -1e-4)], -1)
-            verts = np.vstack([base, [[x, y, -hgt]]])
-            faces = [np.array([(i + 1) % segments, i, segments]) for i in range(segments)]
-            parts.append(TargetMesh(verts, faces, np.full(segments, TEXTURED)))
-        for x, y, hgt, radius in self.domes:
-            R = (radius**2 + hgt**2) / (2 * hgt)  # sphere radius of a cap of this base and height
-            theta = np.linspace(np.arcsin(radius / R), 0.0, rings + 1)[:-1]
-            ring_r, ring_z = R * np.sin(theta), -(R * np.cos(theta) - (R - hgt))
-            ring_z[0] = -1e-4
-            verts = np.concatenate([np.stack([x + rr * np.cos(a), y + rr * np.sin(a), np.full(segments, zz)], -1)
-                                    for rr, zz in zip(ring_r, ring_z)] + [np.array([[x, y, -hgt]])])
-            faces = []
-            for k in range(rings - 1):
-                for i in range(segments):
-                    j = (i + 1) % segments
-                    faces.append(np.array([k * segments + j, k * segments + i, (k + 1) * segments + i,
-                                           (k + 1) * segments + j]))
-            top = rings * segments
-            faces += [np.array([(rings - 1) * segments + (i + 1) % segments, (rings - 1) * segments + i, top])
-                      for i in range(segments)]
-            parts.append(TargetMesh(verts, faces, np.full(len(faces), TEXTURED)))
-        return TargetMesh.join(parts)
-
-    def to_dict(self) -> dict:
-        return {"type": "specimens", "spec": self.spec, "plate_m": list(self.plate_m),
-                "cones": [list(c) for c in self.cones], "domes": [list(d) for d in self.domes],
-                "fields": "cones/domes: x_m, y_m, height_m, base_radius_m"}
-
-
-@dataclass(frozen=True, kw_only=True)
-class Surface:
-    """A textured height field over a square of ``size_m``: z(x, y) = -sum of Gaussian bumps
-    (towards the camera), exact at every mesh vertex; :meth:`height` gives it anywhere."""
-
-    size_m: float
-    resolution: int = 96
-
-    BUMPS = ((0.3, 0.35, 0.08, 0.18), (0.7, 0.6, 0.05, 0.12), (0.45, 0.75, -0.03, 0.1))  # x, y, amp, width (/size)
-
-    def __post_init__(self):
-        if not (np.isfinite(self.size_m) and self.size_m > 0):
-            raise TargetSpecError(f"surface: size must be positive, got {self.size_m * 1e3:g} mm")
-
-    @property
-    def spec(self) -> str:
-        return f"surface:{self.size_m * 1e3:g}"
-
-    def height(self, x, y) -> np.ndarray:
-        """z (m, negative = towards the camera) of the surface at target-frame x, y (m)."""
-        u, v = np.asarray(x) / self.size_m, np.asarray(y) / self.size_m
-        z = sum(a * np.exp(-((u - cx) ** 2 + (v - cy) ** 2) / (2 * w * w)) for cx, cy, a, w in self.BUMPS)
-        return -z * self.size_m
-
-    def _grid(self, n: int) -> np.ndarray:
-        g = np.linspace(0.0, self.size_m, n)
-        gx, gy = np.meshgrid(g, g)
-        return np.stack([gx.ravel(), gy.ravel(), self.height(gx, gy).ravel()], axis=-1)
-
-    @property
-    def points(self) -> np.ndarray:
-        return self._grid(21)
-
-    @property
-    def outline(self) -> np.ndarray:
-        return _corners(0.0, 0.0, self.size_m, self.size_m)
-
-    def mesh(self) -> TargetMesh:
-        n = self.resolution + 1
-        cc, rr = np.meshgrid(np.arange(n - 1), np.arange(n - 1))
-        v0 = (rr * n + cc).ravel()
-        quads = np.stack([v0, v0 + n, v0 + n + 1, v0 + 1], axis=-1)
-        return TargetMesh(self._grid(n), list(quads), np.full(len(quads), TEXTURED))
-
-    def to_dict(self) -> dict:
-        return {"type": "surface", "spec": self.spec, "size_m": self.size_m,
-                "bumps": [list(b) for b in self.BUMPS],
-                "height": "z = -size * sum(amp * exp(-((x/size - cx)^2 + (y/size - cy)^2) / (2 width^2)))"}
 
 
 def _check_grid(kind: str, cols: int, rows: int, size_m: float, *, minimum: int) -> None:
@@ -460,10 +284,6 @@ def _check_grid(kind: str, cols: int, rows: int, size_m: float, *, minimum: int)
 def _grid_points(cols: int, rows: int, step: float) -> np.ndarray:
     j, i = np.mgrid[0:rows, 0:cols]
     return np.stack([i.ravel(), j.ravel(), np.zeros(i.size)], axis=-1) * step
-
-
-def _corners(x0, y0, x1, y1) -> np.ndarray:
-    return np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
 
 
 _GRID_KINDS = {"chessboard": (Chessboard, "square_m"), "charuco": (Charuco, "square_m"),

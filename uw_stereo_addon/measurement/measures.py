@@ -3,7 +3,7 @@
 From clicks (ORIGINAL pixels of both images): :func:`measure_polyline` (a length is a polyline of
 two points) triangulates exactly (triangulation.triangulate) and gives the length with its standard
 deviation from two sources: the pixel noise of the clicks (``pixel_sigma``, px, independent per
-coordinate) and the calibration's parameter covariance carried by the rig (uncertainty.py), added
+coordinate) and the calibration's parameter covariance carried by the rig (reconstruction/uncertainty.py), added
 in quadrature. The right click of a point should lie on the left click's epipolar CURVE
 (:func:`epipolar_curve`, exact through the housings); :func:`curve_distance_px` says how far it is.
 
@@ -85,6 +85,21 @@ def measure_polyline(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 
                        max_reprojection_px=float(np.max(tri.reprojection_px)))
 
 
+def measure_segments(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3) -> list[Measurement]:
+    """One :func:`measure_polyline` length per row: ``left_px``, ``right_px`` (N, 2, 2) ORIGINAL pixels
+    of each row's two ends. A row that cannot be measured raises :class:`MeasurementError` naming it
+    (``row 3: ...``, counted from 1)."""
+    ql = check_last_dim(left_px, 2, "left_px").reshape(-1, 2, 2)
+    qr = check_last_dim(right_px, 2, "right_px").reshape(-1, 2, 2)
+    out = []
+    for i, (left, right) in enumerate(zip(ql, qr), start=1):
+        try:
+            out.append(measure_polyline(rig, left, right, pixel_sigma=pixel_sigma))
+        except MeasurementError as e:
+            raise MeasurementError(f"row {i}: {e}") from None
+    return out
+
+
 def epipolar_curve(rig: StereoRig, left_px, depth_range_m=(0.3, 10.0), samples: int = 128) -> np.ndarray:
     """Right-image pixels (samples, 2) of the points along the left pixel's ray in water from
     ``depth_range_m`` (near, far) m from the left camera, evenly in inverse depth (NaN where the
@@ -151,6 +166,36 @@ def fit_plane(points) -> Plane:
 def heights_above(plane: Plane, points) -> np.ndarray:
     """Signed distances (m) of ``points`` (..., 3) from ``plane``, positive on the normal's side."""
     return check_last_dim(points, 3, "points") @ plane.normal - plane.d
+
+
+@dataclass(frozen=True)
+class Heights:
+    """Signed heights (m) of points above a plane, the index of the point farthest from it (``top``)
+    and that point's foot on the plane."""
+
+    heights_m: np.ndarray
+    top: int
+    foot: np.ndarray
+
+    @property
+    def max_abs_m(self) -> float:
+        return abs(float(self.heights_m[self.top]))
+
+    @property
+    def mean_abs_m(self) -> float:
+        return float(np.mean(np.abs(self.heights_m)))
+
+
+def heights_above_plane(normal, d: float, points) -> Heights:
+    """The heights of ``points`` (N >= 1, 3) m above the plane n . X = d (unit ``normal`` (3,), as
+    :class:`Plane` holds it; positive on the normal's side), e.g. a base plane kept as four numbers."""
+    n = check_last_dim(normal, 3, "normal").reshape(3)
+    X = check_last_dim(points, 3, "points").reshape(-1, 3)
+    if len(X) == 0:
+        raise MeasurementError("heights above a plane need 1 or more points, got none")
+    h = X @ n - d
+    top = int(np.argmax(np.abs(h)))
+    return Heights(heights_m=h, top=top, foot=X[top] - h[top] * n)
 
 
 def check_clicks(rig: StereoRig, left_px, right_px, *, max_curve_px: float = 3.0,

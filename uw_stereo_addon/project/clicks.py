@@ -104,7 +104,6 @@ def refine_clicks(rig: StereoRig, m: Clicked, left_image: np.ndarray, right_imag
     height's base points) and 'top' (its top) fit the substrate's plane and the specimen's top to
     both images (photometric.refine_height). Returns (left (N, 2), right (N, 2), warnings)."""
     left, right = np.array(m.left, float), np.array(m.right, float)
-    warnings = []
     for k, how in enumerate(m.refine):
         if how == "corner":
             for side, q, image in (("left", left, left_image), ("right", right, right_image)):
@@ -112,11 +111,9 @@ def refine_clicks(rig: StereoRig, m: Clicked, left_image: np.ndarray, right_imag
                     q[k] = refine_saddle(image, q[k])
                 except MeasurementError as e:
                     raise MeasurementError(f"{m.name}, {m.points[k]}, {side} image: {e}") from None
-        elif how == "match":
-            curve = epipolar_curve(rig, left[k], CURVE_RANGE_M)
-            right[k], score = refine_along_curve(left_image, right_image, left[k], curve, right[k])
-            if score < MIN_MATCH_SCORE:
-                warnings.append(f"{m.points[k]}: the best match along the curve correlates only {score:.2f}")
+    right, weak = match_along_curves(rig, left_image, right_image, left, right,
+                                     [k for k, how in enumerate(m.refine) if how == "match"])
+    warnings = [f"{m.points[k]}: the best match along the curve correlates only {score:.2f}" for k, score in weak]
     if "plane" in m.refine or "top" in m.refine:
         left, right, fitted = refine_height(rig, left_image, right_image, left, right,
                                             plane_points=[how == "plane" for how in m.refine[1:]],
@@ -124,3 +121,17 @@ def refine_clicks(rig: StereoRig, m: Clicked, left_image: np.ndarray, right_imag
         warnings += fitted
     return left, right, warnings
 
+
+def match_along_curves(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarray, left, right, which):
+    """The right clicks ``which`` (indices) moved to the best match of their left clicks along the
+    left clicks' exact epipolar curves (over CURVE_RANGE_M; measures.refine_along_curve). ``left``,
+    ``right`` (N, 2) ORIGINAL pixels. Returns (right (N, 2), [(index, correlation)] of the matches
+    that correlate less than MIN_MATCH_SCORE)."""
+    left, right = np.asarray(left, float), np.array(right, float)
+    weak = []
+    for k in which:
+        curve = epipolar_curve(rig, left[k], CURVE_RANGE_M)
+        right[k], score = refine_along_curve(left_image, right_image, left[k], curve, right[k])
+        if score < MIN_MATCH_SCORE:
+            weak.append((k, score))
+    return right, weak

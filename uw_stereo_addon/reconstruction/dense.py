@@ -84,7 +84,7 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
                      min_contrast: float = 3.0) -> DenseSurface:
     """The dense surface of one ORIGINAL image pair (grey or BGR, the calibrated size).
 
-    ``maps``: the :class:`rectified_images.StereoMaps` of ``rectification``; ``step_px``: a point
+    ``maps``: the :class:`..rectification.images.StereoMaps` of ``rectification``; ``step_px``: a point
     every so many rectified pixels; ``block_px``: SGBM's block (odd); points whose rays pass farther
     apart than ``max_gap_mm`` or that lie outside the rectification's distance range (+-25 %) are
     dropped, and so are points whose patch (2 blocks wide) has a grey-level standard deviation below
@@ -141,3 +141,21 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     return DenseSurface(X, faces, grey, ql, gap, (lo, lo + num))
 
 
+
+
+def reconstruct_files(rig, left_path, right_path, depth_range_m, **settings) -> DenseSurface:
+    """:func:`reconstruct_pair` of two ORIGINAL image files of the calibrated ``rig`` (a
+    :class:`StereoRig`) for a scene within ``depth_range_m`` (near, far) m, rectified for that range;
+    ``settings`` as :func:`reconstruct_pair` takes them (``step_px``, ``block_px``, ``max_gap_mm``, ...).
+    Raises :class:`UWStereoError` where the images are not the calibrated size."""
+    from ..imaging.imagesets import load_grey, single_pair
+    from ..rectification.correction import rectify
+    from ..rectification.images import StereoMaps
+
+    pair = single_pair(left_path, right_path)
+    if tuple(pair.image_size) != tuple(rig.left.image_size):
+        raise UWStereoError(f"the images are {pair.image_size[0]}x{pair.image_size[1]} px, the calibration is for "
+                            f"{rig.left.image_size[0]}x{rig.left.image_size[1]} px")
+    rectification = rectify(rig, depth_range_m)
+    return reconstruct_pair(rectification, StereoMaps(rectification), load_grey(left_path), load_grey(right_path),
+                            **settings)

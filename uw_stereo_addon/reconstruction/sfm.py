@@ -175,3 +175,39 @@ def _exact_model(rec, rectification, rectified: dict) -> SfmModel:
     return SfmModel(points=X[keep], grey=np.array(grey, np.uint8)[keep], left_from_reference=left_from_reference,
                     reference=reference, colmap_rms_px=float(np.sqrt(np.mean(np.square(errors)))),
                     gap_m=tri.gap[keep])
+
+
+def prepare_output_folder(out, *, keep_colmap: bool = False, overwrite: bool = False) -> Path | None:
+    """Make the output folder ``out`` of :func:`write_model` (and, with ``keep_colmap``, an empty
+    ``out``/colmap/ for COLMAP's workspace), refusing earlier outputs there unless ``overwrite``;
+    returns the ``work_dir`` to give :func:`reconstruct_set` (None: a temporary one)."""
+    from ..io.files import OutputExistsError
+
+    out = Path(out)
+    outputs = [out / "points.ply", out / "poses.json"] + ([out / "colmap"] if keep_colmap else [])
+    if not overwrite and any(p.exists() for p in outputs):
+        raise OutputExistsError(f"{out}: earlier outputs exist (points.ply, poses.json or colmap/); choose another "
+                                f"folder or pass --overwrite")
+    out.mkdir(parents=True, exist_ok=True)
+    if keep_colmap and (out / "colmap").exists():
+        shutil.rmtree(out / "colmap")
+    return out / "colmap" if keep_colmap else None
+
+
+def write_model(model: SfmModel, out, *, overwrite: bool = False) -> tuple[Path, Path]:
+    """``out``/points.ply (the points, metres, the reference pair's left camera frame, with their grey)
+    and ``out``/poses.json (schema 1, kind ``uw_stereo.sfm_poses``: the reference pair, each registered
+    pair's 4x4 ``left_from_reference``, the point count and COLMAP's RMS in px); returns both paths."""
+    import json
+
+    from ..io.files import atomic_write_text
+    from ..io.ply import write_ply
+
+    out = Path(out)
+    write_ply(out / "points.ply", model.points, model.grey, overwrite=overwrite)
+    poses = {"schema_version": 1, "kind": "uw_stereo.sfm_poses", "reference_pair": model.reference,
+             "frame": "metres, the reference pair's left camera frame",
+             "left_from_reference": {k: v.tolist() for k, v in model.left_from_reference.items()},
+             "points": len(model.points), "colmap_rms_px": model.colmap_rms_px}
+    atomic_write_text(out / "poses.json", json.dumps(poses, indent=1) + "\n", overwrite=overwrite)
+    return out / "points.ply", out / "poses.json"

@@ -127,3 +127,17 @@ def triangulate(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3, 
     rms = np.full(len(ql), np.nan)
     rms[idx] = np.sqrt(np.mean(r**2, axis=-1))
     return Triangulation(X, cov, gap, rms, valid)
+
+
+def point_sigma(rig: StereoRig, tri: Triangulation, left_px, right_px) -> tuple[np.ndarray, bool]:
+    """Standard deviations (N, 3) m of the X, Y, Z (left camera frame) of ``tri``, the
+    :func:`triangulate` result of the ORIGINAL pixel pairs ``left_px``, ``right_px`` (N, 2): the pixel
+    noise's share (from ``tri.covariance``) and, where the rig carries the calibration's covariance,
+    the calibration's share, added in quadrature per coordinate; and whether that second share is in."""
+    from .uncertainty import calibration_sigma
+
+    sig = np.sqrt(np.diagonal(tri.covariance, axis1=1, axis2=2))
+    sig_cal = calibration_sigma(rig, lambda r: triangulate(r, left_px, right_px).points)
+    if sig_cal is None:
+        return sig, False
+    return np.sqrt(sig**2 + sig_cal**2), True

@@ -4,7 +4,7 @@ A refractive calibration stores the covariance of its global parameters in the r
 (``parameter_covariance``: ``names`` and ``matrix``, SI units; see calibration.refractive). Any
 measured quantity q(rig) then gets sigma^2 = J C J^T, with J = dq/dparameters from central
 differences: each parameter moved by +- its own sigma (the measurement is linear over that range).
-Parameter names: ``left.tilt_a``, ``left.tilt_b`` (port normal (a, b, 1) / |(a, b, 1)|), ``left.d_m``,
+Parameter names: ``left.tilt_a``, ``left.tilt_b`` (port normal (a, b, 1) / |(a, b, 1)|), ``left.interface_distance_m``,
 the same for ``right``, ``n_water``, ``rig.rx`` .. ``rig.rz`` (rotation vector of R, rad),
 ``rig.tx_m`` .. ``rig.tz_m``, ``left.fx`` .. ``left.k3`` and ``right.fx`` .. ``right.k3``.
 """
@@ -17,9 +17,12 @@ import numpy as np
 
 from ..errors import RigFileError
 from ..geometry.camera import PinholeCamera
+from ..geometry.poses import axis_angle_from_rotation, rotation_from_axis_angle
 from ..geometry.refractive import RefractiveCamera
 from ..geometry.rig import StereoRig
 
+#: names in rig files written before the port distance had one name everywhere
+LEGACY_NAMES = {"left.d_m": "left.interface_distance_m", "right.d_m": "right.interface_distance_m"}
 _INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 
 
@@ -32,6 +35,7 @@ def calibration_covariance(rig: StereoRig) -> tuple[list, np.ndarray] | None:
         names, C = list(data["names"]), np.array(data["matrix"], dtype=float)
     except (KeyError, TypeError, ValueError):
         raise RigFileError("metadata.parameter_covariance: expected names and a square matrix") from None
+    names = [LEGACY_NAMES.get(n, n) for n in names]
     if C.shape != (len(names), len(names)) or not np.all(np.isfinite(C)):
         raise RigFileError(f"metadata.parameter_covariance: a {len(names)}x{len(names)} finite matrix expected, "
                            f"got shape {C.shape}")
@@ -51,7 +55,7 @@ def _camera_with(cam: RefractiveCamera, key: str, delta: float) -> RefractiveCam
     port = cam.port
     if port is None:
         raise RigFileError(f"parameter {key}: the camera has no port")
-    if key == "d_m":
+    if key == "interface_distance_m":
         return replace(cam, port=replace(port, interface_distance_m=port.interface_distance_m + delta))
     n = port.normal
     a, b = n[0] / n[2], n[1] / n[2]
@@ -61,7 +65,6 @@ def _camera_with(cam: RefractiveCamera, key: str, delta: float) -> RefractiveCam
 
 def perturbed(rig: StereoRig, name: str, delta: float) -> StereoRig:
     """``rig`` with the parameter ``name`` (see the module docstring) moved by ``delta``."""
-    import cv2
 
     if name == "n_water":
         cams = [replace(c, port=replace(c.port, n_water=c.port.n_water + delta)) if c.port else c
@@ -70,9 +73,9 @@ def perturbed(rig: StereoRig, name: str, delta: float) -> StereoRig:
     if name.startswith("rig."):
         key = name[4:]
         if key in ("rx", "ry", "rz"):
-            v = cv2.Rodrigues(rig.R.copy())[0].ravel()
+            v = axis_angle_from_rotation(rig.R)
             v["xyz".index(key[1])] += delta
-            return replace(rig, R=cv2.Rodrigues(v)[0])
+            return replace(rig, R=rotation_from_axis_angle(v))
         T = rig.T.copy()
         T["xyz".index(key[1])] += delta
         return replace(rig, T=T)

@@ -10,7 +10,7 @@ exact inverses of each other (to rounding), whatever the object distance. Points
 distance land a little off their reference position; :func:`residual_map` measures how far.
 
 Virtual centre (``centre``):
-- ``"camera"``: the real camera's centre (seed 000);
+- ``"camera"``: the real camera's centre (the correction of [1], docs/references.md);
 - ``"best-fit"``: the point closest (least squares) to the rays in water of a grid of pixels, the
   Pinax-style virtual viewpoint; far smaller residuals for ports far from the lens.
 

@@ -1,0 +1,56 @@
+"""Command line of the uw-stereo core: ``python -m uw_stereo_addon <command> ...``.
+
+Commands (one module per group; the options they share are declared once, in options.py):
+
+- ``run PROJECT`` (project.py): the main job on a project folder: calibrate, correct, measure the
+  clicked lengths and heights, print the table (against ground truth where the project has it);
+- ``refraction-table RIG.json``, ``export-yaml RIG.json OUT.yaml``, ``water-index`` (rig.py): the
+  ports' image displacement over distance for any rig file; its pinhole parts as an OpenCV
+  FileStorage YAML; the refractive index of water from temperature, salinity and wavelength;
+- ``calibrate`` (calibrate.py): in-air and underwater refractive calibration from two stereo sets,
+  with a report;
+- ``correct`` (correct.py): corrected and rectified images of one pair or a whole set, with the
+  residual maps;
+- ``triangulate``, ``measure`` (measure.py): pixel pairs (CSV) -> 3-D points with sigma and
+  quality (CSV); pairs of points clicked in both images (CSV) -> lengths with sigma (CSV);
+- ``reconstruct``, ``sfm`` (reconstruct.py): the dense surface of one pair as a PLY mesh; several
+  pairs of a set into one model (COLMAP on the rectified images, exact points);
+- ``video-frames`` (video.py): frame pairs of two videos (offset given or found from a flash) ->
+  a stereo set.
+
+This is the top layer: it parses, calls the core and prints; no core module imports it. Errors in
+the input are reported in one line on stderr with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import UWStereoError
+from . import calibrate, correct, measure, project, reconstruct, rig, video
+
+#: the subcommands in the order ``--help`` lists them
+COMMANDS = (project.add_run, rig.add_refraction_table, rig.add_export_yaml, calibrate.add_calibrate,
+            correct.add_correct, measure.add_triangulate, measure.add_measure, reconstruct.add_reconstruct,
+            reconstruct.add_sfm, video.add_video_frames, rig.add_water_index)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of every command; each sets ``func``, the function that runs it."""
+    parser = argparse.ArgumentParser(prog="python -m uw_stereo_addon", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in COMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the command in ``argv`` (default: sys.argv[1:]); its exit status: 0, or 2 after a one-line
+    ``error: ...`` on stderr for an error in the input (argparse's own usage errors also exit 2)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except UWStereoError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2

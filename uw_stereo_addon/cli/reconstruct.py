@@ -1,0 +1,69 @@
+"""``reconstruct`` (the dense surface of one pair as a PLY mesh) and ``sfm`` (several pairs of a set
+into one model: COLMAP on the rectified images, points triangulated exactly)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import options
+
+
+def cmd_reconstruct(args) -> int:
+    import numpy as np
+
+    from ..geometry.rig import StereoRig
+    from ..io.ply import write_ply
+    from ..reconstruction.dense import reconstruct_files
+
+    rig = StereoRig.load_json(args.rig)
+    surface = reconstruct_files(rig, args.left, args.right, args.range, step_px=args.step, block_px=args.block,
+                                max_gap_mm=args.max_gap_mm)
+    write_ply(args.out, surface.points, surface.grey, surface.faces, overwrite=args.overwrite)
+    z = surface.points[:, 2]
+    print(f"{len(surface.points)} points, {len(surface.faces)} triangles at {z.min():.2f}-{z.max():.2f} m "
+          f"(disparities {surface.disparities[0]}-{surface.disparities[1]} px searched); ray gap median "
+          f"{np.median(surface.gap_m) * 1e3:.2f} mm; wrote {args.out}")
+    return 0
+
+
+def cmd_sfm(args) -> int:
+    import numpy as np
+
+    from ..geometry.rig import StereoRig
+    from ..imaging.imagesets import open_stereo_set
+    from ..reconstruction.sfm import prepare_output_folder, reconstruct_set, write_model
+
+    rig = StereoRig.load_json(args.rig)
+    stereo_set = open_stereo_set(args.set, args.pattern)
+    work_dir = prepare_output_folder(args.out, keep_colmap=args.keep_colmap, overwrite=args.overwrite)
+    print(f"{len(stereo_set)} pairs, distance range {args.range[0]:g}-{args.range[1]:g} m", flush=True)
+    model = reconstruct_set(rig, stereo_set, args.range, work_dir=work_dir, progress=lambda msg: print(msg, flush=True))
+    points, poses = write_model(model, Path(args.out), overwrite=args.overwrite)
+    print(f"{len(model.left_from_reference)} of {len(stereo_set)} pairs registered, {len(model.points)} points "
+          f"(COLMAP RMS {model.colmap_rms_px:.3f} px; ray gap median {np.median(model.gap_m) * 1e3:.2f} mm), "
+          f"reference pair {model.reference}; wrote {points} and {poses}")
+    return 0
+
+
+def add_reconstruct(sub) -> None:
+    matching = options.parser()
+    matching.add_argument("--step", type=int, default=2, help="a point every STEP rectified pixels (default 2)")
+    matching.add_argument("--block", type=int, default=5, help="matching block size, odd (px, default 5)")
+    matching.add_argument("--max-gap-mm", type=float, default=2.0, help="drop points whose rays pass farther apart")
+    options.command(sub, "reconstruct", "dense surface of one pair (semi-global matching on the rectified "
+                                        "pair, exact refractive triangulation) -> PLY mesh",
+                    cmd_reconstruct, options.rig(),
+                    options.left_right("left ORIGINAL image", "right ORIGINAL image", required=True),
+                    options.depth_range("distance range of the scene (m): sets the disparity search; narrower is "
+                                        "better"),
+                    matching, *options.outputs("output .ply (metres, left camera frame)", "replace an existing output"))
+
+
+def add_sfm(sub) -> None:
+    colmap = options.parser()
+    colmap.add_argument("--keep-colmap", action="store_true", help="keep COLMAP's workspace in OUT/colmap")
+    options.command(sub, "sfm", "several pairs into one model: COLMAP on the rectified images with the rig "
+                                "known, points triangulated exactly -> PLY + poses",
+                    cmd_sfm, options.rig(), *options.stereo_set(required=True),
+                    options.depth_range("distance range of the scene (m), for the rectification"), colmap,
+                    *options.outputs("output folder: points.ply, poses.json", "replace earlier outputs"))
