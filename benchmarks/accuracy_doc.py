@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import re
 import subprocess
@@ -263,8 +264,18 @@ def write_sections(texts: dict[str, str], stamps: dict[str, tuple[str, str]] | N
 
 
 def write_section(name: str, text: str, doc_path: Path = DOC) -> Path:
-    """Called by benchmark ``name`` with the markdown it wrote to benchmarks/results/<name>.md."""
+    """Rewrite the section of benchmark ``name`` with the markdown of benchmarks/results/<name>.md."""
     return write_sections({name: text}, doc_path=doc_path)
+
+
+def publish(name: str, md: str, data=None) -> Path:
+    """What benchmark ``name`` measured: benchmarks/results/<name>.md (and <name>.json with ``data``,
+    when given), written atomically, and its section of docs/accuracy.md; returns the results folder."""
+    if data is not None:
+        write_atomic(RESULTS / f"{name}.json", json.dumps(data, indent=1) + "\n")
+    write_atomic(RESULTS / f"{name}.md", md)
+    write_section(name, md)
+    return RESULTS
 
 
 def main(argv: list[str] | None = None) -> int:

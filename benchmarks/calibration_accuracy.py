@@ -29,7 +29,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
 
-from accuracy_doc import write_section  # noqa: E402
+from accuracy_doc import publish  # noqa: E402
 
 from uw_stereo_addon.calibration.air import calibrate_air  # noqa: E402
 from uw_stereo_addon.calibration.baselines import pinhole_underwater  # noqa: E402
@@ -209,13 +209,9 @@ def main():
                      f"{q['pinhole (a)']:.3f} | {t['joint']:.1f} / {t['two-step']:.1f} "
                      f"| {v['in air']} / {v['underwater']} / {v['bar']} |")
     table = "\n".join(lines)
-    out = REPO / "benchmarks" / "results"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "calibration_accuracy.json").write_text(json.dumps(results, indent=1) + "\n")
     md = (table + "\n\nMeasured by `python benchmarks/calibration_accuracy.py` on 1600x1200 Cycles renders "
           "(16 samples).\n")
-    (out / "calibration_accuracy.md").write_text(md)
-    write_section("calibration_accuracy", md)
+    out = publish("calibration_accuracy", md, results)
     plot(results, out / "calibration_accuracy.png")
     print(table)
 

@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from accuracy_doc import write_section  # noqa: E402
+from accuracy_doc import publish  # noqa: E402
 from calibration_accuracy import render_arguments  # noqa: E402
 
 from uw_stereo_addon.calibration.observations import detect_set  # noqa: E402
@@ -187,13 +187,9 @@ def main():
     results = [accuracy(work, h, args.samples) for h in args.housings]
     sp = speed()
     text = table(results, sp)
-    out = REPO / "benchmarks" / "results"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "correction.json").write_text(json.dumps({"accuracy": results, "speed": sp}, indent=1) + "\n")
     md = (text + f"\n\nMeasured by `python benchmarks/correction.py` on 1600x1200 Cycles renders ({args.samples} "
           f"samples), boards at {RANGE_M[0]:g}-{RANGE_M[1]:g} m, the renders' true rig.\n")
-    (out / "correction.md").write_text(md)
-    write_section("correction", md)
+    publish("correction", md, {"accuracy": results, "speed": sp})
     print(text)
 
 

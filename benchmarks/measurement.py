@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from accuracy_doc import write_section  # noqa: E402
+from accuracy_doc import publish  # noqa: E402
 from calibration_accuracy import HOUSINGS, bar_ends  # noqa: E402
 
 from uw_stereo_addon.geometry.poses import Pose  # noqa: E402
@@ -162,12 +162,9 @@ def main():
                              f"{m['within_0.5mm_pct']:.0f} % | {m['mean_sigma_mm']:.3f} | {m['z_spread']:.2f} "
                              f"| {offsets} |")
     table = "\n".join(lines)
-    out = REPO / "benchmarks" / "results"
-    (out / "measurement.json").write_text(json.dumps(results, indent=1) + "\n")
     md = (table + "\n\nMeasured by `python benchmarks/measurement.py` with the joint calibrations of "
           "benchmarks/calibration_accuracy.py (1600x1200 renders).\n")
-    (out / "measurement.md").write_text(md)
-    write_section("measurement", md)
+    publish("measurement", md, results)
     print(table)
 
 

@@ -13,7 +13,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"  # one core, before numpy is imported
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -25,7 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
 
-from accuracy_doc import write_section  # noqa: E402
+from accuracy_doc import publish  # noqa: E402
 
 from uw_stereo_addon import StereoRig  # noqa: E402
 from uw_stereo_addon.geometry.fermat import fermat_project  # noqa: E402
@@ -78,15 +77,11 @@ def main():
         lines.append(f"| {r['camera']} | {r['project_points_per_s']:.3g} | {r['fermat_points_per_s']:.3g} "
                      f"| {r['speed_ratio']:.0f}x | {r['project_max_error_px']:.1e} / {r['fermat_max_error_px']:.1e} |")
     table = "\n".join(lines)
-    out = REPO / "benchmarks" / "results"
-    out.mkdir(parents=True, exist_ok=True)
     meta = {"python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
             "cpu_count": os.cpu_count()}
-    (out / "projection_throughput.json").write_text(json.dumps({"rows": rows, "meta": meta}, indent=2) + "\n")
     md = (f"{table}\n\nMeasured by `python benchmarks/projection_throughput.py` "
           f"(numpy {meta['numpy']}, {meta['machine']}, one thread).\n")
-    (out / "projection_throughput.md").write_text(md)
-    write_section("projection_throughput", md)
+    publish("projection_throughput", md, {"rows": rows, "meta": meta})
     print(table)
 
 

@@ -30,7 +30,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
 
-from accuracy_doc import write_section  # noqa: E402
+from accuracy_doc import publish  # noqa: E402
 
 from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
 from uw_stereo_addon.imaging.imagesets import (
@@ -145,11 +145,8 @@ def main():
                      f"| {m['p95_abs_mm']:.2f} | {m['pair_position_error_max_mm']:.2f} | {m['colmap_rms_px']:.3f} "
                      f"| {m['seconds']:.0f} |")
     table = "\n".join(lines)
-    out = REPO / "benchmarks" / "results"
-    (out / "reconstruction.json").write_text(json.dumps({"dense": results, "model": models}, indent=1) + "\n")
     md = table + "\n\nMeasured by `python benchmarks/reconstruction.py`.\n"
-    (out / "reconstruction.md").write_text(md)
-    write_section("reconstruction", md)
+    publish("reconstruction", md, {"dense": results, "model": models})
     print(table)
 
 

@@ -25,7 +25,7 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
 sys.path.insert(0, str(REPO / "scripts"))
 
-from accuracy_doc import write_section  # noqa: E402
+from accuracy_doc import publish  # noqa: E402
 from dev_blender import enable_extension  # noqa: E402
 
 
@@ -93,14 +93,10 @@ def main():
     table = "\n".join(lines)
     meta = {"resolution": [w, h], "samples": args.samples, "poses": args.poses, "cpu_count": os.cpu_count(),
             "machine": platform.machine(), "blender": bpy.app.version_string}
-    out = REPO / "benchmarks" / "results"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "render_oracle.json").write_text(json.dumps({"rows": rows, "meta": meta}, indent=2) + "\n")
     md = (f"{table}\n\n{w}x{h}, Cycles {args.samples} samples on the CPU ({os.cpu_count()} cores), "
           f"{args.poses} board poses at 1-2.5 m, both cameras; measured by "
           f"`python benchmarks/render_oracle.py`.\n")
-    (out / "render_oracle.md").write_text(md)
-    write_section("render_oracle", md)
+    publish("render_oracle", md, {"rows": rows, "meta": meta})
     print(table)
 
 

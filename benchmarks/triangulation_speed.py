@@ -16,7 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from accuracy_doc import write_section  # noqa: E402
+from accuracy_doc import publish  # noqa: E402
 from projection_throughput import best_time  # noqa: E402
 
 from uw_stereo_addon.geometry.examples import example_rig  # noqa: E402
@@ -54,8 +54,7 @@ def main():
              f"{np.max(np.abs(triangulate(rig, pl[:1000], pr[:1000]).points - X[:1000])):.1e} m."]
     text = "\n".join(lines)
     md = text + "\n\nMeasured by `python benchmarks/triangulation_speed.py` (numpy, one OpenCV thread).\n"
-    (REPO / "benchmarks" / "results" / "triangulation_speed.md").write_text(md)
-    write_section("triangulation_speed", md)
+    publish("triangulation_speed", md)
     print(text)
 
 

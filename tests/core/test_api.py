@@ -25,7 +25,7 @@ def documented_script() -> str:
 
 
 def test_the_documented_script_is_short():
-    assert len(documented_script().strip().splitlines()) <= 26
+    assert len([line for line in documented_script().splitlines() if line.strip()]) <= 25
 
 
 @pytest.mark.slow

@@ -17,7 +17,7 @@ def cmd_reconstruct(args) -> int:
 
     rig = StereoRig.load_json(args.rig)
     surface = reconstruct_files(rig, args.left, args.right, args.range, step_px=args.step, block_px=args.block,
-                                max_gap_mm=args.max_gap_mm)
+                                max_gap_m=args.max_gap_mm * 1e-3)
     write_ply(args.out, surface.points, surface.grey, surface.faces, overwrite=args.overwrite)
     z = surface.points[:, 2]
     print(f"{len(surface.points)} points, {len(surface.faces)} triangles at {z.min():.2f}-{z.max():.2f} m "

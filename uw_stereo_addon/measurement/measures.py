@@ -223,11 +223,11 @@ def check_clicks(rig: StereoRig, left_px, right_px, *, max_curve_px: float = 3.0
     return warnings
 
 
-def quality_problems(m: Measurement, *, max_gap_mm: float = 0.0, max_sigma_pct: float = 0.0) -> list[str]:
+def quality_problems(m: Measurement, *, max_gap_m: float = 0.0, max_sigma_pct: float = 0.0) -> list[str]:
     """Why ``m`` fails the quality filters (0 switches a filter off); empty when it passes."""
     problems = []
-    if max_gap_mm > 0 and m.max_gap_m * 1e3 > max_gap_mm:
-        problems.append(f"the rays of a point pass {m.max_gap_m * 1e3:.1f} mm apart (filter: {max_gap_mm:g} mm)")
+    if max_gap_m > 0 and m.max_gap_m > max_gap_m:
+        problems.append(f"the rays of a point pass {m.max_gap_m * 1e3:.1f} mm apart (filter: {max_gap_m * 1e3:g} mm)")
     if max_sigma_pct > 0 and m.relative_sigma * 100 > max_sigma_pct:
         problems.append(f"sigma is {m.relative_sigma * 100:.2f} % of the length (filter: {max_sigma_pct:g} %)")
     return problems

@@ -80,13 +80,13 @@ def grid_faces(index: np.ndarray, depth: np.ndarray, max_jump: float) -> np.ndar
 
 
 def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray, right_image: np.ndarray, *,
-                     step_px: int = 2, block_px: int = 5, max_gap_mm: float = 2.0, max_jump: float = 0.05,
+                     step_px: int = 2, block_px: int = 5, max_gap_m: float = 0.002, max_jump: float = 0.05,
                      min_contrast: float = 3.0) -> DenseSurface:
     """The dense surface of one ORIGINAL image pair (grey or BGR, the calibrated size).
 
     ``maps``: the :class:`..rectification.images.StereoMaps` of ``rectification``; ``step_px``: a point
     every so many rectified pixels; ``block_px``: SGBM's block (odd); points whose rays pass farther
-    apart than ``max_gap_mm`` or that lie outside the rectification's distance range (+-25 %) are
+    apart than ``max_gap_m`` or that lie outside the rectification's distance range (+-25 %) are
     dropped, and so are points whose patch (2 blocks wide) has a grey-level standard deviation below
     ``min_contrast`` in either image (nothing to match there); ``max_jump``: faces only where
     neighbouring depths differ by less than this fraction."""
@@ -127,7 +127,7 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     near, far = rectification.depth_range_m
     z = tri.points[:, 2]
     with np.errstate(invalid="ignore"):
-        keep = tri.valid & (tri.gap <= max_gap_mm * 1e-3) & (z > 0.8 * near) & (z < 1.25 * far)
+        keep = tri.valid & (tri.gap <= max_gap_m) & (z > 0.8 * near) & (z < 1.25 * far)
     sel, ql, X, gap = sel[keep], ql[keep], tri.points[keep], tri.gap[keep]
     if len(sel) == 0:
         raise ReconstructionError("every match failed the checks (ray gap, distance range): widen the range or "
@@ -146,7 +146,7 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
 def reconstruct_files(rig, left_path, right_path, depth_range_m, **settings) -> DenseSurface:
     """:func:`reconstruct_pair` of two ORIGINAL image files of the calibrated ``rig`` (a
     :class:`StereoRig`) for a scene within ``depth_range_m`` (near, far) m, rectified for that range;
-    ``settings`` as :func:`reconstruct_pair` takes them (``step_px``, ``block_px``, ``max_gap_mm``, ...).
+    ``settings`` as :func:`reconstruct_pair` takes them (``step_px``, ``block_px``, ``max_gap_m``, ...).
     Raises :class:`UWStereoError` where the images are not the calibrated size."""
     from ..imaging.imagesets import load_grey, single_pair
     from ..rectification.correction import rectify
