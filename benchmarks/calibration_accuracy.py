@@ -39,7 +39,7 @@ from uw_stereo_addon.calibration.selfcal import self_calibrate  # noqa: E402
 from uw_stereo_addon.geometry.examples import example_rig  # noqa: E402
 from uw_stereo_addon.imaging.imagesets import load_grey, read_stereo_set  # noqa: E402
 from uw_stereo_addon.imaging.targets import parse_target  # noqa: E402
-from uw_stereo_addon.measurement.measures import refine_saddle  # noqa: E402
+from uw_stereo_addon.measurement.clicks import refine_saddle  # noqa: E402
 from uw_stereo_addon.reconstruction.triangulation import triangulate_midpoint  # noqa: E402
 
 HOUSINGS = ("thin_close", "thick_far")

@@ -33,10 +33,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
 from accuracy_doc import publish  # noqa: E402
 
 from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
-from uw_stereo_addon.imaging.imagesets import (
-    load_grey,  # noqa: E402
-    read_stereo_set,  # noqa: E402
-)
+from uw_stereo_addon.imaging.imagesets import load_grey, read_stereo_set  # noqa: E402
 from uw_stereo_addon.imaging.specimens import Specimens, Surface  # noqa: E402
 from uw_stereo_addon.reconstruction.dense import disparity_search, reconstruct_pair  # noqa: E402
 from uw_stereo_addon.reconstruction.sfm import reconstruct_set  # noqa: E402

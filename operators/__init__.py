@@ -8,6 +8,7 @@ from . import (
     correct_ops,
     import_ops,
     measure_ops,
+    model_ops,
     overlay,
     preferences,
     properties,
@@ -17,7 +18,7 @@ from . import (
 )
 
 classes = (properties.classes + import_ops.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
-           + reconstruct_ops.classes + measure_ops.classes + click_tool.classes + preferences.classes)
+           + reconstruct_ops.classes + measure_ops.classes + model_ops.classes + click_tool.classes + preferences.classes)
 
 
 def register():

@@ -6,8 +6,10 @@ from pathlib import Path
 
 import bpy
 
-from ..uw_stereo_addon import StereoRig, UWStereoError
+from ..uw_stereo_addon import StereoRig
 from .cli_job import CliJobOperator
+from .errors import reports_errors
+from .names import CALIBRATION_TEXT
 from .rig_store import store_rig, stored_rig_text
 
 
@@ -41,16 +43,13 @@ class UWSTEREO_OT_calibrate(CliJobOperator, bpy.types.Operator):
             return None
         return calibrate_command(context.scene.uw_stereo) + (["--overwrite"] if self.overwrite else [])
 
+    @reports_errors(also=(OSError,), prefix="the calibration ran but its outputs cannot be read: ")
     def done(self, context, lines):
         out = Path(bpy.path.abspath(context.scene.uw_stereo.calibration_dir))
-        try:
-            rig = StereoRig.load_json(out / "rig.json")
-            text = (out / "report.md").read_text(encoding="utf-8")
-        except (UWStereoError, OSError) as e:
-            self.report({'ERROR'}, f"the calibration ran but its outputs cannot be read: {e}")
-            return {'CANCELLED'}
+        rig = StereoRig.load_json(out / "rig.json")
+        text = (out / "report.md").read_text(encoding="utf-8")
         store_rig(context.scene, rig)
-        report = bpy.data.texts.get("UW Stereo Calibration.md") or bpy.data.texts.new("UW Stereo Calibration.md")
+        report = bpy.data.texts.get(CALIBRATION_TEXT) or bpy.data.texts.new(CALIBRATION_TEXT)
         report.from_string(text)
         self.report({'INFO'}, f"Calibrated; rig stored in the scene, report in text '{report.name}'")
         return {'FINISHED'}

@@ -3,8 +3,9 @@
 :class:`CliJobOperator` is the base of the operators that do long work through the CLI (Blender's
 own Python, sys.executable, with this process's sys.path so it sees the bundled wheels): it shows
 the command's output lines in the area header as progress, cancels with Esc (the subprocess is
-ended), and reports the command's ``error:`` line when it fails. Headless (bpy.app.background) it
-waits for the subprocess and prints its output. Subclasses give :meth:`command` and :meth:`done`.
+ended), and reports the command's ``error:`` line when it fails, as it reports a UWStereoError
+that :meth:`command` or :meth:`done` raises (errors.reports_errors). Headless (bpy.app.background)
+it waits for the subprocess and prints its output. Subclasses give :meth:`command` and :meth:`done`.
 """
 
 import os
@@ -19,6 +20,7 @@ from pathlib import Path
 import bpy
 
 from ..uw_stereo_addon import UWStereoError
+from .errors import reports_errors
 from .rig_store import load_stored_rig
 
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # holds uw_stereo_addon/
@@ -34,7 +36,8 @@ class CliJobOperator:
     _lines = None
 
     def command(self, context) -> list[str] | None:
-        """The CLI arguments after ``-m uw_stereo_addon``, or None after reporting why not."""
+        """The CLI arguments after ``-m uw_stereo_addon``; None after reporting why not, or raises
+        UWStereoError with the reason."""
         raise NotImplementedError
 
     def done(self, context, lines: list[str]) -> set:
@@ -53,24 +56,19 @@ class CliJobOperator:
             self._scratch = None
 
     def scene_rig(self, context, near: float, far: float, output: str = ""):
-        """The scene's rig for a job over ``near``-``far`` m writing to ``output``, or None after
-        reporting why not: a reversed range, a '//' output folder in a file never saved, no rig."""
+        """The scene's rig for a job over ``near``-``far`` m writing to ``output``; raises
+        UWStereoError why not: a reversed range, a '//' output folder in a file never saved, no rig."""
         if not near < far:
-            self.report({'ERROR'}, f"Near ({near:g} m) must be less than Far ({far:g} m)")
-            return None
+            raise UWStereoError(f"Near ({near:g} m) must be less than Far ({far:g} m)")
         if output.startswith("//") and not bpy.data.filepath:
-            self.report({'ERROR'}, "Save the .blend first (the output folder is relative to it) or give an absolute folder")
-            return None
-        try:
-            return load_stored_rig(context.scene)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return None
+            raise UWStereoError("Save the .blend first (the output folder is relative to it) or give an absolute folder")
+        return load_stored_rig(context.scene)
 
     @classmethod
     def job_running(cls) -> bool:
         return cls._process is not None
 
+    @reports_errors
     def execute(self, context):
         args = self.command(context)
         if args is None:

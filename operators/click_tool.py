@@ -11,7 +11,8 @@ import numpy as np
 from gpu_extras.batch import batch_for_shader
 
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.measurement.measures import epipolar_curve
+from ..uw_stereo_addon.measurement.clicks import epipolar_curve
+from .errors import reports_errors
 from .rig_store import load_stored_rig
 
 
@@ -53,14 +54,11 @@ class UWSTEREO_OT_click_points(bpy.types.Operator):
         return (context.area is not None and context.area.type == 'IMAGE_EDITOR' and bool(s.click_left_image)
                 and bool(s.click_right_image) and s.rig_text in bpy.data.texts)
 
+    @reports_errors(also=(RuntimeError,))
     def invoke(self, context, event):
         s = context.scene.uw_stereo
-        try:
-            self.rig = load_stored_rig(context.scene)
-            self.images = [_load(s.click_left_image), _load(s.click_right_image)]
-        except (UWStereoError, RuntimeError) as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        self.rig = load_stored_rig(context.scene)
+        self.images = [_load(s.click_left_image), _load(s.click_right_image)]
         for image in self.images:
             if tuple(image.size) != tuple(self.rig.left.image_size):
                 self.report({'ERROR'}, f"{image.name} is {image.size[0]}x{image.size[1]} px, the calibration is for "

@@ -10,9 +10,8 @@ from pathlib import Path
 import bpy
 
 from .cli_job import CliJobOperator
-
-PREVIEW_IMAGE = "UW Stereo Rectified Preview"
-RECTIFICATION_TEXT = "UW Stereo Rectification.json"
+from .errors import reports_errors
+from .names import PREVIEW_IMAGE, RECTIFICATION_TEXT
 
 
 def images_folder(s) -> str:
@@ -36,8 +35,6 @@ class UWSTEREO_OT_correct(CliJobOperator, bpy.types.Operator):
     def command(self, context):
         s = context.scene.uw_stereo
         rig = self.scene_rig(context, s.correct_near, s.correct_far, s.corrected_dir)
-        if rig is None:
-            return None
         rig_file = self.private_rig_file(rig)
         folder = Path(images_folder(s))
         if s.correct_pair:
@@ -48,14 +45,11 @@ class UWSTEREO_OT_correct(CliJobOperator, bpy.types.Operator):
                 "--centre", s.correct_centre, "--alpha", f"{s.correct_alpha:g}",
                 "--out", bpy.path.abspath(s.corrected_dir)] + (["--overwrite"] if self.overwrite else [])
 
+    @reports_errors(also=(OSError, json.JSONDecodeError), prefix="the correction ran but its outputs cannot be read: ")
     def done(self, context, lines):
         out = Path(bpy.path.abspath(context.scene.uw_stereo.corrected_dir))
-        try:
-            rectification = json.loads((out / "rectification.json").read_text(encoding="utf-8"))
-            summary = json.loads((out / "correction.json").read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as e:
-            self.report({'ERROR'}, f"the correction ran but its outputs cannot be read: {e}")
-            return {'CANCELLED'}
+        rectification = json.loads((out / "rectification.json").read_text(encoding="utf-8"))
+        summary = json.loads((out / "correction.json").read_text(encoding="utf-8"))
         text = bpy.data.texts.get(RECTIFICATION_TEXT) or bpy.data.texts.new(RECTIFICATION_TEXT)
         text.from_string(json.dumps(rectification, indent=1) + "\n")
         image = bpy.data.images.get(PREVIEW_IMAGE)

@@ -11,6 +11,7 @@ from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.imaging.imagesets import pair_by_pattern, read_stereo_set
 from ..uw_stereo_addon.imaging.pairing import pair_by_index, pair_by_time
 from ..uw_stereo_addon.imaging.video import extract_pairs, flash_offset
+from .errors import reports_errors
 
 
 def _load_image(path: Path, pack: bool):
@@ -55,13 +56,10 @@ class UWSTEREO_OT_import_set(bpy.types.Operator):
     bl_label = "Import Stereo Set"
     bl_options = {'REGISTER', 'UNDO'}
 
+    @reports_errors
     def execute(self, context):
         s = context.scene.uw_stereo
-        try:
-            stereo_set, unpaired, note = pair_images(s)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        stereo_set, unpaired, note = pair_images(s)
         try:  # every image first: an unreadable one leaves the previous import as it was
             for left, right in zip(stereo_set.left_paths, stereo_set.right_paths):
                 _load_image(left, s.import_pack)

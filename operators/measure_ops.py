@@ -1,7 +1,8 @@
 """Measurement operators: lengths and heights from points clicked in both images of a pair (each
 operator also runs headless with its inputs as properties), the measurement list kept in the
 .blend, CSV export, and a 3-D polyline per measurement in the collection "UW Measurements" (placed
-in the left camera's frame "UW Left Frame" when the rig is built)."""
+in the left camera's frame "UW Left Frame" when the rig is built). The measurements on a model
+(selected vertices) are in model_ops."""
 
 import hashlib
 import json
@@ -15,21 +16,15 @@ from mathutils import Matrix
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.imaging.imagesets import load_grey, single_pair
 from ..uw_stereo_addon.io.tables import write_table
-from ..uw_stereo_addon.measurement.measures import (
-    check_clicks,
-    epipolar_curve,
-    fit_plane,
-    measure_height,
-    measure_polyline,
-    quality_problems,
-    refine_along_curve,
-)
+from ..uw_stereo_addon.measurement.clicks import check_clicks
+from ..uw_stereo_addon.measurement.measures import measure_height, measure_polyline, quality_problems
 from ..uw_stereo_addon.measurement.photometric import refine_height
-from ..uw_stereo_addon.project.config import DEFAULT_PIXEL_SIGMA_PX
+from ..uw_stereo_addon.project.clicks import match_along_curves
+from ..uw_stereo_addon.project.config import CURVE_RANGE_M, DEFAULT_PIXEL_SIGMA_PX
+from .errors import reports_errors
+from .names import LEFT_FRAME, MEASUREMENTS
 from .rig_store import load_stored_rig, stored_rig_text
 
-COLLECTION = "UW Measurements"
-CURVE_RANGE_M = (0.1, 30.0)  # where a clicked point may be: the epipolar curve is searched over it
 CSV_COLUMNS = ("label", "kind", "source", "left_image", "right_image", "value_mm", "sigma_mm", "sigma_pixels_mm",
                "sigma_calibration_mm", "range_m", "gap_mm", "reprojection_px", "pixels", "points_m")
 
@@ -66,16 +61,16 @@ def measurement_problems(scene, item) -> list[str]:
 
 
 def _show(item, points: np.ndarray) -> None:
-    """The measurement as a polyline object in COLLECTION, in the left camera's frame."""
-    coll = bpy.data.collections.get(COLLECTION)
+    """The measurement as a polyline object in the collection MEASUREMENTS, in the left camera's frame."""
+    coll = bpy.data.collections.get(MEASUREMENTS)
     if coll is None:
-        coll = bpy.data.collections.new(COLLECTION)
+        coll = bpy.data.collections.new(MEASUREMENTS)
         bpy.context.scene.collection.children.link(coll)
     mesh = bpy.data.meshes.new(item.label)
     mesh.from_pydata([tuple(map(float, p)) for p in points], [(i, i + 1) for i in range(len(points) - 1)], [])
     obj = bpy.data.objects.new(item.label, mesh)
     coll.objects.link(obj)
-    frame = bpy.data.objects.get("UW Left Frame")
+    frame = bpy.data.objects.get(LEFT_FRAME)
     if frame is not None:
         obj.parent = frame
         obj.matrix_parent_inverse = Matrix.Identity(4)
@@ -116,13 +111,9 @@ class _ClickInputs:
                 raise UWStereoError("refining the clicks needs the left and right images")
             left, right = load_grey(bpy.path.abspath(self.left_image)), load_grey(bpy.path.abspath(self.right_image))
         if self.refine:
-            for k in range(len(q)):
-                curve = epipolar_curve(rig, q[k, :2], CURVE_RANGE_M)
-                found, score = refine_along_curve(left, right, q[k, :2], curve, q[k, 2:])
-                if score < 0.7:
-                    warnings.append(f"point {k + 1}: the best match along the curve correlates only {score:.2f}; "
-                                    f"check the right click")
-                q[k, 2:] = found
+            q[:, 2:], weak = match_along_curves(rig, left, right, q[:, :2], q[:, 2:], range(len(q)))
+            warnings += [f"point {k + 1}: the best match along the curve correlates only {score:.2f}; check the "
+                         f"right click" for k, score in weak]
         if self._fits_images():
             ql, qr, fitted = refine_height(rig, left, right, q[:, :2], q[:, 2:])
             q, warnings = np.hstack([ql, qr]), warnings + fitted
@@ -147,13 +138,9 @@ class _ClickInputs:
 
     def _measured(self, context, measure):
         """(clicks (N, 4), measure(rig, left px, right px, pixel_sigma=...)), the warnings reported;
-        (None, None) after reporting the error."""
-        try:
-            rig, q, warnings = self._inputs(context)
-            result = measure(rig, q[:, :2], q[:, 2:], pixel_sigma=self._sigmas(context, len(q)))
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return None, None
+        raises UWStereoError with the reason."""
+        rig, q, warnings = self._inputs(context)
+        result = measure(rig, q[:, :2], q[:, 2:], pixel_sigma=self._sigmas(context, len(q)))
         for w in warnings:
             self.report({'WARNING'}, w)
         return q, result
@@ -182,12 +169,11 @@ class UWSTEREO_OT_measure_length(_ClickInputs, bpy.types.Operator):
     bl_label = "Measure Length"
     bl_options = {'REGISTER', 'UNDO'}
 
+    @reports_errors
     def execute(self, context):
         s = context.scene.uw_stereo
         q, m = self._measured(context, measure_polyline)
-        if m is None:
-            return {'CANCELLED'}
-        problems = quality_problems(m, max_gap_mm=s.max_gap_mm, max_sigma_pct=s.max_sigma_pct)
+        problems = quality_problems(m, max_gap_m=s.max_gap_mm * 1e-3, max_sigma_pct=s.max_sigma_pct)
         if problems:
             self.report({'ERROR'}, "Rejected by the quality filter: " + "; ".join(problems) + " (nothing stored)")
             return {'CANCELLED'}
@@ -212,10 +198,9 @@ class UWSTEREO_OT_measure_height(_ClickInputs, bpy.types.Operator):
     def _fits_images(self) -> bool:
         return self.fit_images
 
+    @reports_errors
     def execute(self, context):
         q, h = self._measured(context, measure_height)
-        if h is None:
-            return {'CANCELLED'}
         item = self._store(context, 'HEIGHT', h.height_m, h.sigma_m, h.sigma_pixels_m, h.sigma_calibration_m, q,
                            np.array([h.top, h.foot]), h.max_gap_m, h.max_reprojection_px)
         self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} +- {item.sigma_mm:.2f} mm above a base plane "
@@ -264,6 +249,7 @@ class UWSTEREO_OT_export_measurements(bpy.types.Operator):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
 
+    @reports_errors
     def execute(self, context):
         items = list(context.scene.uw_stereo.measurements)
         columns = {c: [] for c in CSV_COLUMNS}
@@ -277,124 +263,11 @@ class UWSTEREO_OT_export_measurements(bpy.types.Operator):
                     columns[c].append("")  # not known (a model measurement, or a rig without covariance)
                 else:
                     columns[c].append(getattr(item, c))
-        try:
-            write_table(bpy.path.abspath(self.filepath), {c: np.array(v, dtype=object) for c, v in columns.items()},
-                        overwrite=self.overwrite)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        write_table(bpy.path.abspath(self.filepath), {c: np.array(v, dtype=object) for c, v in columns.items()},
+                    overwrite=self.overwrite)
         self.report({'INFO'}, f"Wrote {len(items)} measurement(s) to {self.filepath}")
         return {'FINISHED'}
 
 
 classes = (UWSTEREO_OT_measure_length, UWSTEREO_OT_measure_height, UWSTEREO_OT_remove_measurement,
            UWSTEREO_OT_export_measurements)
-
-
-# ---------------------------------------------------------------------- on the model
-def selected_points(context) -> tuple[object, np.ndarray]:
-    """The active mesh object and its selected vertices (N, 3) in world coordinates (m), in the order
-    they were selected where Blender knows it (edit mode), else by index."""
-    import bmesh
-
-    obj = context.active_object
-    if obj is None or obj.type != 'MESH':
-        raise UWStereoError("select a mesh (recovered points or a stereo mesh) and its vertices to measure on")
-    if obj.mode == 'EDIT':
-        bm = bmesh.from_edit_mesh(obj.data)
-        ordered = [v for v in bm.select_history if isinstance(v, bmesh.types.BMVert)]
-        rest = [v for v in bm.verts if v.select and v not in ordered]
-        cos = [v.co for v in ordered + rest]
-    else:
-        cos = [v.co for v in obj.data.vertices if v.select]
-    # world coordinates (the object's scale and parents applied), metres as Blender's units are
-    return obj, np.array([tuple(obj.matrix_world @ co) for co in cos]).reshape(-1, 3)
-
-
-def _store_model(context, kind, label, obj, value_m, points) -> object:
-    s = context.scene.uw_stereo
-    item = s.measurements.add()
-    item.label, item.kind, item.uid, item.source = label, kind, uuid.uuid4().hex, obj.name
-    item.value_mm, item.sigma_mm, item.sigma_pixels_mm, item.sigma_calibration_mm = value_m * 1e3, 0.0, 0.0, -1.0
-    item.points_json = json.dumps(np.asarray(points).tolist())
-    item.range_m = float(np.mean(np.linalg.norm(points, axis=1)))
-    item.rig_digest = rig_digest(context.scene)
-    s.active_measurement = len(s.measurements) - 1
-    return item
-
-
-class UWSTEREO_OT_model_length(bpy.types.Operator):
-    """Length of the polyline through the selected vertices of the active mesh (selection order)"""
-
-    bl_idname = "uw_stereo.model_length"
-    bl_label = "Length on Model"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    def execute(self, context):
-        try:
-            obj, pts = selected_points(context)
-            if len(pts) < 2:
-                raise UWStereoError(f"select 2 or more vertices, got {len(pts)}")
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
-        length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-        item = _store_model(context, 'LENGTH', f"Model length {len(context.scene.uw_stereo.measurements) + 1}",
-                            obj, length, pts)
-        self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} mm through {len(pts)} vertices of {obj.name}")
-        return {'FINISHED'}
-
-
-class UWSTEREO_OT_model_plane(bpy.types.Operator):
-    """Fit a plane to the selected vertices (residual statistics); it becomes the base plane for heights"""
-
-    bl_idname = "uw_stereo.model_plane"
-    bl_label = "Fit Base Plane"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    def execute(self, context):
-        try:
-            obj, pts = selected_points(context)
-            plane = fit_plane(pts)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
-        s = context.scene.uw_stereo
-        s.base_plane, s.base_plane_object = (*plane.normal, plane.d), obj.name
-        item = _store_model(context, 'PLANE', f"Plane {len(s.measurements) + 1}", obj, plane.rms_m, pts)
-        self.report({'INFO'}, f"{item.label}: {plane.count} points, residual RMS {plane.rms_m * 1e3:.3f} mm, mean "
-                              f"{plane.mean_abs_m * 1e3:.3f} mm, max {plane.max_abs_m * 1e3:.3f} mm")
-        return {'FINISHED'}
-
-
-class UWSTEREO_OT_model_heights(bpy.types.Operator):
-    """Heights of the selected vertices above the base plane (fitted before on the same object)"""
-
-    bl_idname = "uw_stereo.model_heights"
-    bl_label = "Heights Above Plane"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    def execute(self, context):
-        s = context.scene.uw_stereo
-        try:
-            obj, pts = selected_points(context)
-            if not s.base_plane_object or not any(s.base_plane[:3]):
-                raise UWStereoError("fit a base plane first (select base vertices, Fit Base Plane)")
-            if s.base_plane_object != obj.name:
-                raise UWStereoError(f"the base plane was fitted on '{s.base_plane_object}', not on '{obj.name}'")
-            if len(pts) == 0:
-                raise UWStereoError("select the vertices whose heights to measure")
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
-        n, d = np.array(s.base_plane[:3]), s.base_plane[3]
-        h = pts @ n - d
-        top = int(np.argmax(np.abs(h)))
-        item = _store_model(context, 'HEIGHT', f"Model height {len(s.measurements) + 1}", obj, abs(float(h[top])),
-                            np.array([pts[top], pts[top] - h[top] * n]))
-        self.report({'INFO'}, f"{item.label}: highest {item.value_mm:.2f} mm, mean {np.mean(np.abs(h)) * 1e3:.2f} mm "
-                              f"over {len(pts)} vertices")
-        return {'FINISHED'}
-
-
-classes += (UWSTEREO_OT_model_length, UWSTEREO_OT_model_plane, UWSTEREO_OT_model_heights)

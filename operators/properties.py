@@ -2,6 +2,8 @@
 
 import bpy
 
+from .names import RIG_TEXT
+
 
 class UWSTEREO_PG_measurement(bpy.types.PropertyGroup):
     """One measurement, kept in the .blend with everything needed to check or redo it."""
@@ -42,7 +44,7 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     rig_text: bpy.props.StringProperty(
         name="Rig Text",
         description="Text datablock holding the scene's stereo rig as JSON (survives save and reload)",
-        default="UW Stereo Rig.json",
+        default=RIG_TEXT,
     )
     table_distances: bpy.props.StringProperty(
         name="Distances (m)",
@@ -138,7 +140,7 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     correct_centre: bpy.props.EnumProperty(
         name="Virtual Centre", default='best-fit',
         items=[('best-fit', "Best Fit", "Virtual pinhole at the point closest to the rays in water (smallest residuals)"),
-               ('camera', "Camera", "Virtual pinhole at the camera centre (seed 000's reference-distance correction)")])
+               ('camera', "Camera", "Virtual pinhole at the camera centre (the reference-distance correction of [1], docs/references.md)")])
     correct_alpha: bpy.props.FloatProperty(name="Keep Borders", default=0.0, min=0.0, max=1.0,
                                            description="0: only valid pixels in the rectified images; 1: every "
                                                        "original pixel kept (black borders)")

@@ -12,9 +12,10 @@ from mathutils import Matrix
 
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.io.ply import read_ply
+from . import names
 from .cli_job import CliJobOperator
-
-COLLECTION = "UW Reconstruction"
+from .errors import reports_errors
+from .names import LEFT_FRAME, RECONSTRUCTION
 
 
 def set_name(pair) -> str:
@@ -24,18 +25,13 @@ def set_name(pair) -> str:
     return folder.parent.name if folder.name in ("left", "right") else folder.name
 
 
-def surface_name(set_label: str, pair_name: str) -> str:
-    """The mesh object of a pair's surface (the operator and the main job give the same name)."""
-    return f"UW Surface {set_label} {Path(pair_name).stem}"
-
-
 def _output(s, relative: Path) -> Path:
     """An absolute output path under the scene's reconstruction folder (the CLI runs elsewhere)."""
     return (Path(bpy.path.abspath(s.reconstruct_dir)) / relative).resolve()
 
 
 def add_surface(scene, name: str, path: Path, vertices, faces):
-    """The surface as the mesh object ``name`` in COLLECTION, in the left camera's frame (an object of
+    """The surface as the mesh object ``name`` in the collection RECONSTRUCTION, in the left camera's frame (an object of
     that name, the same pair's older surface, is replaced)."""
     old = bpy.data.objects.get(name)
     if old is not None:
@@ -55,12 +51,12 @@ def add_surface(scene, name: str, path: Path, vertices, faces):
     mesh.update(calc_edges=True)
     mesh.validate()
     obj = bpy.data.objects.new(name, mesh)
-    coll = bpy.data.collections.get(COLLECTION)
+    coll = bpy.data.collections.get(RECONSTRUCTION)
     if coll is None:
-        coll = bpy.data.collections.new(COLLECTION)
+        coll = bpy.data.collections.new(RECONSTRUCTION)
         scene.collection.children.link(coll)
     coll.objects.link(obj)
-    frame = bpy.data.objects.get("UW Left Frame")
+    frame = bpy.data.objects.get(LEFT_FRAME)
     if frame is not None:
         obj.parent = frame
         obj.matrix_parent_inverse = Matrix.Identity(4)
@@ -85,12 +81,10 @@ class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
     def command(self, context):
         s = context.scene.uw_stereo
         rig = self.scene_rig(context, s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir)
-        if rig is None:
-            return None
         pair = s.pairs[s.active_pair]
         # fixed now: the user may change the active pair or the folder while the job runs
         self._path = _output(s, Path(set_name(pair)) / (Path(pair.name).stem + ".ply"))
-        self._name = surface_name(set_name(pair), pair.name)
+        self._name = names.surface(set_name(pair), pair.name)
         overwrite = self.overwrite or s.reconstruct_overwrite
         if self._path.exists() and not overwrite:
             self.report({'ERROR'}, f"{self._path} exists already: tick Replace Existing to make it again")
@@ -101,13 +95,10 @@ class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
                 "--range", f"{s.reconstruct_near:g}", f"{s.reconstruct_far:g}", "--step", str(s.reconstruct_step),
                 "--out", str(self._path)] + (["--overwrite"] if overwrite else [])
 
+    @reports_errors(also=(OSError,), prefix="the reconstruction ran but its surface cannot be read: ")
     def done(self, context, lines):
         path, name = self._path, self._name
-        try:
-            vertices, faces = read_ply(path)
-        except (OSError, UWStereoError) as e:
-            self.report({'ERROR'}, f"the reconstruction ran but its surface cannot be read: {e}")
-            return {'CANCELLED'}
+        vertices, faces = read_ply(path)
         add_surface(context.scene, name, path, vertices, faces)
         self.report({'INFO'}, f"{name}: {len(vertices)} points, {len(faces)} triangles ({path})")
         return {'FINISHED'}
@@ -143,13 +134,7 @@ class UWSTEREO_OT_reconstruct_set(CliJobOperator, bpy.types.Operator):
     def command(self, context):
         s = context.scene.uw_stereo
         rig = self.scene_rig(context, s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir)
-        if rig is None:
-            return None
-        try:
-            folder, pattern = set_folder(s)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return None
+        folder, pattern = set_folder(s)
         self._out = _output(s, Path(f"model_{Path(folder).name}"))  # fixed now, as the job may outlive the settings
         overwrite = self.overwrite or s.reconstruct_overwrite
         if (self._out / "points.ply").exists() and not overwrite:
@@ -159,14 +144,11 @@ class UWSTEREO_OT_reconstruct_set(CliJobOperator, bpy.types.Operator):
         return ["sfm", "--rig", rig_file, "--set", folder, *pattern, "--range", f"{s.reconstruct_near:g}",
                 f"{s.reconstruct_far:g}", "--out", str(self._out)] + (["--overwrite"] if overwrite else [])
 
+    @reports_errors(also=(OSError,), prefix="the model was made but cannot be read: ")
     def done(self, context, lines):
         out = self._out
-        try:
-            vertices, faces = read_ply(out / "points.ply")
-        except (OSError, UWStereoError) as e:
-            self.report({'ERROR'}, f"the model was made but cannot be read: {e}")
-            return {'CANCELLED'}
-        name = f"UW Model {out.name.removeprefix('model_')}"
+        vertices, faces = read_ply(out / "points.ply")
+        name = names.model(out.name.removeprefix('model_'))
         add_surface(context.scene, name, out / "points.ply", vertices, faces)
         self.report({'INFO'}, f"{name}: {len(vertices)} points in the reference pair's left camera frame ({out})")
         return {'FINISHED'}

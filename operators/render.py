@@ -18,8 +18,9 @@ from ..uw_stereo_addon import StereoRig, UWStereoError
 from ..uw_stereo_addon.geometry.poses import Pose
 from ..uw_stereo_addon.imaging.synthetic import distortion_canvas
 from ..uw_stereo_addon.io.files import OutputExistsError, atomic_output_path, atomic_write_text
+from .blender_camera import apply_render_settings, blender_intrinsics
+from .names import LEFT_CAMERA, SIDES, WORLD, camera, port
 from .node_trees import node_tree
-from .rig_builder import SIDES, apply_render_settings, blender_intrinsics
 from .scene_builder import place_target
 
 GROUND_TRUTH_SCHEMA = 1
@@ -72,7 +73,7 @@ def configure_cycles(scene, *, samples: int = 16, seed: int = 0, device: str = '
     scene.view_settings.gamma = 1.0
     scene.render.dither_intensity = 0.0  # no noise added when quantising to 8 bits
     if scene.world is None:
-        scene.world = bpy.data.worlds.new("UW World")
+        scene.world = bpy.data.worlds.new(WORLD)
     background = node_tree(scene.world).nodes.get("Background")
     if background is not None:
         background.inputs["Color"].default_value = (0.0, 0.0, 0.0, 1.0)
@@ -84,7 +85,7 @@ def configure_cycles(scene, *, samples: int = 16, seed: int = 0, device: str = '
 
 
 def _port_objects(side: str):
-    return [o for o in (bpy.data.objects.get(f"UW {side} Port Inner"), bpy.data.objects.get(f"UW {side} Port Outer"))
+    return [o for o in (bpy.data.objects.get(port(side, "Inner")), bpy.data.objects.get(port(side, "Outer")))
             if o is not None]
 
 
@@ -100,7 +101,7 @@ def render_view(scene, side: str, pinhole, path: Path) -> None:
     """Render camera ``side`` ('Left'/'Right') of the rig to ``path`` (PNG), atomically."""
     import cv2
 
-    cam_obj = bpy.data.objects[f"UW {side} Camera"]
+    cam_obj = bpy.data.objects[camera(side)]
     other = [o for s in SIDES if s != side for o in _port_objects(s)]
     saved_hide = [o.hide_render for o in other]
     cam = cam_obj.data
@@ -179,7 +180,7 @@ def iter_render_set(scene, rig: StereoRig, target_obj, target, poses: list[Pose]
                 yield done, total, f"{side.lower()}/{name}"
     finally:  # also on cancel (GeneratorExit) or error: the scene shows the left camera again
         apply_render_settings(scene, blender_intrinsics(rig.left.pinhole))
-        scene.camera = bpy.data.objects["UW Left Camera"]
+        scene.camera = bpy.data.objects[LEFT_CAMERA]
     record = ground_truth(rig, target, poses, names, render_info or {})
     atomic_write_text(out / "ground_truth.json", json.dumps(record, indent=1, allow_nan=False) + "\n",
                       overwrite=True)

@@ -5,6 +5,8 @@ import bpy
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.geometry.refraction_table import format_table, refraction_table
 from ..uw_stereo_addon.geometry.rig import StereoRig, describe_camera
+from .errors import reports_errors
+from .names import REFRACTION_TEXT
 from .rig_store import load_stored_rig, store_rig, stored_rig_text
 
 
@@ -34,17 +36,14 @@ class UWSTEREO_OT_load_rig(bpy.types.Operator):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
 
+    @reports_errors
     def execute(self, context):
         scene = context.scene
         if stored_rig_text(scene) is not None and not self.replace_existing:
             self.report({'ERROR'}, f"This scene already holds a rig (text '{scene.uw_stereo.rig_text}'); "
                                    f"enable 'Replace Existing' to replace it")
             return {'CANCELLED'}
-        try:
-            rig = StereoRig.load_json(bpy.path.abspath(self.filepath))
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        rig = StereoRig.load_json(bpy.path.abspath(self.filepath))
         store_rig(scene, rig)
         self.report({'INFO'}, f"Loaded rig, baseline {rig.baseline_m * 1e3:.1f} mm")
         return {'FINISHED'}
@@ -72,17 +71,14 @@ class UWSTEREO_OT_export_rig(bpy.types.Operator):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
 
+    @reports_errors
     def execute(self, context):
-        try:
-            rig = load_stored_rig(context.scene)
-            path = bpy.path.abspath(self.filepath)
-            if self.file_format == 'JSON':
-                out = rig.save_json(path, overwrite=self.overwrite)
-            else:
-                out = rig.export_opencv_yaml(path, overwrite=self.overwrite)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        rig = load_stored_rig(context.scene)
+        path = bpy.path.abspath(self.filepath)
+        if self.file_format == 'JSON':
+            out = rig.save_json(path, overwrite=self.overwrite)
+        else:
+            out = rig.export_opencv_yaml(path, overwrite=self.overwrite)
         self.report({'INFO'}, f"Wrote {out}")
         return {'FINISHED'}
 
@@ -93,26 +89,23 @@ class UWSTEREO_OT_refraction_report(bpy.types.Operator):
     bl_idname = "uw_stereo.refraction_report"
     bl_label = "Refraction Report"
 
-    report_text: bpy.props.StringProperty(name="Text", default="UW Stereo Refraction.md")
+    report_text: bpy.props.StringProperty(name="Text", default=REFRACTION_TEXT)
 
     @classmethod
     def poll(cls, context):
         return stored_rig_text(context.scene) is not None
 
+    @reports_errors
     def execute(self, context):
         settings = context.scene.uw_stereo
-        try:
-            rig = load_stored_rig(context.scene)
-            distances = _parse_distances(settings.table_distances)
-            ref = settings.reference_distance
-            parts = []
-            for name, cam in (("left", rig.left), ("right", rig.right)):
-                parts.append(describe_camera(name, cam))
-                if cam.port is not None:
-                    parts.append(format_table(refraction_table(cam, distances, reference_m=ref), reference_m=ref))
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        rig = load_stored_rig(context.scene)
+        distances = _parse_distances(settings.table_distances)
+        ref = settings.reference_distance
+        parts = []
+        for name, cam in (("left", rig.left), ("right", rig.right)):
+            parts.append(describe_camera(name, cam))
+            if cam.port is not None:
+                parts.append(format_table(refraction_table(cam, distances, reference_m=ref), reference_m=ref))
         text = bpy.data.texts.get(self.report_text) or bpy.data.texts.new(self.report_text)
         text.from_string("\n\n".join(parts) + "\n")
         self.report({'INFO'}, f"Refraction report written to text '{text.name}'")

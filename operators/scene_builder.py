@@ -12,12 +12,10 @@ import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon.geometry.poses import Pose
-from ..uw_stereo_addon.imaging.targets import BLACK, GREY, TEXTURED, WHITE
+from ..uw_stereo_addon.imaging.target_mesh import BLACK, GREY, TEXTURED, WHITE
+from .errors import RigBuildError
+from .names import LEFT_FRAME, RIG_ROOT, SUN, TARGET, TARGETS_COLLECTION
 from .node_trees import node_tree
-from .rig_builder import ROOT, RigBuildError
-
-COLLECTION = "UW Stereo Targets"
-TARGET = "UW Target"
 
 
 def _material(name: str, kind: int, emissive: bool) -> bpy.types.Material:
@@ -55,9 +53,9 @@ def _material(name: str, kind: int, emissive: bool) -> bpy.types.Material:
 
 
 def _collection(scene) -> bpy.types.Collection:
-    coll = bpy.data.collections.get(COLLECTION)
+    coll = bpy.data.collections.get(TARGETS_COLLECTION)
     if coll is None:
-        coll = bpy.data.collections.new(COLLECTION)
+        coll = bpy.data.collections.new(TARGETS_COLLECTION)
         scene.collection.children.link(coll)
     return coll
 
@@ -76,18 +74,18 @@ def build_target(scene, target, *, emissive: bool = True, replace: bool = False)
     mesh = bpy.data.meshes.new(TARGET)
     mesh.from_pydata(geometry.vertices, [], [list(f) for f in geometry.faces])
     for kind, name in ((WHITE, "White"), (BLACK, "Black"), (GREY, "Grey"), (TEXTURED, "Textured")):
-        mesh.materials.append(_material(f"UW Target {name}{'' if emissive else ' Lit'}", kind, emissive))
+        mesh.materials.append(_material(f"{TARGET} {name}{'' if emissive else ' Lit'}", kind, emissive))
     mesh.polygons.foreach_set("material_index", geometry.materials.astype(np.int32))
     mesh.update()
     obj = bpy.data.objects.new(TARGET, mesh)
     _collection(scene).objects.link(obj)
     obj["uw_target"] = target.spec
-    if not emissive and "UW Sun" not in bpy.data.objects:
+    if not emissive and SUN not in bpy.data.objects:
         # light from behind the cameras (along the rig's +z, 20 deg oblique), moving with the rig
-        sun = bpy.data.objects.new("UW Sun", bpy.data.lights.new("UW Sun", 'SUN'))
+        sun = bpy.data.objects.new(SUN, bpy.data.lights.new(SUN, 'SUN'))
         sun.data.energy = 4.0
         _collection(scene).objects.link(sun)
-        sun.parent = bpy.data.objects.get(ROOT)
+        sun.parent = bpy.data.objects.get(RIG_ROOT)
         sun.rotation_euler = (np.pi + np.radians(20.0), np.radians(10.0), 0.0)
     return obj
 
@@ -95,7 +93,7 @@ def build_target(scene, target, *, emissive: bool = True, replace: bool = False)
 def place_target(obj, pose: Pose) -> None:
     """Put the target at ``pose`` (left_from_target): relative to the left camera's frame "UW Left Frame"
     (the rig frame, wherever the user moved it)."""
-    frame = bpy.data.objects.get("UW Left Frame")
+    frame = bpy.data.objects.get(LEFT_FRAME)
     if frame is None:
-        raise RigBuildError("no 'UW Left Frame' in this file: build the rig first")
+        raise RigBuildError(f"no '{LEFT_FRAME}' in this file: build the rig first")
     obj.matrix_world = frame.matrix_world @ Matrix([list(map(float, row)) for row in pose.matrix()])

@@ -11,9 +11,10 @@ from ..uw_stereo_addon.geometry.poses import Pose
 from ..uw_stereo_addon.imaging.synthetic import sample_poses
 from ..uw_stereo_addon.imaging.targets import parse_target
 from . import render, rig_builder, scene_builder, water
+from .errors import reports_errors
+from .names import POSES_TEXT, RIG_ROOT, TARGET, WATER
+from .rig_reader import read_rig
 from .rig_store import load_stored_rig, store_rig, stored_rig_text
-
-POSES_TEXT = "UW Stereo Poses.json"
 
 
 def stored_poses() -> tuple[str, list[Pose]]:
@@ -43,13 +44,10 @@ class UWSTEREO_OT_build_rig(bpy.types.Operator):
     def poll(cls, context):
         return stored_rig_text(context.scene) is not None
 
+    @reports_errors
     def execute(self, context):
-        try:
-            rig = load_stored_rig(context.scene)
-            rig_builder.build_rig(context.scene, rig, replace=self.replace_existing)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        rig = load_stored_rig(context.scene)
+        rig_builder.build_rig(context.scene, rig, replace=self.replace_existing)
         if rig.left.pinhole.has_distortion or rig.right.pinhole.has_distortion:
             self.report({'INFO'}, "Built the virtual rig; Blender cannot show lens distortion in the viewport, "
                                   "renders apply it exactly after rendering")
@@ -67,14 +65,11 @@ class UWSTEREO_OT_rig_from_scene(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return rig_builder.ROOT in bpy.data.objects
+        return RIG_ROOT in bpy.data.objects
 
+    @reports_errors
     def execute(self, context):
-        try:
-            rig, diffs = rig_builder.read_rig(bpy.data.objects[rig_builder.ROOT])
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        rig, diffs = read_rig(bpy.data.objects[RIG_ROOT])
         store_rig(context.scene, rig)
         if diffs:
             self.report({'WARNING'}, f"Rig read from the scene, {len(diffs)} value(s) changed: " + "; ".join(diffs[:3]))
@@ -92,17 +87,14 @@ class UWSTEREO_OT_set_water(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return "UW Water" in bpy.data.objects
+        return WATER in bpy.data.objects
 
+    @reports_errors
     def execute(self, context):
         s = context.scene.uw_stereo
-        try:
-            water.set_water_medium(context.scene, enabled=s.water_medium, absorption_per_m=tuple(s.absorption_per_m),
-                                   scattering_per_m=s.scattering_per_m, anisotropy=s.anisotropy,
-                                   particles=s.particles, seed=s.seed)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        water.set_water_medium(context.scene, enabled=s.water_medium, absorption_per_m=tuple(s.absorption_per_m),
+                               scattering_per_m=s.scattering_per_m, anisotropy=s.anisotropy,
+                               particles=s.particles, seed=s.seed)
         self.report({'INFO'}, "Water medium " + ("on" if s.water_medium else "off"))
         return {'FINISHED'}
 
@@ -116,15 +108,12 @@ class UWSTEREO_OT_add_target(bpy.types.Operator):
 
     replace_existing: bpy.props.BoolProperty(name="Replace Existing", default=False)
 
+    @reports_errors
     def execute(self, context):
         settings = context.scene.uw_stereo
-        try:
-            target = parse_target(settings.target_spec)
-            scene_builder.build_target(context.scene, target, emissive=settings.emissive_target,
-                                           replace=self.replace_existing)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        target = parse_target(settings.target_spec)
+        scene_builder.build_target(context.scene, target, emissive=settings.emissive_target,
+                                   replace=self.replace_existing)
         self.report({'INFO'}, f"Added {target.spec}")
         return {'FINISHED'}
 
@@ -138,22 +127,19 @@ class UWSTEREO_OT_generate_poses(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return rig_builder.ROOT in bpy.data.objects and scene_builder.TARGET in bpy.data.objects
+        return RIG_ROOT in bpy.data.objects and TARGET in bpy.data.objects
 
+    @reports_errors
     def execute(self, context):
         s = context.scene.uw_stereo
-        try:
-            rig, _ = rig_builder.read_rig(bpy.data.objects[rig_builder.ROOT])
-            target = parse_target(bpy.data.objects[scene_builder.TARGET]["uw_target"])
-            poses = sample_poses(rig, target.outline, s.pose_count, depth_range_m=(s.depth_near, s.depth_far),
-                                 max_tilt_deg=s.max_tilt_deg, seed=s.seed)
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        rig, _ = read_rig(bpy.data.objects[RIG_ROOT])
+        target = parse_target(bpy.data.objects[TARGET]["uw_target"])
+        poses = sample_poses(rig, target.outline, s.pose_count, depth_range_m=(s.depth_near, s.depth_far),
+                             max_tilt_deg=s.max_tilt_deg, seed=s.seed)
         text = bpy.data.texts.get(POSES_TEXT) or bpy.data.texts.new(POSES_TEXT)
         text.from_string(json.dumps({"target": target.spec, "seed": s.seed, "poses": [p.to_dict() for p in poses]},
                                     indent=1) + "\n")
-        scene_builder.place_target(bpy.data.objects[scene_builder.TARGET], poses[0])
+        scene_builder.place_target(bpy.data.objects[TARGET], poses[0])
         self.report({'INFO'}, f"{len(poses)} poses at {s.depth_near:g}-{s.depth_far:g} m")
         return {'FINISHED'}
 
@@ -173,15 +159,15 @@ class UWSTEREO_OT_render_set(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return (not cls.running and rig_builder.ROOT in bpy.data.objects
-                and scene_builder.TARGET in bpy.data.objects and POSES_TEXT in bpy.data.texts)
+        return (not cls.running and RIG_ROOT in bpy.data.objects
+                and TARGET in bpy.data.objects and POSES_TEXT in bpy.data.texts)
 
     def _start(self, context):
         scene = context.scene
         s = scene.uw_stereo
-        rig, diffs = rig_builder.read_rig(bpy.data.objects[rig_builder.ROOT])
+        rig, diffs = read_rig(bpy.data.objects[RIG_ROOT])
         spec, poses = stored_poses()
-        target_obj = bpy.data.objects[scene_builder.TARGET]
+        target_obj = bpy.data.objects[TARGET]
         if target_obj["uw_target"] != spec:
             raise UWStereoError(f"the poses were generated for {spec}, the scene's target is "
                                 f"{target_obj['uw_target']}: generate poses again")
@@ -191,17 +177,14 @@ class UWSTEREO_OT_render_set(bpy.types.Operator):
         return render.iter_render_set(scene, rig, target_obj, parse_target(spec), poses,
                                       bpy.path.abspath(s.output_dir), overwrite=self.overwrite, render_info=info)
 
+    @reports_errors
     def execute(self, context):
-        try:
-            self._jobs = self._start(context)
-            if bpy.app.background:
-                for done, total, name in self._jobs:
-                    print(f"uw_stereo.render_set: {done}/{total} {name}", flush=True)
-                self.report({'INFO'}, f"Rendered the stereo set into {context.scene.uw_stereo.output_dir}")
-                return {'FINISHED'}
-        except UWStereoError as e:
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
+        self._jobs = self._start(context)
+        if bpy.app.background:
+            for done, total, name in self._jobs:
+                print(f"uw_stereo.render_set: {done}/{total} {name}", flush=True)
+            self.report({'INFO'}, f"Rendered the stereo set into {context.scene.uw_stereo.output_dir}")
+            return {'FINISHED'}
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.05, window=context.window)
         wm.modal_handler_add(self)
@@ -209,6 +192,7 @@ class UWSTEREO_OT_render_set(bpy.types.Operator):
         UWSTEREO_OT_render_set.running = True
         return {'RUNNING_MODAL'}
 
+    @reports_errors
     def modal(self, context, event):
         if event.type == 'ESC':
             self._jobs.close()
@@ -223,12 +207,8 @@ class UWSTEREO_OT_render_set(bpy.types.Operator):
             self._finish(context)
             self.report({'INFO'}, "Rendered the stereo set")
             return {'FINISHED'}
-        except UWStereoError as e:
+        except Exception:  # leave no timer or progress bar behind, then report the error or show the traceback
             self._finish(context)
-            self.report({'ERROR'}, str(e))
-            return {'CANCELLED'}
-        except Exception:
-            self._finish(context)  # leave no timer or progress bar behind, then show the traceback
             raise
         context.window_manager.progress_update(done / total)
         if context.area:

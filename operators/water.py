@@ -6,17 +6,15 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
+from .errors import RigBuildError
+from .names import MARINE_SNOW, RIG_ROOT, WATER, WATER_MEDIUM
 from .node_trees import node_tree
-from .rig_builder import ROOT, RigBuildError
-
-MEDIUM = "UW Water Medium"
-SNOW = "UW Marine Snow"
 
 
 def _medium_material(absorption_per_m, scattering_per_m: float, anisotropy: float) -> bpy.types.Material:
     """Volume absorption (RGB coefficients, 1/m) plus Henyey-Greenstein scattering (1/m).
     Cycles' absorption coefficient is density * (1 - colour), so density = max(a), colour = 1 - a / max(a)."""
-    mat = bpy.data.materials.get(MEDIUM) or bpy.data.materials.new(MEDIUM)
+    mat = bpy.data.materials.get(WATER_MEDIUM) or bpy.data.materials.new(WATER_MEDIUM)
     tree = node_tree(mat)
     nodes, links = tree.nodes, tree.links
     nodes.clear()
@@ -47,7 +45,7 @@ def _snow_mesh(count: int, near_z: float, seed: int) -> bpy.types.Mesh:
     tris = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
     verts = (centres[:, None, :] + sizes[:, None, None] * unit[None]).reshape(-1, 3)
     faces = (tris[None] + 6 * np.arange(count)[:, None, None]).reshape(-1, 3)
-    mesh = bpy.data.meshes.new(SNOW)
+    mesh = bpy.data.meshes.new(MARINE_SNOW)
     mesh.from_pydata(verts, [], faces)
     return mesh
 
@@ -55,8 +53,8 @@ def _snow_mesh(count: int, near_z: float, seed: int) -> bpy.types.Mesh:
 def set_water_medium(scene, *, enabled: bool, absorption_per_m=(0.45, 0.07, 0.04), scattering_per_m: float = 0.1,
                      anisotropy: float = 0.9, particles: int = 0, seed: int = 0) -> None:
     """Switch the medium of "UW Water" on or off; (re)create ``particles`` specks of marine snow."""
-    water = bpy.data.objects.get("UW Water")
-    root = bpy.data.objects.get(ROOT)
+    water = bpy.data.objects.get(WATER)
+    root = bpy.data.objects.get(RIG_ROOT)
     if water is None or root is None:
         raise RigBuildError("no virtual rig in this file: build the rig first")
     if min(absorption_per_m) < 0 or scattering_per_m < 0 or not -1 < anisotropy < 1 or particles < 0:
@@ -65,18 +63,18 @@ def set_water_medium(scene, *, enabled: bool, absorption_per_m=(0.45, 0.07, 0.04
     if enabled:
         water.data.materials.append(_medium_material(absorption_per_m, scattering_per_m, anisotropy))
     water.hide_render = not enabled
-    old = bpy.data.objects.get(SNOW)
+    old = bpy.data.objects.get(MARINE_SNOW)
     if old is not None:
         mesh = old.data
         bpy.data.objects.remove(old)
         bpy.data.meshes.remove(mesh)
     if enabled and particles > 0:
         near_z = min(v.co.z for v in water.data.vertices)
-        snow = bpy.data.objects.new(SNOW, _snow_mesh(particles, near_z, seed))
+        snow = bpy.data.objects.new(MARINE_SNOW, _snow_mesh(particles, near_z, seed))
         for coll in water.users_collection:
             coll.objects.link(snow)
         snow.parent = root
-        mat = bpy.data.materials.get(SNOW) or bpy.data.materials.new(SNOW)
+        mat = bpy.data.materials.get(MARINE_SNOW) or bpy.data.materials.new(MARINE_SNOW)
         tree = node_tree(mat)
         tree.nodes.clear()
         emit = tree.nodes.new("ShaderNodeEmission")

@@ -2,6 +2,7 @@
 
 import bpy
 
+from ..operators.names import CALIBRATION_TEXT
 from .sidebar import SidebarPanel
 
 
@@ -25,8 +26,8 @@ class UWSTEREO_PT_calibrate(SidebarPanel, bpy.types.Panel):
         layout.operator("uw_stereo.calibrate", icon='PLAY')
         if not (s.air_set and s.water_set):
             layout.label(text="Choose an in-air and an underwater stereo set", icon='INFO')
-        if "UW Stereo Calibration.md" in bpy.data.texts:
-            layout.label(text="Report: text 'UW Stereo Calibration.md'", icon='TEXT')
+        if CALIBRATION_TEXT in bpy.data.texts:
+            layout.label(text=f"Report: text '{CALIBRATION_TEXT}'", icon='TEXT')
 
 
 classes = (UWSTEREO_PT_calibrate,)

@@ -2,6 +2,7 @@
 
 import bpy
 
+from ..operators.names import PREVIEW_IMAGE
 from .sidebar import SidebarPanel
 
 
@@ -27,8 +28,8 @@ class UWSTEREO_PT_correct(SidebarPanel, bpy.types.Panel):
             layout.label(text="Calibrate or load a rig first", icon='INFO')
         elif not (s.correct_set or s.water_set):
             layout.label(text="Choose the underwater images", icon='INFO')
-        if "UW Stereo Rectified Preview" in bpy.data.images:
-            layout.label(text="Preview: image 'UW Stereo Rectified Preview'", icon='IMAGE')
+        if PREVIEW_IMAGE in bpy.data.images:
+            layout.label(text=f"Preview: image '{PREVIEW_IMAGE}'", icon='IMAGE')
 
 
 classes = (UWSTEREO_PT_correct,)

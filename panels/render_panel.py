@@ -2,8 +2,7 @@
 
 import bpy
 
-from ..operators import rig_builder, scene_builder
-from ..operators.scene_ops import POSES_TEXT
+from ..operators.names import POSES_TEXT, RIG_ROOT, TARGET
 from .sidebar import SidebarPanel
 
 
@@ -14,7 +13,7 @@ class UWSTEREO_PT_render(SidebarPanel, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         s = context.scene.uw_stereo
-        has_rig = rig_builder.ROOT in bpy.data.objects
+        has_rig = RIG_ROOT in bpy.data.objects
         layout.operator("uw_stereo.build_rig", icon='OUTLINER_OB_CAMERA')
         if not has_rig:
             layout.label(text="Build the virtual rig from the scene's rig", icon='INFO')
@@ -32,7 +31,7 @@ class UWSTEREO_PT_render(SidebarPanel, bpy.types.Panel):
         col.prop(s, "target_spec")
         col.prop(s, "emissive_target")
         col.operator("uw_stereo.add_target", icon='MESH_GRID')
-        if scene_builder.TARGET not in bpy.data.objects:
+        if TARGET not in bpy.data.objects:
             return
         col = layout.column(align=True)
         col.prop(s, "pose_count")

@@ -9,6 +9,7 @@ Runs with the bpy module (``.venv/bin/python scripts/render_stereo_set.py ...``)
 installed it is enabled from this checkout. Writes OUT_DIR/left/*.png, OUT_DIR/right/*.png and
 OUT_DIR/ground_truth.json, and (with --blend) the .blend holding the rig, target, poses and settings.
 Given a .blend (``blender -b file.blend --python ...``) it works in that file; otherwise in an empty one.
+The rig is read with the core that ships inside the extension (dev_blender.core), the operators' own.
 """
 
 import argparse
@@ -16,7 +17,6 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def parse_args(argv):
@@ -49,7 +49,8 @@ def main(argv):
         bpy.ops.wm.read_homefile(use_empty=True)
     if not hasattr(bpy.types.Scene, "uw_stereo"):  # the extension is not installed here
         dev_blender.enable_extension()
-    from uw_stereo_addon import StereoRig, UWStereoError
+    core = dev_blender.core()
+    StereoRig, UWStereoError = core.StereoRig, core.UWStereoError
 
     try:
         rig = StereoRig.load_json(args.rig)

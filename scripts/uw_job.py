@@ -11,6 +11,8 @@ The numbers come from the same core as ``python -m uw_stereo_addon run`` (and ar
 same files); the measurements are then made again by the extension's own operators from the
 refined clicks, and the script checks that both agree. Given a .blend, it works in that file;
 otherwise in an empty one. Exit status 2 with a one-line message on bad input.
+
+Everything runs on the core that ships inside the extension (dev_blender.core), the operators' own.
 """
 
 import argparse
@@ -18,7 +20,10 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import dev_blender
+
+if __name__ == "__mp_main__":  # a detection worker of the job (spawned: it runs this file first)
+    dev_blender.import_shared_core()
 
 
 def parse_args(argv):
@@ -39,9 +44,10 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
     returns the disagreements between the operators and the core (empty when they agree)."""
     import numpy as np
 
-    from uw_stereo_addon.imaging.imagesets import read_stereo_set
-    from uw_stereo_addon.io.ply import read_ply
-    from uw_stereo_addon.reconstruction.triangulation import triangulate
+    read_stereo_set = dev_blender.core("imaging.imagesets").read_stereo_set
+    read_ply = dev_blender.core("io.ply").read_ply
+    triangulate = dev_blender.core("reconstruction.triangulation").triangulate
+    names, add_surface = dev_blender.operators("names"), dev_blender.operators("reconstruct_ops").add_surface
 
     ops, s = bpy.ops.uw_stereo, bpy.context.scene.uw_stereo
     ops.load_rig(filepath=str((out / "calibration" / "rig.json").resolve()), replace_existing=True)
@@ -69,42 +75,38 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
                                  f"{r.value_mm:.4f} +- {r.sigma_mm:.4f} mm")
         points.append(triangulate(rig, r.left, r.right).points)
     if points:
-        mesh = bpy.data.meshes.new("UW Points")
+        mesh = bpy.data.meshes.new(names.POINTS)
         mesh.from_pydata([tuple(map(float, p)) for p in np.concatenate(points)], [], [])
-        obj = bpy.data.objects.new("UW Points", mesh)
+        obj = bpy.data.objects.new(names.POINTS, mesh)
         bpy.context.scene.collection.objects.link(obj)
-        frame = bpy.data.objects.get("UW Left Frame")
+        frame = bpy.data.objects.get(names.LEFT_FRAME)
         if frame is not None:
             obj.parent = frame
-    # the extension's own module (bl_ext.<repository>.uw_stereo...), whichever repository holds it
-    ops_module = next(m for name, m in sys.modules.items() if name.endswith("uw_stereo.operators.reconstruct_ops"))
     for surface in result["surfaces"]:
         vertices, faces = read_ply(surface["path"])
-        ops_module.add_surface(bpy.context.scene, ops_module.surface_name(surface["set"], surface["pair"]),
-                               Path(surface["path"]), vertices, faces)
-    text = bpy.data.texts.get("UW Stereo Summary") or bpy.data.texts.new("UW Stereo Summary")
+        add_surface(bpy.context.scene, names.surface(surface["set"], surface["pair"]), Path(surface["path"]),
+                    vertices, faces)
+    text = bpy.data.texts.get(names.SUMMARY_TEXT) or bpy.data.texts.new(names.SUMMARY_TEXT)
     text.from_string(result["table"] + "\n")
     return disagreements
 
 
 def main(argv) -> int:
     args = parse_args(argv)
-    import dev_blender
-
     bpy = dev_blender.import_bpy()
     if not bpy.data.filepath:
         bpy.ops.wm.read_homefile(use_empty=True)
     if not hasattr(bpy.types.Scene, "uw_stereo"):
         dev_blender.enable_extension()
-    from uw_stereo_addon import UWStereoError
-    from uw_stereo_addon.project.config import check_output, load_project
-    from uw_stereo_addon.project.job import run_project
+    dev_blender.share_core_with_workers()
+    UWStereoError, config = dev_blender.core().UWStereoError, dev_blender.core("project.config")
+    run_project = dev_blender.core("project.job").run_project
 
     try:
-        project = load_project(args.project)
+        project = config.load_project(args.project)
         out = Path(args.out) if args.out else Path("runs") / project.folder.resolve().name
         blend = (out / f"{project.name}.blend").resolve()
-        check_output(out, args.overwrite)
+        config.check_output(out, args.overwrite)
         print(f"project {project.name} ({project.folder}) -> {out}", flush=True)
         result = run_project(project, out, overwrite=args.overwrite, processes=args.processes,
                              progress=lambda msg: print(msg, flush=True))

@@ -8,10 +8,10 @@ import subprocess
 import sys
 
 import pytest
-from conftest import REPO, bpy
+from conftest import REPO, bpy, core, extension
 
-from uw_stereo_addon import StereoRig
-from uw_stereo_addon.geometry.examples import example_rig
+StereoRig, example_rig = core().StereoRig, core("geometry.examples").example_rig
+names = extension("names")
 
 
 def render(tmp_path, housing, name, depth, tilt):
@@ -31,7 +31,7 @@ def render(tmp_path, housing, name, depth, tilt):
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "uw_stereo_addon", *map(str, args)], cwd=REPO,
-                          capture_output=True, text=True)
+                          check=False, capture_output=True, text=True)
 
 
 def test_calibrate_rendered_sets(addon, tmp_path):
@@ -49,7 +49,7 @@ def test_calibrate_rendered_sets(addon, tmp_path):
     assert report["underwater"]["rms_px"] < 0.2
     assert len(report["per_view"]) == 8
     ratio = report["baseline_pinhole"]["water_air_focal_ratio"]
-    assert 1.30 < ratio[0] < 1.40  # ~ n_water, as seed 001 reports
+    assert 1.30 < ratio[0] < 1.40  # ~ n_water, as [2] reports (docs/references.md)
     b = report["board_reconstruction"]
     assert b["in air unchanged (b)"]["mean_mm"] > 5 * b["refractive"]["mean_mm"]
     for name in ("report.md", "coverage_left.png", "residuals_right.png", "rig_opencv.yaml"):
@@ -71,9 +71,9 @@ def test_calibrate_rendered_sets(addon, tmp_path):
     with pytest.raises(RuntimeError, match="already holds a rig"):
         bpy.ops.uw_stereo.calibrate()
     assert bpy.ops.uw_stereo.calibrate(overwrite=True) == {'FINISHED'}
-    stored = StereoRig.from_dict(json.loads(bpy.data.texts["UW Stereo Rig.json"].as_string()))
+    stored = StereoRig.from_dict(json.loads(bpy.data.texts[names.RIG_TEXT].as_string()))
     assert stored.to_dict()["left"] == rig.to_dict()["left"] and stored.to_dict()["right"] == rig.to_dict()["right"]
-    assert "Calibration report" in bpy.data.texts["UW Stereo Calibration.md"].as_string()
+    assert "Calibration report" in bpy.data.texts[names.CALIBRATION_TEXT].as_string()
 
     # correction of the underwater set with the calibrated rig: the operator and the CLI agree
     s.corrected_dir = str(tmp_path / "rectified_op")
@@ -84,8 +84,8 @@ def test_calibrate_rendered_sets(addon, tmp_path):
     assert bpy.ops.uw_stereo.correct() == {'FINISHED'}
     assert sorted(p.name for p in (tmp_path / "rectified_op" / "left").iterdir()) == sorted(
         p.name for p in (water / "left").iterdir())
-    assert bpy.data.images["UW Stereo Rectified Preview"].size[0] == 2 * rig.left.image_size[0]
-    stored = json.loads(bpy.data.texts["UW Stereo Rectification.json"].as_string())
+    assert bpy.data.images[names.PREVIEW_IMAGE].size[0] == 2 * rig.left.image_size[0]
+    stored = json.loads(bpy.data.texts[names.RECTIFICATION_TEXT].as_string())
     out = cli("correct", "--rig", tmp_path / "cal" / "rig.json", "--set", water, "--range", 0.5, 4,
               "--out", tmp_path / "rectified_cli")
     assert out.returncode == 0, out.stderr

@@ -1,6 +1,8 @@
 """The extension in real Blender (bpy module): manifest, install from a zip, registration,
 operators headless, the panel's draw(), save/reload, and a clean unregister."""
 
+import ast
+import importlib
 import json
 import subprocess
 import sys
@@ -9,10 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ADDON, REPO, addon_utils, bpy
+import dev_blender
+from conftest import ADDON, REPO, addon_utils, bpy, core, extension
 
-from uw_stereo_addon import StereoRig
-from uw_stereo_addon.geometry.refraction_table import format_table, refraction_table
+StereoRig = core().StereoRig
+refraction = core("geometry.refraction_table")
+format_table, refraction_table = refraction.format_table, refraction.refraction_table
+names = extension("names")
 
 SAMPLE_RIG = REPO / "sample_projects" / "flat_port_pair" / "rig.json"
 OPERATORS = ("load_rig", "export_rig", "refraction_report", "build_rig", "rig_from_scene", "set_water", "add_target",
@@ -27,7 +32,7 @@ def blender_ext_cli():
 
 def test_manifest_passes_blender_validate():
     out = subprocess.run([sys.executable, str(blender_ext_cli()), "validate", str(REPO)],
-                         capture_output=True, text=True)
+                         check=False, capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
 
 
@@ -36,7 +41,7 @@ def test_zip_installs_and_enables_in_a_fresh_blender(tmp_path):
     into a local repository), enable it, run an operator, uninstall: in a separate Blender process."""
     dist = tmp_path / "dist"
     build = subprocess.run([sys.executable, str(REPO / "scripts" / "build_extension.py"), "--no-wheels",
-                            "--output-dir", str(dist)], capture_output=True, text=True)
+                            "--output-dir", str(dist)], check=False, capture_output=True, text=True)
     assert build.returncode == 0, build.stdout + build.stderr
     (zip_path,) = dist.glob("uw_stereo-*.zip")
     script = textwrap.dedent(f"""
@@ -51,21 +56,67 @@ def test_zip_installs_and_enables_in_a_fresh_blender(tmp_path):
         assert addon_utils.check("bl_ext.local.uw_stereo")[1], "not enabled"
         assert hasattr(bpy.types.Scene, "uw_stereo")
         bpy.ops.uw_stereo.load_rig(filepath={str(SAMPLE_RIG)!r})
-        assert "UW Stereo Rig.json" in bpy.data.texts
+        assert {names.RIG_TEXT!r} in bpy.data.texts
         addon_utils.disable("bl_ext.local.uw_stereo", default_set=True)
         assert not hasattr(bpy.types.Scene, "uw_stereo")
         print("INSTALLED-OK")
     """)
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path)
+    out = subprocess.run([sys.executable, "-c", script], check=False, capture_output=True, text=True, cwd=tmp_path)
     assert "INSTALLED-OK" in out.stdout, out.stdout[-3000:] + out.stderr[-3000:]
 
 
+def extension_classes():
+    """Every class the extension registers (its operators' and panels' class lists)."""
+    return extension("").classes + importlib.import_module(f"{ADDON}.panels").classes
+
+
+def registered_operator(idname: str):
+    """The RNA type of the operator ``idname`` ("uw_stereo.load_rig"), or None when no such operator
+    is registered (``hasattr(bpy.ops.x, name)`` is true for any name, so it cannot tell)."""
+    module, name = idname.split(".")
+    try:
+        return getattr(getattr(bpy.ops, module), name).get_rna_type()
+    except KeyError:
+        return None
+
+
+def panel_operator_idnames() -> set[str]:
+    """Every operator idname the panels' draw code names as a literal (``layout.operator("...")``)."""
+    found = set()
+    for path in sorted((REPO / "panels").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "operator"
+                    and node.args and isinstance(node.args[0], ast.Constant)):
+                found.add(node.args[0].value)
+    return found
+
+
 def test_everything_registers(addon):
-    assert hasattr(bpy.types, "UWSTEREO_PT_rig")
-    assert hasattr(bpy.types.Scene, "uw_stereo")
+    classes = extension_classes()
+    operators = [c for c in classes if issubclass(c, bpy.types.Operator)]
+    assert len(operators) >= len(OPERATORS) and all(c.is_registered for c in classes)
+    for cls in operators:
+        rna = registered_operator(cls.bl_idname)
+        assert rna is not None and rna.identifier == cls.bl_rna.identifier, cls.bl_idname
     for op in OPERATORS:
-        assert hasattr(bpy.ops.uw_stereo, op) and getattr(bpy.ops.uw_stereo, op).poll() in (True, False)
-    assert bpy.context.scene.uw_stereo.rig_text == "UW Stereo Rig.json"
+        assert registered_operator(f"uw_stereo.{op}") is not None, op
+        assert getattr(bpy.ops.uw_stereo, op).poll() in (True, False)
+    assert registered_operator("uw_stereo.no_such_operator") is None  # the lookup can fail
+    for cls in classes:
+        base = next(b for b in (bpy.types.Operator, bpy.types.Panel, bpy.types.PropertyGroup, bpy.types.UIList,
+                                bpy.types.AddonPreferences, bpy.types.Menu) if issubclass(cls, b))
+        assert base.bl_rna_get_subclass_py(cls.bl_rna.identifier) is cls, cls.__name__
+    assert hasattr(bpy.types.Scene, "uw_stereo")
+    assert bpy.context.scene.uw_stereo.rig_text == names.RIG_TEXT == "UW Stereo Rig.json"
+
+
+def test_one_core_per_process(addon):
+    """The tests and the scripts (dev_blender.core) use the core inside the extension, the operators' own."""
+    import dev_blender
+
+    assert extension("rig_store").StereoRig is StereoRig is dev_blender.core().StereoRig
+    assert dev_blender.extension_package() == ADDON and dev_blender.core("io.ply") is core("io.ply")
+    assert dev_blender.operators("names") is names
 
 
 def test_preferences_give_new_files_their_defaults_and_saved_files_keep_theirs(addon, tmp_path):
@@ -86,31 +137,38 @@ def test_preferences_give_new_files_their_defaults_and_saved_files_keep_theirs(a
     prefs.glass_thickness_mm, prefs.pixel_sigma, prefs.correct_far = before
 
 
+def test_every_panel_button_names_a_registered_operator(addon):
+    idnames = panel_operator_idnames()
+    assert len(idnames) >= 10, idnames  # the scan finds the panels' buttons
+    assert not [i for i in idnames if registered_operator(i) is None]
+
+
 def test_disable_leaves_nothing_behind(extension_repo):
-    before = {name for name in dir(bpy.types) if name.startswith("UWSTEREO")}
-    assert not before
-    addon_utils.enable(ADDON, default_set=True)
-    assert {name for name in dir(bpy.types) if name.startswith("UWSTEREO")}
-    addon_utils.disable(ADDON, default_set=True)
+    assert not {name for name in dir(bpy.types) if name.startswith("UWSTEREO")}
+    addon_utils.enable(ADDON, default_set=True, handle_error=dev_blender.raise_error)
+    classes = extension_classes()
+    assert all(c.is_registered for c in classes)
+    addon_utils.disable(ADDON, default_set=True, handle_error=dev_blender.raise_error)
+    assert len(classes) >= 30 and not [c.__name__ for c in classes if c.is_registered]
     assert not {name for name in dir(bpy.types) if name.startswith("UWSTEREO")}
     assert not hasattr(bpy.types.Scene, "uw_stereo")
-    assert not any(hasattr(bpy.ops.uw_stereo, op) and getattr(bpy.ops.uw_stereo, op).idname_py() in
-                   dir(bpy.ops.uw_stereo) for op in OPERATORS)
+    assert not [op for op in OPERATORS if registered_operator(f"uw_stereo.{op}") is not None]
 
 
 def test_load_rig_stores_it_exactly(addon):
     assert bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG)) == {'FINISHED'}
-    text = bpy.data.texts["UW Stereo Rig.json"]
+    text = bpy.data.texts[names.RIG_TEXT]
     assert StereoRig.from_dict(json.loads(text.as_string())).equals(StereoRig.load_json(SAMPLE_RIG))
 
 
 def test_load_rig_refuses_to_replace_silently(addon):
     bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
-    bpy.data.texts["UW Stereo Rig.json"].from_string(bpy.data.texts["UW Stereo Rig.json"].as_string() + " ")
-    kept = bpy.data.texts["UW Stereo Rig.json"].as_string()
+    text = bpy.data.texts[names.RIG_TEXT]
+    text.from_string(text.as_string() + " ")
+    kept = text.as_string()
     with pytest.raises(RuntimeError, match="already holds a rig"):
         bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
-    assert bpy.data.texts["UW Stereo Rig.json"].as_string() == kept
+    assert bpy.data.texts[names.RIG_TEXT].as_string() == kept
     assert bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG), replace_existing=True) == {'FINISHED'}
 
 
@@ -123,7 +181,7 @@ def test_bad_rig_file_is_a_clear_error(addon, tmp_path, content, match):
     path.write_text(content)
     with pytest.raises(RuntimeError, match=match):
         bpy.ops.uw_stereo.load_rig(filepath=str(path))
-    assert "UW Stereo Rig.json" not in bpy.data.texts
+    assert names.RIG_TEXT not in bpy.data.texts
 
 
 def test_refraction_report_equals_core(addon):
@@ -133,7 +191,7 @@ def test_refraction_report_equals_core(addon):
     settings.table_distances = "0.8 2 4"
     settings.reference_distance = 2.0
     assert bpy.ops.uw_stereo.refraction_report() == {'FINISHED'}
-    report = bpy.data.texts["UW Stereo Refraction.md"].as_string()
+    report = bpy.data.texts[names.REFRACTION_TEXT].as_string()
     rig = StereoRig.load_json(SAMPLE_RIG)
     for cam in (rig.left, rig.right):
         assert format_table(refraction_table(cam, [0.8, 2.0, 4.0], reference_m=2.0), reference_m=2.0) in report
@@ -162,11 +220,9 @@ def test_rig_survives_save_and_reload(addon, tmp_path):
     blend = tmp_path / "session.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     bpy.ops.wm.read_homefile(use_empty=True)
-    assert "UW Stereo Rig.json" not in bpy.data.texts
+    assert names.RIG_TEXT not in bpy.data.texts
     bpy.ops.wm.open_mainfile(filepath=str(blend))
-    from importlib import import_module
-
-    store = import_module(f"{ADDON}.operators.rig_store")
+    store = extension("rig_store")
     assert store.load_stored_rig(bpy.context.scene).to_dict() == StereoRig.load_json(SAMPLE_RIG).to_dict()
 
 
@@ -185,8 +241,7 @@ class _Layout:
         self.log.append(("label", text, icon))
 
     def operator(self, idname, **kwargs):
-        module, name = idname.split(".")
-        assert hasattr(getattr(bpy.ops, module), name), idname
+        assert registered_operator(idname) is not None, idname
         self.log.append(("operator", idname))
 
     def prop(self, data, name, **kwargs):
@@ -214,7 +269,7 @@ def test_panel_draws_in_every_state(addon):
     loaded = _draw(panel)
     assert ("label", "Baseline 250.0 mm", 'NONE') in loaded
     assert ("operator", "uw_stereo.refraction_report") in loaded
-    bpy.data.texts["UW Stereo Rig.json"].from_string("{broken")
+    bpy.data.texts[names.RIG_TEXT].from_string("{broken")
     broken = _draw(panel)
     assert any(entry[0] == "label" and entry[2] == 'ERROR' for entry in broken)
 

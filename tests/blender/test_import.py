@@ -3,10 +3,10 @@ refer to the files (not packed unless asked), the set kept in the .blend, and cl
 
 import numpy as np
 import pytest
-from conftest import bpy
+from conftest import bpy, core
 from test_extension import _draw
 
-from uw_stereo_addon.rectification.images import write_image
+write_image = core("rectification.images").write_image
 
 
 def make_set(folder, names=("0001.png", "0002.png", "0003.png")):

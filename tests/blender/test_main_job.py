@@ -10,16 +10,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, bpy
+from conftest import REPO, bpy, extension
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"
+names = extension("names")
+SURFACE = names.surface("specimens", "0000.png")  # the first pair's surface
 
 
 @pytest.fixture(scope="module")
 def job(tmp_path_factory):
     out = tmp_path_factory.mktemp("main_job") / "run"
     r = subprocess.run([sys.executable, str(REPO / "scripts" / "uw_job.py"), str(SAMPLE), "--out", str(out)],
-                       cwd=REPO, capture_output=True, text=True)
+                       cwd=REPO, check=False, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     return out, r.stdout
 
@@ -60,10 +62,10 @@ def test_the_blend_reopens_and_measuring_goes_on(addon, job):
     for item, r in zip(s.measurements, table):
         assert item.label == r["measurement"]
         assert item.value_mm == pytest.approx(float(r["value_mm"]), abs=1e-4)
-    for name in ("UW Points", "UW Left Frame", "UW Surface specimens 0000"):
+    for name in (names.POINTS, names.LEFT_FRAME, SURFACE):
         assert name in bpy.data.objects
-    assert "UW Stereo Summary" in bpy.data.texts and len(s.pairs) > 0
-    assert len(bpy.data.objects["UW Surface specimens 0000"].data.polygons) > 10000
+    assert names.SUMMARY_TEXT in bpy.data.texts and len(s.pairs) > 0
+    assert len(bpy.data.objects[SURFACE].data.polygons) > 10000
     assert all(Path(m.left_image).is_file() and Path(m.right_image).is_file() for m in s.measurements)
     first = s.measurements[0]
     value, left, right = first.value_mm, first.left_image, first.right_image  # (adding may move the items)
@@ -76,5 +78,5 @@ def test_the_blend_reopens_and_measuring_goes_on(addon, job):
 
 def test_the_job_reports_bad_input_in_one_line(tmp_path):
     r = subprocess.run([sys.executable, str(REPO / "scripts" / "uw_job.py"), str(tmp_path)], cwd=REPO,
-                       capture_output=True, text=True)
+                       check=False, capture_output=True, text=True)
     assert r.returncode == 2 and "no project.json" in r.stderr and "Traceback" not in r.stderr

@@ -8,15 +8,17 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import REPO, bpy
+from conftest import REPO, bpy, core, extension
 from test_extension import _draw
 
-from uw_stereo_addon.geometry.examples import example_rig
-from uw_stereo_addon.io.tables import read_columns, write_table
-from uw_stereo_addon.measurement.measures import measure_polyline
-from uw_stereo_addon.rectification.images import write_image
+example_rig = core("geometry.examples").example_rig
+read_columns, write_table = core("io.tables").read_columns, core("io.tables").write_table
+measures = core("measurement.measures")
+measure_polyline, measure_height = measures.measure_polyline, measures.measure_height
+write_image = core("rectification.images").write_image
+names = extension("names")
 
-COV = {"names": ["left.d_m", "right.d_m", "left.fx"], "matrix": np.diag([1e-6, 1e-6, 0.25]).tolist()}
+COV = {"names": ["left.interface_distance_m", "right.interface_distance_m", "left.fx"], "matrix": np.diag([1e-6, 1e-6, 0.25]).tolist()}
 
 
 def clicks(rig, X):
@@ -45,26 +47,26 @@ def test_length_equals_core_and_cli(scene, tmp_path):
     assert bpy.ops.uw_stereo.measure_length(left_image=str(left), right_image=str(right), points=text,
                                             label="bar") == {'FINISHED'}
     item = s.measurements[0]
-    core = measure_polyline(rig, pl, pr, pixel_sigma=0.25)
-    assert item.value_mm == pytest.approx(core.length_m * 1e3, rel=1e-6)  # Blender floats are 32-bit
-    assert item.sigma_mm == pytest.approx(core.sigma_m * 1e3, rel=1e-6)
+    expected = measure_polyline(rig, pl, pr, pixel_sigma=0.25)
+    assert item.value_mm == pytest.approx(expected.length_m * 1e3, rel=1e-6)  # Blender floats are 32-bit
+    assert item.sigma_mm == pytest.approx(expected.sigma_m * 1e3, rel=1e-6)
     assert item.sigma_calibration_mm > 0 and item.value_mm == pytest.approx(np.linalg.norm(X[1] - X[0]) * 1e3, abs=1e-3)
     write_table(tmp_path / "ends.csv", {"xl1": pl[:1, 0], "yl1": pl[:1, 1], "xr1": pr[:1, 0], "yr1": pr[:1, 1],
                                         "xl2": pl[1:, 0], "yl2": pl[1:, 1], "xr2": pr[1:, 0], "yr2": pr[1:, 1]})
     out = subprocess.run([sys.executable, "-m", "uw_stereo_addon", "measure", "--rig", str(rig_file), "--points",
                           str(tmp_path / "ends.csv"), "--pixel-sigma", "0.25", "--out", str(tmp_path / "l.csv")],
-                         cwd=REPO, capture_output=True, text=True)
+                         cwd=REPO, check=False, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     cli = read_columns(tmp_path / "l.csv", ("length_mm", "sigma_mm"))
     assert cli["length_mm"][0] == pytest.approx(item.value_mm, rel=1e-6)
     assert cli["sigma_mm"][0] == pytest.approx(item.sigma_mm, rel=1e-6)
     # its polyline sits in the left camera's frame of the built rig
     obj = next(o for o in bpy.data.objects if o.get("uw_stereo_measurement") == item.uid)
-    assert obj.parent.name == "UW Left Frame" and len(obj.data.vertices) == 2
+    assert obj.parent.name == names.LEFT_FRAME and len(obj.data.vertices) == 2
 
 
 def test_bad_clicks_and_quality_filters(scene):
-    rig, _, (left, right) = scene
+    rig, _, (left, _right) = scene
     s = bpy.context.scene.uw_stereo
     X = np.array([[0.1, 0.05, 2.0], [0.6, 0.05, 2.1]])
     pl, pr, text = clicks(rig, X)
@@ -86,7 +88,7 @@ def test_bad_clicks_and_quality_filters(scene):
 
 
 def test_height_list_export_staleness_and_reload(scene, tmp_path):
-    rig, rig_file, (left, right) = scene
+    rig, _, (left, right) = scene
     s = bpy.context.scene.uw_stereo
     base = np.array([[0.0, 0.0, 1.5], [0.3, 0.0, 1.6], [0.0, 0.2, 1.5], [0.3, 0.2, 1.6]])
     n = np.cross(base[1] - base[0], base[2] - base[0])
@@ -161,11 +163,7 @@ def test_refine_needs_the_images(scene):
 
 
 def test_click_tool_coordinates_and_panel(scene, tmp_path):
-    from importlib import import_module
-
-    from conftest import ADDON
-
-    tool = import_module(f"{ADDON}.operators.click_tool")
+    tool = extension("click_tool")
     px = np.array([[0.0, 0.0], [1599.0, 1199.0], [799.5, 599.5]])
     uv = tool.image_to_view(px, (1600, 1200))
     np.testing.assert_allclose(uv[2], [0.5, 0.5])
@@ -192,7 +190,8 @@ def test_export_leaves_unknown_sigmas_empty(addon, tmp_path):
         v.select = True
     assert bpy.ops.uw_stereo.model_length() == {'FINISHED'}
     assert bpy.ops.uw_stereo.export_measurements(filepath=str(tmp_path / "m.csv")) == {'FINISHED'}
-    row = next(csv.DictReader(open(tmp_path / "m.csv")))
+    with open(tmp_path / "m.csv") as f:
+        row = next(csv.DictReader(f))
     assert float(row["value_mm"]) == pytest.approx(500.0) and row["sigma_mm"] == "" and row["source"] == "m"
     assert len(s.measurements) == 1
 
@@ -202,16 +201,11 @@ def test_height_fitted_to_the_images_equals_the_core(addon, tmp_path):
     refined height (photometric.refine_height) and its sigma, within 0.5 mm of the truth."""
     import json
 
-    from conftest import REPO as repo
+    Pose, StereoRig = core("geometry.poses").Pose, core().StereoRig
+    load_grey, Specimens = core("imaging.imagesets").load_grey, core("imaging.specimens").Specimens
+    refine_height = core("measurement.photometric").refine_height
 
-    from uw_stereo_addon.geometry.poses import Pose
-    from uw_stereo_addon.geometry.rig import StereoRig
-    from uw_stereo_addon.imaging.imagesets import load_grey
-    from uw_stereo_addon.imaging.targets import Specimens
-    from uw_stereo_addon.measurement.measures import measure_height
-    from uw_stereo_addon.measurement.photometric import refine_height
-
-    folder = repo / "sample_projects" / "flat_port_pair" / "specimens"
+    folder = REPO / "sample_projects" / "flat_port_pair" / "specimens"
     gt = json.loads((folder / "ground_truth.json").read_text())
     rig = StereoRig.from_dict(gt["rig"])
     bpy.ops.uw_stereo.load_rig(filepath=str(rig.save_json(tmp_path / "rig.json")))
@@ -227,9 +221,9 @@ def test_height_fitted_to_the_images_equals_the_core(addon, tmp_path):
                                             fit_images=True) == {'FINISHED'}
     item = bpy.context.scene.uw_stereo.measurements[-1]
     ql, qr, _ = refine_height(rig, load_grey(left), load_grey(right), np.round(pl, 6), np.round(pr, 6))
-    core = measure_height(rig, ql, qr, pixel_sigma=[0.03] * len(ql))
-    assert item.value_mm == pytest.approx(core.height_m * 1e3, rel=1e-6)
-    assert item.sigma_mm == pytest.approx(core.sigma_m * 1e3, rel=1e-5)
+    expected = measure_height(rig, ql, qr, pixel_sigma=[0.03] * len(ql))
+    assert item.value_mm == pytest.approx(expected.height_m * 1e3, rel=1e-6)
+    assert item.sigma_mm == pytest.approx(expected.sigma_m * 1e3, rel=1e-5)
     assert abs(item.value_mm - Specimens().heights_m[2] * 1e3) < 0.5
     with pytest.raises(RuntimeError, match="needs the left and right images"):
         bpy.ops.uw_stereo.measure_height(points=text, fit_images=True)

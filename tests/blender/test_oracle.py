@@ -11,11 +11,10 @@ import json
 import cv2
 import numpy as np
 import pytest
-from conftest import bpy
+from conftest import bpy, core
 
-from uw_stereo_addon.geometry.examples import HOUSINGS, example_rig
-from uw_stereo_addon.imaging.detection import detect
-from uw_stereo_addon.imaging.targets import parse_target
+HOUSINGS, example_rig = core("geometry.examples").HOUSINGS, core("geometry.examples").example_rig
+detect, parse_target = core("imaging.detection").detect, core("imaging.targets").parse_target
 
 SCALE = 0.5
 BOARD = "chessboard:9x6:40"

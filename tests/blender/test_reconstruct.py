@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, bpy
+from conftest import REPO, bpy, core, extension
 from test_extension import _draw
 
-from uw_stereo_addon.geometry.rig import StereoRig
-from uw_stereo_addon.imaging.targets import Specimens
-from uw_stereo_addon.io.ply import read_ply
+StereoRig, Specimens, read_ply = core().StereoRig, core("imaging.specimens").Specimens, core("io.ply").read_ply
+names = extension("names")
+SURFACE = names.surface("specimens", "0000.png")  # the first pair's surface
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"
 
@@ -34,8 +34,8 @@ def test_reconstruct_the_active_pair(addon, tmp_path):
     scratch = set(Path(tempfile.gettempdir()).glob("uw_stereo_*"))
     assert bpy.ops.uw_stereo.reconstruct() == {'FINISHED'}
     assert set(Path(tempfile.gettempdir()).glob("uw_stereo_*")) == scratch  # the private rig copy is gone
-    obj = bpy.data.objects["UW Surface specimens 0000"]
-    assert obj.parent is not None and obj.parent.name == "UW Left Frame"
+    obj = bpy.data.objects[SURFACE]
+    assert obj.parent is not None and obj.parent.name == names.LEFT_FRAME
     vertices, faces = read_ply(tmp_path / "surfaces" / "specimens" / "0000.ply")
     co = np.array([v.co for v in obj.data.vertices])
     assert len(co) == len(vertices) > 5000 and len(obj.data.polygons) == len(faces)
@@ -49,8 +49,8 @@ def test_reconstruct_the_active_pair(addon, tmp_path):
     s.reconstruct_overwrite = True
     assert ("prop", "reconstruct_overwrite") in _draw(panel)
     assert bpy.ops.uw_stereo.reconstruct() == {'FINISHED'}
-    assert len([m for m in bpy.data.meshes if m.name.startswith("UW Surface specimens 0000")]) == 1  # no orphans
-    assert len([o for o in bpy.data.objects if o.name.startswith("UW Surface specimens 0000")]) == 1
+    assert len([m for m in bpy.data.meshes if m.name.startswith(SURFACE)]) == 1  # no orphans
+    assert len([o for o in bpy.data.objects if o.name.startswith(SURFACE)]) == 1
 
 
 def test_reconstruct_the_set_in_one_model(addon, tmp_path):
@@ -63,8 +63,8 @@ def test_reconstruct_the_set_in_one_model(addon, tmp_path):
     bpy.ops.uw_stereo.import_set()
     s.reconstruct_near, s.reconstruct_far, s.reconstruct_dir = 0.6, 1.2, str(tmp_path / "out")
     assert bpy.ops.uw_stereo.reconstruct_set() == {'FINISHED'}
-    obj = bpy.data.objects["UW Model specimens"]
-    assert len(obj.data.vertices) > 1000 and obj.parent.name == "UW Left Frame"
+    obj = bpy.data.objects[names.model("specimens")]
+    assert len(obj.data.vertices) > 1000 and obj.parent.name == names.LEFT_FRAME
     poses = json.loads((tmp_path / "out" / "model_specimens" / "poses.json").read_text())
     assert len(poses["left_from_reference"]) == 4
     s.import_mode = 'INDEX'
@@ -111,7 +111,7 @@ def test_resume_a_saved_file_and_measure_on_the_surface(addon, tmp_path):
     assert len(s.pairs) == 4 and s.reconstruct_dir == "//surfaces"
     assert bpy.ops.uw_stereo.reconstruct() == {'FINISHED'}
     assert (tmp_path / "surfaces" / "specimens" / "0000.ply").is_file()
-    obj = bpy.data.objects["UW Surface specimens 0000"]
+    obj = bpy.data.objects[SURFACE]
     pose = gt["images"][0]["left_from_target"]
     X = (np.array([v.co for v in obj.data.vertices]) - pose["t_m"]) @ np.array(pose["R"])  # target frame
     plate = Specimens()

@@ -7,17 +7,17 @@ import json
 import cv2
 import numpy as np
 import pytest
-from conftest import bpy
+from conftest import bpy, core, extension
 
-from uw_stereo_addon.geometry.examples import example_rig
-from uw_stereo_addon.imaging.detection import detect
-from uw_stereo_addon.imaging.targets import parse_target
+example_rig = core("geometry.examples").example_rig
+detect, parse_target = core("imaging.detection").detect, core("imaging.targets").parse_target
+names = extension("names")
 
 
 def render(tmp_path, housing, spec, *, scale=0.5, poses=1, depth=(0.9, 1.4), samples=32, emissive=True,
            water=None, folder="set", tilt=25.0):
     s = bpy.context.scene.uw_stereo
-    if "UW Rig" not in bpy.data.objects:
+    if names.RIG_ROOT not in bpy.data.objects:
         path = example_rig(housing).scaled(scale).save_json(tmp_path / "rig.json")
         bpy.ops.uw_stereo.load_rig(filepath=str(path))
         bpy.ops.uw_stereo.build_rig()
@@ -103,4 +103,4 @@ def test_water_medium_absorbs_red_most(addon, tmp_path):
     ratio = b[lit].mean(axis=0) / a[lit].mean(axis=0)
     blue, red = ratio[0], ratio[2]
     assert red < 0.75 and red < blue - 0.2, ratio
-    assert "UW Marine Snow" in bpy.data.objects
+    assert names.MARINE_SNOW in bpy.data.objects

@@ -2,21 +2,21 @@
 renders that survive save and reopen, ground truth, and the panel in every state."""
 
 import json
-from importlib import import_module
 
 import cv2
 import numpy as np
 import pytest
-from conftest import ADDON, bpy
+from conftest import bpy, core, extension
 from mathutils import Vector
 from test_extension import _draw
 
-from uw_stereo_addon import PinholeCamera, RefractiveCamera, StereoRig
-from uw_stereo_addon.geometry.examples import HOUSINGS, example_rig
+PinholeCamera, RefractiveCamera, StereoRig = core().PinholeCamera, core().RefractiveCamera, core().StereoRig
+HOUSINGS, example_rig = core("geometry.examples").HOUSINGS, core("geometry.examples").example_rig
+names = extension("names")
 
 
-def bridge():
-    return import_module(f"{ADDON}.operators.rig_builder")
+def reader():
+    return extension("rig_reader")
 
 
 def load_and_build(rig, tmp_path):
@@ -29,11 +29,11 @@ def load_and_build(rig, tmp_path):
 def test_read_back_is_exact(addon, housing, tmp_path):
     rig = example_rig(housing)
     load_and_build(rig, tmp_path)
-    back, diffs = bridge().read_rig(bpy.data.objects["UW Rig"])
+    back, diffs = reader().read_rig(bpy.data.objects[names.RIG_ROOT])
     assert diffs == []
     assert back.to_dict() == rig.to_dict()  # the exact doubles, i.e. far better than 1e-9
     # what Blender itself renders with (float32) agrees too
-    scene_only, _ = bridge().read_rig_from_blender_data(bpy.data.objects["UW Rig"])
+    scene_only, _ = reader().read_rig_from_blender_data(bpy.data.objects[names.RIG_ROOT])
     for a, b in ((rig.left, scene_only.left), (rig.right, scene_only.right)):
         np.testing.assert_allclose(b.pinhole.K, a.pinhole.K, rtol=1e-6)
         if a.port is not None:
@@ -47,18 +47,18 @@ def test_read_back_is_exact(addon, housing, tmp_path):
 def test_moving_the_rig_moves_everything_and_edits_are_read_back(addon, tmp_path):
     rig = example_rig("tilted")
     load_and_build(rig, tmp_path)
-    root = bpy.data.objects["UW Rig"]
-    before = {o.name: np.array(o.matrix_world) for o in bpy.data.collections["UW Stereo Rig"].all_objects}
+    root = bpy.data.objects[names.RIG_ROOT]
+    before = {o.name: np.array(o.matrix_world) for o in bpy.data.collections[names.RIG_COLLECTION].all_objects}
     root.location = (1.0, -2.0, 0.5)
     root.rotation_euler = (0.3, 0.0, 1.0)
     bpy.context.view_layer.update()
     for name, M in before.items():
-        if name != "UW Rig":
+        if name != names.RIG_ROOT:
             assert not np.allclose(np.array(bpy.data.objects[name].matrix_world), M), name
-    assert bridge().read_rig(root)[1] == []  # relative geometry unchanged
-    bpy.data.objects["UW Right Frame"].location.x += 0.02  # the user widens the baseline by 20 mm
+    assert reader().read_rig(root)[1] == []  # relative geometry unchanged
+    bpy.data.objects[names.RIGHT_FRAME].location.x += 0.02  # the user widens the baseline by 20 mm
     assert bpy.ops.uw_stereo.rig_from_scene() == {'FINISHED'}
-    stored = StereoRig.from_dict(json.loads(bpy.data.texts["UW Stereo Rig.json"].as_string()))
+    stored = StereoRig.from_dict(json.loads(bpy.data.texts[names.RIG_TEXT].as_string()))
     centre = -rig.R.T @ rig.T + [0.02, 0.0, 0.0]  # right camera centre in the left frame, moved
     assert stored.baseline_m == pytest.approx(np.linalg.norm(centre), abs=1e-6)
     np.testing.assert_allclose(stored.R, rig.R, atol=1e-6)
@@ -66,30 +66,30 @@ def test_moving_the_rig_moves_everything_and_edits_are_read_back(addon, tmp_path
 
 def test_edits_a_rig_cannot_describe_are_refused(addon, tmp_path):
     load_and_build(example_rig("tilted"), tmp_path)
-    root = bpy.data.objects["UW Rig"]
-    bpy.data.objects["UW Left Camera"].location.x += 0.01  # the camera leaves its port behind
+    root = bpy.data.objects[names.RIG_ROOT]
+    bpy.data.objects[names.LEFT_CAMERA].location.x += 0.01  # the camera leaves its port behind
     with pytest.raises(RuntimeError, match="moved inside its frame"):
         bpy.ops.uw_stereo.rig_from_scene()
-    bpy.data.objects["UW Left Camera"].location.x -= 0.01
-    bpy.data.objects["UW Right Port Outer"].rotation_euler.x += 0.05  # a wedge
+    bpy.data.objects[names.LEFT_CAMERA].location.x -= 0.01
+    bpy.data.objects[names.port("Right", "Outer")].rotation_euler.x += 0.05  # a wedge
     with pytest.raises(RuntimeError, match="no longer parallel"):
         bpy.ops.uw_stereo.rig_from_scene()
-    bpy.data.objects["UW Right Port Outer"].rotation_euler.x -= 0.05
-    assert bridge().read_rig(root)[1] == []
+    bpy.data.objects[names.port("Right", "Outer")].rotation_euler.x -= 0.05
+    assert reader().read_rig(root)[1] == []
 
 
 def test_targets_follow_the_left_frame(addon, tmp_path):
     """Poses are relative to the left camera: moving its frame (with the rest of the rig) keeps them."""
     load_and_build(example_rig("thin_close").scaled(0.1), tmp_path)
     for side in ("Left", "Right"):  # both frames by the same offset: the same rig, elsewhere
-        bpy.data.objects[f"UW {side} Frame"].location += Vector((0.1, 0.2, -0.3))
+        bpy.data.objects[names.frame(side)].location += Vector((0.1, 0.2, -0.3))
     bpy.ops.uw_stereo.add_target()
     assert bpy.ops.uw_stereo.generate_poses() == {'FINISHED'}
-    assert bridge().read_rig(bpy.data.objects["UW Rig"])[1] == []
-    pose = json.loads(bpy.data.texts["UW Stereo Poses.json"].as_string())["poses"][0]
+    assert reader().read_rig(bpy.data.objects[names.RIG_ROOT])[1] == []
+    pose = json.loads(bpy.data.texts[names.POSES_TEXT].as_string())["poses"][0]
     bpy.context.view_layer.update()
-    cam = np.array(bpy.data.objects["UW Left Frame"].matrix_world)
-    target = np.array(bpy.data.objects["UW Target"].matrix_world)
+    cam = np.array(bpy.data.objects[names.LEFT_FRAME].matrix_world)
+    target = np.array(bpy.data.objects[names.TARGET].matrix_world)
     left_from_target = np.linalg.inv(cam) @ target
     np.testing.assert_allclose(left_from_target[:3, :3], pose["R"], atol=1e-6)
     np.testing.assert_allclose(left_from_target[:3, 3], pose["t_m"], atol=1e-6)
@@ -105,7 +105,7 @@ def test_skew_is_refused_and_nothing_is_built(addon, tmp_path):
     bpy.ops.uw_stereo.load_rig(filepath=str(path))
     with pytest.raises(RuntimeError, match="skew"):
         bpy.ops.uw_stereo.build_rig()
-    assert "UW Stereo Rig" not in bpy.data.collections and "UW Rig" not in bpy.data.objects
+    assert names.RIG_COLLECTION not in bpy.data.collections and names.RIG_ROOT not in bpy.data.objects
 
 
 def test_existing_rig_is_not_replaced_silently(addon, tmp_path):
@@ -116,26 +116,26 @@ def test_existing_rig_is_not_replaced_silently(addon, tmp_path):
     assert not [o.name for o in bpy.data.objects if "." in o.name]  # no "UW Rig.001" duplicates
     # an object of the user's that happens to have one of our names is never deleted
     bpy.ops.wm.read_homefile(use_empty=True)
-    mine = bpy.data.objects.new("UW Water", None)
+    mine = bpy.data.objects.new(names.WATER, None)
     bpy.context.scene.collection.objects.link(mine)
     bpy.ops.uw_stereo.load_rig(filepath=str(tmp_path / "rig.json"))
-    with pytest.raises(RuntimeError, match="UW Water"):
+    with pytest.raises(RuntimeError, match=names.WATER):
         bpy.ops.uw_stereo.build_rig(replace_existing=True)
-    assert bpy.data.objects["UW Water"] == mine and "UW Rig" not in bpy.data.objects
+    assert bpy.data.objects[names.WATER] == mine and names.RIG_ROOT not in bpy.data.objects
     # and with a rig present, the refusal comes before anything is deleted
     bpy.ops.wm.read_homefile(use_empty=True)
     load_and_build(example_rig("thin_close"), tmp_path)
-    stray = bpy.data.objects["UW Left Camera"]
-    bpy.data.collections["UW Stereo Rig"].objects.unlink(stray)
+    stray = bpy.data.objects[names.LEFT_CAMERA]
+    bpy.data.collections[names.RIG_COLLECTION].objects.unlink(stray)
     bpy.context.scene.collection.objects.link(stray)
-    with pytest.raises(RuntimeError, match="UW Left Camera"):
+    with pytest.raises(RuntimeError, match=names.LEFT_CAMERA):
         bpy.ops.uw_stereo.build_rig(replace_existing=True)
-    assert "UW Rig" in bpy.data.objects and "UW Right Port Outer" in bpy.data.objects
+    assert names.RIG_ROOT in bpy.data.objects and names.port("Right", "Outer") in bpy.data.objects
 
 
 def render_small_set(tmp_path, name, *, housing="tilted", poses=2):
     s = bpy.context.scene.uw_stereo
-    if "UW Rig" not in bpy.data.objects:
+    if names.RIG_ROOT not in bpy.data.objects:
         load_and_build(example_rig(housing).scaled(0.1), tmp_path)
         s.target_spec = "chessboard:9x6:40"
         assert bpy.ops.uw_stereo.add_target() == {'FINISHED'}
@@ -159,7 +159,7 @@ def test_renders_are_deterministic_and_survive_save_and_reopen(addon, tmp_path):
     bpy.ops.wm.read_homefile(use_empty=True)
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     s = bpy.context.scene.uw_stereo
-    assert s.pose_count == 2 and s.samples == 4 and "UW Target" in bpy.data.objects
+    assert s.pose_count == 2 and s.samples == 4 and names.TARGET in bpy.data.objects
     again = render_small_set(tmp_path, "b")
     a, b = images(first), images(again)
     assert list(a) == ["left/0000.png", "left/0001.png", "right/0000.png", "right/0001.png"]

@@ -11,15 +11,8 @@ from conftest import REPO
 
 from uw_stereo_addon.geometry.examples import example_rig
 from uw_stereo_addon.io.tables import TableError, read_columns, write_table
-from uw_stereo_addon.measurement.measures import (
-    MeasurementError,
-    curve_distance_px,
-    epipolar_curve,
-    fit_plane,
-    heights_above,
-    measure_polyline,
-    refine_along_curve,
-)
+from uw_stereo_addon.measurement.clicks import curve_distance_px, epipolar_curve, refine_along_curve
+from uw_stereo_addon.measurement.measures import MeasurementError, fit_plane, heights_above, measure_polyline
 from uw_stereo_addon.reconstruction.triangulation import triangulate
 from uw_stereo_addon.reconstruction.uncertainty import calibration_covariance, calibration_sigma, perturbed
 

@@ -110,7 +110,8 @@ def test_saddle_refinement_on_a_synthetic_checker_corner_and_its_refusal():
     click 1.5 px off; a plain bright spot has no saddle and is refused."""
     import cv2
 
-    from uw_stereo_addon.measurement.measures import MeasurementError, refine_saddle
+    from uw_stereo_addon.measurement.clicks import refine_saddle
+    from uw_stereo_addon.measurement.measures import MeasurementError
 
     corner = np.array([40.40625, 31.78125])  # halfway between two samples of the 16x supersampled grid
     # supersampled checker: dark where (x - cx) and (y - cy) have the same sign

@@ -111,3 +111,45 @@ def water_index(temperature_c: float = 20.0, salinity_psu: float = 0.0, waveleng
     n0, n1, n2, n3, n4, n5, n6, n7, n8, n9 = _QF
     return (n0 + (n1 + n2 * T + n3 * T * T) * S + n4 * T * T + (n5 + n6 * S + n7 * T) / lam
             + n8 / lam**2 + n9 / lam**3)
+
+
+def flat_port_from_world_plane(R, T, normal_world, offset_m: float, glass_thickness_m: float, *,
+                               n_air: float = 1.0, n_glass: float = 1.49, n_water: float = 1.333) -> FlatPort:
+    """The :class:`FlatPort` of a camera looking through a flat glass wall given in a world frame.
+
+    :param R: (3, 3) rotation and ``T`` (3,) translation, metres, of the camera's pose
+        ``X_cam = R @ X_world + T`` (camera frame OpenCV: x right, y down, z forward).
+    :param normal_world: unit normal (3,) of the wall in the WORLD frame, pointing from the camera's
+        side (air) into the water.
+    :param offset_m: the wall's INNER glass surface, the one facing the camera, is the world plane
+        ``{X_world : normal_world . X_world = offset_m}`` (metres); the outer (water-side) surface is
+        ``glass_thickness_m`` farther along ``normal_world``.
+    :returns: the port in the camera frame: normal ``R @ normal_world`` and interface distance
+        ``d = offset_m + (R @ normal_world) . T``, the distance (m) from the centre of projection
+        ``-R.T @ T`` to the inner surface along the normal (the normal renormalised against rounding
+        only); glass thickness and indices as given.
+    :raises HousingGeometryError: when ``R`` is not a rotation, ``normal_world`` not a unit vector,
+        the camera is not on the air side of the wall (d < 0), or the wall is not in front of the
+        camera (the camera-frame normal has n_z <= 0).
+    """
+    Rm = np.array(R, dtype=float)
+    t = np.array(T, dtype=float).ravel()
+    nw = np.array(normal_world, dtype=float).ravel()
+    if Rm.shape != (3, 3) or not np.all(np.isfinite(Rm)) or np.abs(Rm @ Rm.T - np.eye(3)).max() > 1e-9 \
+            or np.linalg.det(Rm) < 0:
+        raise HousingGeometryError(f"R: expected a 3x3 rotation matrix (world -> camera), got {Rm.tolist()}")
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise HousingGeometryError(f"T: expected 3 finite numbers (metres), got {T!r}")
+    if nw.shape != (3,) or not np.all(np.isfinite(nw)) or abs(float(np.linalg.norm(nw)) - 1.0) > UNIT_TOLERANCE:
+        raise HousingGeometryError(f"normal_world: expected a unit vector (3,), got {normal_world!r}")
+    offset = float(offset_m)
+    if not np.isfinite(offset):
+        raise HousingGeometryError(f"offset_m: expected a finite distance in metres, got {offset_m!r}")
+    n_cam = Rm @ nw
+    d = offset + float(n_cam @ t)
+    if d < 0:
+        raise HousingGeometryError(
+            f"offset_m: the camera centre is {-d:.6g} m beyond the wall's inner surface, on the water side; "
+            f"normal_world must point from the camera into the water")
+    return FlatPort(normal=n_cam / np.linalg.norm(n_cam), interface_distance_m=d,
+                    glass_thickness_m=glass_thickness_m, n_air=n_air, n_glass=n_glass, n_water=n_water)

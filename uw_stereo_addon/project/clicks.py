@@ -16,7 +16,8 @@ import numpy as np
 
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import read_stereo_set
-from ..measurement.measures import MeasurementError, epipolar_curve, refine_along_curve, refine_saddle
+from ..measurement.clicks import epipolar_curve, refine_along_curve, refine_saddle
+from ..measurement.measures import MeasurementError
 from ..measurement.photometric import refine_height
 from .config import CURVE_RANGE_M, MIN_MATCH_SCORE, REFINE, ProjectError
 

@@ -11,7 +11,8 @@ import numpy as np
 
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import load_grey, read_stereo_set
-from ..measurement.measures import MeasurementError, check_clicks, measure_height, measure_polyline
+from ..measurement.clicks import check_clicks
+from ..measurement.measures import MeasurementError, measure_height, measure_polyline
 from .clicks import Clicked, refine_clicks
 from .config import CURVE_RANGE_M
 
