@@ -1,6 +1,6 @@
 """The render-and-detect oracle at full resolution, and Cycles render time per stereo pair.
 
-For each example housing (uw_stereo_addon.examples): build the virtual rig in Blender, render a
+For each example housing (uw_stereo_addon.geometry.examples): build the virtual rig in Blender, render a
 9x6 chessboard (40 mm squares) at POSES poses (1-2.5 m) with Cycles at 1600x1200, detect the corners
 with cv2.findChessboardCornersSB and compare with RefractiveCamera.project of the true corners.
 Render time per pair is reported absolute and as a ratio against the camera in air (no port)
@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
 sys.path.insert(0, str(REPO / "scripts"))
 
@@ -33,9 +32,9 @@ def detect_errors(folder: Path, target) -> list:
     """Distances (px) between detected and exactly projected target points, every image."""
     import cv2
     import numpy as np
+    from dev_blender import core
 
-    from uw_stereo_addon.imaging.detection import detect
-
+    detect = core("imaging.detection").detect
     gt = json.loads((folder / "ground_truth.json").read_text())
     errors = []
     for image in gt["images"]:
@@ -57,10 +56,12 @@ def main():
 
     enable_extension()
     import bpy
+    import dev_blender
     import numpy as np
 
-    from uw_stereo_addon.geometry.examples import HOUSINGS, example_rig
-    from uw_stereo_addon.imaging.targets import parse_target
+    examples = dev_blender.core("geometry.examples")  # the extension's own core, one copy per process
+    HOUSINGS, example_rig = examples.HOUSINGS, examples.example_rig
+    parse_target = dev_blender.core("imaging.targets").parse_target
 
     board = parse_target("chessboard:9x6:40")
     rows = []

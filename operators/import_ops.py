@@ -8,7 +8,7 @@ from pathlib import Path
 import bpy
 
 from ..uw_stereo_addon import UWStereoError
-from ..uw_stereo_addon.imaging.imagesets import pair_by_pattern, read_stereo_set
+from ..uw_stereo_addon.imaging.imagesets import open_stereo_set
 from ..uw_stereo_addon.imaging.pairing import pair_by_index, pair_by_time
 from ..uw_stereo_addon.imaging.video import extract_pairs, flash_offset
 from .errors import reports_errors
@@ -29,10 +29,7 @@ def pair_images(s) -> tuple[object, list[str], str]:
         folder = bpy.path.abspath(s.import_folder)
         if not s.import_folder:
             raise UWStereoError("choose the folder to import")
-        if mode == 'FOLDERS':
-            return read_stereo_set(folder), [], ""
-        left_glob, _, right_glob = s.import_pattern.partition(",")
-        return pair_by_pattern(folder, left_glob.strip(), right_glob.strip()), [], ""
+        return open_stereo_set(folder, s.import_pattern if mode == 'PATTERN' else None), [], ""
     left, right = bpy.path.abspath(s.import_left), bpy.path.abspath(s.import_right)
     if not (s.import_left and s.import_right):
         raise UWStereoError("choose the left and the right " + ("video" if mode == 'VIDEO' else "folder"))
@@ -46,7 +43,7 @@ def pair_images(s) -> tuple[object, list[str], str]:
     out = Path(bpy.path.abspath(s.video_out))
     offset = flash_offset(left, right) if s.video_find_offset else s.video_offset
     extract_pairs(left, right, out, offset=offset, step=s.video_step, overwrite=False)
-    return read_stereo_set(out), [], f"frame offset {offset:+d}" + (" (from a flash)" if s.video_find_offset else "")
+    return open_stereo_set(out), [], f"frame offset {offset:+d}" + (" (from a flash)" if s.video_find_offset else "")
 
 
 class UWSTEREO_OT_import_set(bpy.types.Operator):

@@ -16,6 +16,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon import FlatPort, RefractiveCamera, RigFileError, StereoRig
+from ..uw_stereo_addon.geometry.poses import nearest_rotation
 from .blender_camera import CV_FROM_BLENDER_CAM, pinhole_from_blender
 from .errors import RigBuildError
 from .names import SIDES, camera, frame, port
@@ -109,16 +110,10 @@ def read_rig_from_blender_data(root) -> tuple[StereoRig, list[str]]:
         cams.append(RefractiveCamera(pinhole=pinhole, port=flat_port))
         frames.append(_local(side_frame))
     left_from_right = np.linalg.inv(frames[0]) @ frames[1]
-    R = _nearest_rotation(left_from_right[:3, :3]).T
+    R = nearest_rotation(left_from_right[:3, :3]).T  # float32 matrices: orthonormal to ~1e-7 only
     T = -R @ left_from_right[:3, 3]
     stored = _stored_rig(root)
     return StereoRig(left=cams[0], right=cams[1], R=R, T=T, metadata=stored.metadata if stored else {}), []
-
-
-def _nearest_rotation(M: np.ndarray) -> np.ndarray:
-    """The rotation closest to M (float32 matrices are orthonormal to ~1e-7 only)."""
-    U, _, Vt = np.linalg.svd(M)
-    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
 
 
 def _differences(a, b, path="") -> list[str]:

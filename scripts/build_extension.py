@@ -84,12 +84,18 @@ def download_wheels(platform: str, pins: dict[str, str], cache: Path) -> list[Pa
     dest = cache / platform
     tags = PIP_PLATFORM_TAGS[platform]
     cmd = [sys.executable, "-m", "pip", "download", "--only-binary=:all:", "--python-version", "3.11",
-           "--implementation", "cp", "--abi", "cp311", "--no-deps", "-d", str(dest)]
+           "--implementation", "cp", "--abi", "cp311", "--no-deps", "-d", str(dest),
+           "--find-links", str(dest)]  # the cached wheels satisfy the pins without the index (offline reruns)
     for tag in tags:
         cmd += ["--platform", tag]
     cmd += [f"{name}=={version}" for name, version in pins.items()]
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
+        unreachable = re.search(r"NewConnectionError|Failed to establish a new connection|Could not fetch URL|"
+                                r"Temporary failure in name resolution|ConnectTimeout|ReadTimeout", result.stderr)
+        if unreachable:  # pip then also says "No matching distribution": not a missing wheel
+            raise BuildError(f"pip download for {platform} could not reach the package index ({unreachable[0]});"
+                             f" check the network, or put the pinned wheels in {dest}")
         missing = re.search(r"No matching distribution found for (\S+)", result.stderr)
         if missing:
             raise MissingWheel(f"no cp311 wheel of {missing[1]} for {platform} (tags: {', '.join(tags)})")

@@ -98,7 +98,7 @@ def open_stereo_set(folder, pattern: str | None = None) -> StereoSet:
     and the add-on's import field take it), :func:`pair_by_pattern` on the files of ``folder``."""
     if pattern:
         left_glob, _, right_glob = pattern.partition(",")
-        return pair_by_pattern(folder, left_glob, right_glob)
+        return pair_by_pattern(folder, left_glob.strip(), right_glob.strip())
     return read_stereo_set(folder)
 
 
