@@ -11,7 +11,7 @@ from conftest import REPO
 from uw_stereo_addon.geometry.examples import example_rig
 from uw_stereo_addon.geometry.refractive import RefractiveCamera
 from uw_stereo_addon.geometry.rig import StereoRig
-from uw_stereo_addon.imaging.imagesets import load_image, read_stereo_set, single_pair
+from uw_stereo_addon.imaging.imagesets import ImageSetError, load_image, read_stereo_set, single_pair
 from uw_stereo_addon.io.files import OutputExistsError
 from uw_stereo_addon.rectification.correction import (
     CorrectionError,
@@ -185,6 +185,16 @@ def test_correct_set_writes_everything_and_never_overwrites(tmp_path, rng):
     assert {p: p.read_bytes() for p in (tmp_path / "in").rglob("*.png")} == before
     stopped = correct_set(rig, stereo_set, tmp_path / "stopped", depth_range_m=(0.5, 4.0), should_stop=lambda: True)
     assert stopped["cancelled"] and stopped["pairs_written"] == []
+
+
+def test_pairs_whose_outputs_would_collide_are_refused_before_any_work(tmp_path, rng):
+    """0000.png and 0000.jpg in one set would write one rectified 0000.png: refused, nothing written."""
+    rig = example_rig("thick_far").scaled(0.25)
+    stereo_set = write_textured_set(tmp_path / "in", rig, rng, names=("0000.png", "0000.jpg", "0001.png"))
+    assert len(stereo_set) == 3
+    with pytest.raises(ImageSetError, match="0000.jpg and 0000.png would both write outputs named 0000"):
+        correct_set(rig, stereo_set, tmp_path / "out", depth_range_m=(0.5, 4.0), overwrite=True)
+    assert not (tmp_path / "out").exists()
 
 
 def test_correct_set_refuses_other_image_sizes(tmp_path, rng):

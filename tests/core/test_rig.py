@@ -114,6 +114,31 @@ def test_opencv_yaml_reads_back(rig, tmp_path):
         rig.export_opencv_yaml(path)
 
 
+def test_opencv_yaml_on_a_full_disk_is_an_error_and_keeps_the_old_file(rig, tmp_path, monkeypatch):
+    """cv2.FileStorage reports no write errors: a disk that takes nothing leaves an empty file. The
+    export reads its file back, refuses it, and the YAML it was to replace stays as it was."""
+    path = rig.export_opencv_yaml(tmp_path / "stereo.yaml")
+    good = path.read_bytes()
+    real = cv2.FileStorage
+
+    class FullDisk:
+        def __init__(self, name, flags):
+            self.fs, self.name, self.writing = real(name, flags), name, bool(flags & cv2.FILE_STORAGE_WRITE)
+
+        def __getattr__(self, attr):
+            return getattr(self.fs, attr)
+
+        def release(self):
+            self.fs.release()
+            if self.writing:
+                open(self.name, "w").close()  # what a full disk keeps of it
+
+    monkeypatch.setattr(cv2, "FileStorage", FullDisk)
+    with pytest.raises(RigFileError, match="could not write it completely"):
+        rig.export_opencv_yaml(path, overwrite=True)
+    assert path.read_bytes() == good and [p.name for p in tmp_path.iterdir()] == ["stereo.yaml"]
+
+
 def test_sample_rig_is_regenerable():
     """sample_projects/flat_port_pair/rig.json is exactly what its script writes."""
     import importlib.util

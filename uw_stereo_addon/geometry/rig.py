@@ -169,7 +169,21 @@ class StereoRig:
             fs.write("R", self.R)
             fs.write("T", self.T.reshape(3, 1))
             fs.release()
+            _check_written_yaml(tmp, path)
         return Path(path)
+
+
+def _check_written_yaml(tmp: Path, path) -> None:
+    """cv2.FileStorage reports no write errors (a full disk leaves an empty file): read the file back
+    before it replaces anything, and raise a RigFileError naming ``path`` when it is not complete."""
+    import cv2
+
+    fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_READ) if Path(tmp).stat().st_size > 0 else None
+    complete = fs is not None and fs.isOpened() and fs.getNode("T").mat() is not None
+    if fs is not None:
+        fs.release()
+    if not complete:
+        raise RigFileError(f"{path}: OpenCV could not write it completely (is the disk full?); nothing was replaced")
 
 
 def describe_camera(name: str, cam: RefractiveCamera) -> str:

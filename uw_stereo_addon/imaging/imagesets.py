@@ -102,6 +102,20 @@ def open_stereo_set(folder, pattern: str | None = None) -> StereoSet:
     return read_stereo_set(folder)
 
 
+def output_stems(stereo_set: StereoSet) -> list[str]:
+    """The file stem each pair's outputs are named by (``0000.png`` -> ``0000``), in pair order; an
+    ImageSetError when two pairs would write the same output (``0000.png`` and ``0000.jpg``)."""
+    stems, first = [], {}
+    for name in stereo_set.names:
+        stem = Path(name).stem
+        if stem in first:
+            raise ImageSetError(f"pairs {first[stem]} and {name} would both write outputs named {stem}: rename one "
+                                f"of them (outputs are named by the file name without its extension)")
+        first[stem] = name
+        stems.append(stem)
+    return stems
+
+
 def load_grey(path) -> np.ndarray:
     """The image at ``path`` as 8-bit grey (H, W) uint8 (colour converted, 16 bits scaled down by
     OpenCV), EXIF orientation ignored. Raises :class:`ImageSetError` naming the file if it cannot

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import UWStereoError
 from ..geometry.rig import StereoRig
-from ..imaging.imagesets import load_grey, read_stereo_set
+from ..imaging.imagesets import load_grey, output_stems, read_stereo_set
 from ..io.files import atomic_write_text
 from ..io.tables import write_table
 from .clicks import check_clicked, read_clicks
@@ -36,6 +36,8 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     check_output(out, overwrite)
     clicked = read_clicks(project.clicks, project.scenes) if project.clicks else []
     check_clicked(clicked, project.scenes)  # before the minutes of calibration
+    for folder in project.scenes.values():  # and outputs that could not all be written
+        output_stems(read_stereo_set(folder))
     truth = read_truth(project.truth)
     truth_rig = StereoRig.from_dict(truth["rig"]) if truth and "rig" in truth else None
     air_set, water_set = read_stereo_set(project.air), read_stereo_set(project.water)
@@ -82,12 +84,13 @@ def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_
     maps = StereoMaps(rectification)
     out.mkdir(parents=True, exist_ok=True)
     summaries = []
-    for name, left, right in zip(stereo_set.names, stereo_set.left_paths, stereo_set.right_paths):
+    stems = output_stems(stereo_set)
+    for name, stem, left, right in zip(stereo_set.names, stems, stereo_set.left_paths, stereo_set.right_paths):
         try:
             s = reconstruct_pair(rectification, maps, load_grey(left), load_grey(right))
         except UWStereoError as e:
             raise ProjectError(f"surface {set_name}/{name}: {e}") from None
-        path = write_ply(out / (Path(name).stem + ".ply"), s.points, s.grey, s.faces, overwrite=overwrite)
+        path = write_ply(out / (stem + ".ply"), s.points, s.grey, s.faces, overwrite=overwrite)
         summaries.append({"set": set_name, "pair": name, "path": str(path), "points": len(s.points),
                           "triangles": len(s.faces), "near_m": float(s.points[:, 2].min()),
                           "far_m": float(s.points[:, 2].max()), "gap_median_mm": float(np.median(s.gap_m) * 1e3)})

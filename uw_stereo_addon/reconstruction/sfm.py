@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import UWStereoError
 from ..geometry.rig import StereoRig
-from ..imaging.imagesets import StereoSet, load_grey
+from ..imaging.imagesets import StereoSet, load_grey, output_stems
 from ..rectification.correction import rectify
 from ..rectification.images import StereoMaps, write_image
 from .triangulation import triangulate
@@ -76,14 +76,14 @@ def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, wor
     if tuple(stereo_set.image_size) != tuple(rig.left.image_size):
         raise SfmError(f"the images are {stereo_set.image_size[0]}x{stereo_set.image_size[1]} px, the calibration is "
                        f"for {rig.left.image_size[0]}x{rig.left.image_size[1]} px")
+    stems = output_stems(stereo_set)  # two pairs named alike would be one image to COLMAP
     rectification = rectify(rig, depth_range_m)
     maps = StereoMaps(rectification)
     tmp = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="uw_sfm_"))
     log_level, pycolmap.logging.minloglevel = pycolmap.logging.minloglevel, 1  # COLMAP's warnings and errors only
     try:
         images, rectified = tmp / "images", {}
-        for k, name in enumerate(stereo_set.names):
-            stem = Path(name).stem
+        for k, stem in enumerate(stems):
             for side, path in (("left", stereo_set.left_paths[k]), ("right", stereo_set.right_paths[k])):
                 grey = maps.remap(side, load_grey(path))
                 rectified[(side, stem)] = grey

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry.rig import StereoRig
-from ..imaging.imagesets import StereoSet, load_image
+from ..imaging.imagesets import StereoSet, load_image, output_stems
 from ..io.files import atomic_output_path, atomic_write_text
 from .correction import MAP_GRID_PX, CorrectionError, Rectification, rectify, residual_map
 
@@ -137,6 +137,7 @@ def correct_set(rig: StereoRig, stereo_set: StereoSet, out, *, depth_range_m, ce
                               f"{rig.left.image_size[1]} px: use images from the calibrated cameras at that resolution")
     out = Path(out)
     _check_output_folder(out, stereo_set)
+    stems = output_stems(stereo_set)  # before any work: two pairs must not write one file
     t0 = time.perf_counter()
     rectification = rectify(rig, depth_range_m, centre=centre, alpha=alpha)
     maps = StereoMaps(rectification)
@@ -144,7 +145,7 @@ def correct_set(rig: StereoRig, stereo_set: StereoSet, out, *, depth_range_m, ce
     stats = residual_stats(rectification)
     for side in ("left", "right"):
         (out / side).mkdir(parents=True, exist_ok=True)
-    targets = [(out / side / (Path(name).stem + ".png")) for name in stereo_set.names for side in ("left", "right")]
+    targets = [(out / side / (stem + ".png")) for stem in stems for side in ("left", "right")]
     if not overwrite:
         existing = [p for p in targets + [out / f for f in ("rectification.json", "correction.json", "residuals.png",
                                                              "preview.png")] if p.exists()]
@@ -162,10 +163,10 @@ def correct_set(rig: StereoRig, stereo_set: StereoSet, out, *, depth_range_m, ce
         pair = {}
         for side, path in (("left", stereo_set.left_paths[k]), ("right", stereo_set.right_paths[k])):
             pair[side] = maps.remap(side, load_image(path))
-            write_image(out / side / (Path(name).stem + ".png"), pair[side], overwrite=overwrite)
+            write_image(out / side / (stems[k] + ".png"), pair[side], overwrite=overwrite)
         if k == 0:
             write_image(out / "preview.png", epipolar_preview(pair["left"], pair["right"]), overwrite=overwrite)
-        written.append(Path(name).stem + ".png")
+        written.append(stems[k] + ".png")
         if progress is not None:
             progress(k + 1, len(stereo_set), name)
     summary = {"schema_version": 1, "kind": "uw_stereo.correction", "pairs_written": written,
