@@ -1,9 +1,14 @@
 """The command line: the main job on the sample project, the other commands, errors."""
 
+import os
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import cv2
+import pytest
 from conftest import REPO
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"
@@ -62,3 +67,39 @@ def test_errors_are_one_line(tmp_path):
 def test_distances_inside_the_housing_are_refused():
     out = cli("refraction-table", SAMPLE / "rig.json", "--distances", "0.05", "1.0")
     assert out.returncode == 2 and "not beyond the port's outer glass surface" in out.stderr
+
+
+def test_an_internal_error_is_one_line_with_its_traceback_in_a_log(monkeypatch, capsys):
+    """A bug (not bad input) is one 'internal error' line, exit 1, the traceback in a log file."""
+    from uw_stereo_addon import cli as cli_package
+    from uw_stereo_addon.cli import rig as rig_commands
+
+    def broken(args):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(rig_commands, "cmd_water_index", broken)
+    assert cli_package.main(["water-index"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("internal error: ZeroDivisionError: a bug")
+    log = Path(err.split("the traceback is in ")[1].split(";")[0])
+    assert "Traceback" in log.read_text() and "broken" in log.read_text()
+    log.unlink()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_is_one_line_and_stops_the_workers(tmp_path, signum):
+    """Ctrl-C (to the whole process group, as a terminal sends it) or SIGTERM (to the command, as
+    ``kill`` sends it) during the detection of a calibration (two worker processes): one line, exit
+    130, no traceback from the command or its workers."""
+    run = subprocess.Popen([sys.executable, "-m", "uw_stereo_addon", "calibrate", "--air", SAMPLE / "air", "--water",
+                            SAMPLE / "water", "--target", "chessboard:9x6:60", "--glass-thickness-mm", "8", "25",
+                            "--n-glass", "1.492", "1.517", "--out", tmp_path / "cal"], cwd=REPO,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(2.5)  # detection is under way (it takes about 8 s)
+    if signum == signal.SIGINT:
+        os.killpg(run.pid, signum)
+    else:
+        run.send_signal(signum)
+    out, err = run.communicate(timeout=60)
+    assert run.returncode == 130, err
+    assert err.strip().startswith("interrupted: calibrate stopped") and "Traceback" not in err, err

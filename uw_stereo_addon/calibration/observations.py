@@ -190,8 +190,13 @@ def _check_view(view, pixel_arrays: dict) -> None:
 
 
 def _single_threaded_cv2() -> None:
+    """A detection worker's set-up: OpenCV on one thread, and Ctrl-C left to the parent process,
+    which stops the pool (a worker interrupted on its own prints tracebacks, and the pool restarts it)."""
+    import signal
+
     import cv2
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
 
 

@@ -25,7 +25,12 @@ the input are reported in one line on stderr with exit status 2.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import tempfile
+import threading
+import traceback
 
 from ..errors import UWStereoError
 from . import calibrate, correct, measure, project, reconstruct, rig, video
@@ -45,12 +50,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminated(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM ends a command the way Ctrl-C does
+
+
 def main(argv=None) -> int:
-    """Run the command in ``argv`` (default: sys.argv[1:]); its exit status: 0, or 2 after a one-line
-    ``error: ...`` on stderr for an error in the input (argparse's own usage errors also exit 2)."""
+    """Run the command in ``argv`` (default: sys.argv[1:]). One error path for every command, each
+    a single line on stderr: an error in the input -> ``error: ...``, exit status 2 (argparse's own
+    usage errors also exit 2); Ctrl-C or SIGTERM -> ``interrupted: ...``, 130; anything else ->
+    ``internal error: ...`` with the path of a log file holding the traceback, 1."""
     args = build_parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminated)
     try:
         return args.func(args)
     except UWStereoError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"interrupted: {args.command} stopped; files it had finished writing are kept, none is half-written",
+              file=sys.stderr)
+        return 130
+    except Exception as e:  # a bug, not bad input: the traceback goes to a log file for the report
+        fd, log = tempfile.mkstemp(prefix=f"uw-stereo-{args.command}-", suffix=".log")
+        command = " ".join(sys.argv[1:] if argv is None else map(str, argv))
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(f"uw-stereo {command}\n\n{traceback.format_exc()}")
+        print(f"internal error: {type(e).__name__}: {e} (the traceback is in {log}; please report it)", file=sys.stderr)
+        return 1
