@@ -28,3 +28,7 @@ class RigFileError(UWStereoError, ValueError):
 
 class ShapeError(UWStereoError, ValueError):
     """An array argument with the wrong shape (the message names the argument)."""
+
+
+class ValueRangeError(UWStereoError, ValueError):
+    """A number outside the range it must lie in, or not finite (the message names it)."""

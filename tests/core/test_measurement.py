@@ -26,6 +26,8 @@ def test_triangulation_is_exact_and_its_covariance_honest(housing, rng):
     rig = example_rig(housing)
     X = rng.uniform([-0.4, -0.3, 0.8], [0.4, 0.3, 4.0], (4000, 3))
     pl, pr = project_pair(rig, X)
+    seen = rig.left.pinhole.in_image(pl) & rig.right.pinhole.in_image(pr)  # what images can hold
+    X, pl, pr = X[seen], pl[seen], pr[seen]
     exact = triangulate(rig, pl, pr)
     np.testing.assert_allclose(exact.points, X, atol=1e-9)
     assert np.max(exact.reprojection_px) < 1e-6

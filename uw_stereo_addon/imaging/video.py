@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UWStereoError
-from ..io.files import atomic_output_path
+from ..io.files import atomic_output_path, prepare_output_folder
 
 
 class VideoError(UWStereoError, ValueError):
@@ -83,6 +83,8 @@ def extract_pairs(left_video, right_video, out, *, offset: int = 0, step: int = 
 
     if step < 1:
         raise VideoError(f"step: expected 1 or more frames, got {step}")
+    if max_pairs is not None and max_pairs < 1:
+        raise VideoError(f"max_pairs: expected 1 or more pairs (or none: every pair), got {max_pairs}")
     n_left, n_right = frame_count(left_video), frame_count(right_video)
     first = max(start, -offset)
     last = min(n_left, n_right - offset)
@@ -90,7 +92,7 @@ def extract_pairs(left_video, right_video, out, *, offset: int = 0, step: int = 
         raise VideoError(f"offset {offset:+d}: no frame pairs (left {n_left} frames, right {n_right} frames)")
     out = Path(out)
     for side in ("left", "right"):
-        (out / side).mkdir(parents=True, exist_ok=True)
+        prepare_output_folder(out / side)
     caps = [_open(left_video), _open(right_video)]
     names = []
     try:

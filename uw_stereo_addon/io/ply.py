@@ -63,5 +63,7 @@ def read_ply(path) -> tuple[np.ndarray, np.ndarray]:
                                   f"vertices and {counts['face']} triangles)")
     vertex = np.frombuffer(body, dtype=[("xyz", "<f4", 3), ("rgb", "u1", 3)], count=counts["vertex"])
     face = np.frombuffer(body, dtype=[("n", "u1"), ("v", "<i4", 3)], count=counts["face"], offset=vertex.nbytes)
+    if np.any(face["n"] != 3) or np.any((face["v"] < 0) | (face["v"] >= counts["vertex"])):
+        raise PlyError(f"{path}: a face is not a triangle of the file's {counts['vertex']} vertices")
     return vertex["xyz"].astype(float), face["v"].astype(np.int64)
 

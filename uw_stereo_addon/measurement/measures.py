@@ -53,6 +53,16 @@ def polyline_length(points: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
 
 
+def check_in_images(rig: StereoRig, left_px: np.ndarray, right_px: np.ndarray) -> None:
+    """A MeasurementError naming the points (1-based) whose pixels (N, 2) lie outside their image."""
+    for side, q in (("left", left_px), ("right", right_px)):
+        outside = np.flatnonzero(~getattr(rig, side).pinhole.in_image(q))
+        if len(outside):
+            w, h = getattr(rig, side).image_size
+            raise MeasurementError(f"point(s) {', '.join(str(i + 1) for i in outside)} lie outside the {side} image "
+                                   f"({w}x{h} px), e.g. at {np.round(q[outside[0]], 2).tolist()}")
+
+
 def measure_polyline(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3) -> Measurement:
     """Length of the polyline through the clicked points (N >= 2; left_px, right_px (N, 2))."""
     ql = check_last_dim(left_px, 2, "left_px").reshape(-1, 2)
@@ -60,6 +70,7 @@ def measure_polyline(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 
     if len(ql) < 2 or len(ql) != len(qr):
         raise MeasurementError(f"a length needs 2 or more points clicked in both images, got {len(ql)} left and "
                                f"{len(qr)} right")
+    check_in_images(rig, ql, qr)
     tri = triangulate(rig, ql, qr, pixel_sigma=pixel_sigma)
     if not tri.valid.all():
         bad = ", ".join(str(i + 1) for i in np.flatnonzero(~tri.valid))
@@ -207,6 +218,7 @@ def measure_height(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.
     qr = check_last_dim(right_px, 2, "right_px").reshape(-1, 2)
     if len(ql) < 4 or len(ql) != len(qr):
         raise MeasurementError(f"a height needs the top point and 3 or more base points, got {len(ql)} point(s)")
+    check_in_images(rig, ql, qr)
     tri = triangulate(rig, ql, qr, pixel_sigma=pixel_sigma)
     if not tri.valid.all():
         raise MeasurementError("point(s) " + ", ".join(str(i + 1) for i in np.flatnonzero(~tri.valid))

@@ -17,6 +17,10 @@ from ..rectification.correction import Rectification
 from .triangulation import triangulate
 
 
+#: the largest SGBM block accepted (px): beyond it the block spans whole objects
+MAX_BLOCK_PX = 31
+
+
 class ReconstructionError(UWStereoError, ValueError):
     """A pair that cannot be reconstructed as asked (no overlap, no matches, bad settings)."""
 
@@ -94,6 +98,11 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
 
     if step_px < 1 or block_px < 1 or block_px % 2 == 0:
         raise ReconstructionError(f"step must be >= 1 px and the block an odd number of px, got {step_px}, {block_px}")
+    w, h = rectification.left.image_size
+    if block_px > MAX_BLOCK_PX or step_px > min(w, h) // 8:
+        raise ReconstructionError(f"block {block_px} px and step {step_px} px: the block must be at most "
+                                  f"{MAX_BLOCK_PX} px (larger blocks smear the surface into one depth) and the step "
+                                  f"at most {min(w, h) // 8} px for these {w}x{h} px rectified images")
     left, right = maps.remap("left", _grey(left_image)), maps.remap("right", _grey(right_image))
     lo, num = disparity_search(rectification)
     sgbm = cv2.StereoSGBM_create(minDisparity=lo, numDisparities=num, blockSize=block_px, P1=8 * block_px**2,

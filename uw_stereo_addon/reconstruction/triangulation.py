@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import ShapeError
+from ..errors import ShapeError, ValueRangeError
 from ..geometry.rig import StereoRig
 from ..io.arrays import check_last_dim
 
@@ -85,6 +85,14 @@ def in_water(rig: StereoRig, points) -> np.ndarray:
     return ok
 
 
+def imageable(pinhole, pixels: np.ndarray) -> np.ndarray:
+    """True where pixels (N, 2) are rays the camera can image: within its field of view (the image
+    border's largest radius), where the distortion model holds. A pixel far outside the image (a
+    typo, a wrong column) is no ray of the camera, even where the polynomial can be inverted there."""
+    with np.errstate(invalid="ignore"):
+        return pinhole.in_view(pinhole.backproject(pixels))
+
+
 def triangulate(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3, iterations: int = 1) -> Triangulation:
     """ORIGINAL pixel pairs (N, 2) -> :class:`Triangulation`: the midpoint of the exact rays, then
     Gauss-Newton on the exact reprojection error of both images (``iterations`` steps; the midpoint
@@ -95,8 +103,13 @@ def triangulate(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3, 
     qr = check_last_dim(right_px, 2, "right_px").reshape(-1, 2).astype(float)
     if ql.shape != qr.shape:
         raise ShapeError(f"left_px and right_px: expected the same number of points, got {len(ql)} and {len(qr)}")
+    sigma = np.asarray(pixel_sigma, dtype=float)
+    if sigma.ndim > 1 or (sigma.ndim == 1 and len(sigma) != len(ql)):
+        raise ShapeError(f"pixel_sigma: expected one value or one per point ({len(ql)}), got shape {sigma.shape}")
+    if not np.all(np.isfinite(sigma) & (sigma > 0)):
+        raise ValueRangeError(f"pixel_sigma: expected positive pixels, got {pixel_sigma}")
     X, gap = triangulate_midpoint(rig, ql, qr)
-    valid = np.all(np.isfinite(X), axis=-1)
+    valid = np.all(np.isfinite(X), axis=-1) & imageable(rig.left.pinhole, ql) & imageable(rig.right.pinhole, qr)
     valid[valid] &= in_water(rig, X[valid])
     X = np.where(valid[:, None], X, np.nan)
     idx = np.flatnonzero(valid)
@@ -114,9 +127,6 @@ def triangulate(rig: StereoRig, left_px, right_px, *, pixel_sigma: float = 0.3, 
         Xv = np.where(better[:, None], X_new, Xv)
         r = np.where(better[:, None], r_new, r)
     cov = np.full((len(ql), 3, 3), np.nan)
-    sigma = np.asarray(pixel_sigma, dtype=float)
-    if sigma.ndim > 1 or (sigma.ndim == 1 and len(sigma) != len(ql)):
-        raise ShapeError(f"pixel_sigma: expected one value or one per point ({len(ql)}), got shape {sigma.shape}")
     sigma = np.broadcast_to(sigma, (len(ql),))
     cov[idx] = np.linalg.inv(JtJ) * sigma[idx, None, None] ** 2
     X[idx] = Xv

@@ -2,9 +2,9 @@
 
 A flat port is not a single-viewpoint camera, so no pinhole image is exactly what the housing saw:
 the virtual pinhole (centre ``C``, intrinsics ``K``, the real camera's orientation) is made exact for
-the points on ONE surface, the plane z = ``reference_depth_m`` of the real camera's frame (seed
-000's reference-distance correction). A virtual pixel maps to the original pixel by: its ray from
-``C`` meets that plane at X; X is projected exactly through the housing. The inverse (original
+the points on ONE surface, the plane z = ``reference_depth_m`` of the real camera's frame (the
+reference-distance correction of [1], docs/references.md). A virtual pixel maps to the original
+pixel by: its ray from ``C`` meets that plane at X; X is projected exactly through the housing. The inverse (original
 pixel -> virtual pixel) follows the pixel's ray in water to the same plane, so the two maps are
 exact inverses of each other (to rounding), whatever the object distance. Points at another
 distance land a little off their reference position; :func:`residual_map` measures how far.
