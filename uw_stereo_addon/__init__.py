@@ -25,8 +25,15 @@ layers, each importing only lower ones (tests/core/test_layers.py, docs/architec
 
 from .calibration.pipeline import CalibrationOutcome, calibrate_sets, write_outcome
 from .calibration.refractive import HousingFacts
-from .errors import (CalibrationError, CameraModelError, HousingGeometryError, RigFileError, ShapeError,
-                     UWStereoError, ValueRangeError)
+from .errors import (
+                     CalibrationError,
+                     CameraModelError,
+                     HousingGeometryError,
+                     RigFileError,
+                     ShapeError,
+                     UWStereoError,
+                     ValueRangeError,
+)
 from .geometry.camera import PinholeCamera
 from .geometry.ports import FlatPort, normal_from_tilt, water_index
 from .geometry.refractive import Projection, Rays, RefractiveCamera, refract

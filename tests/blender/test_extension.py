@@ -9,9 +9,9 @@ import sys
 import textwrap
 from pathlib import Path
 
+import dev_blender
 import numpy as np
 import pytest
-import dev_blender
 from conftest import ADDON, REPO, addon_utils, bpy, core, extension
 
 StereoRig = core().StereoRig

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from pathlib import Path
 
 from ..errors import CalibrationError
 from ..imaging.imagesets import StereoSet, load_grey
+from ..io.files import prepare_output_folder
 from .air import AirCalibration, calibrate_air
 from .baselines import PinholeBaseline, pinhole_underwater
 from .observations import DetectionResult, detect_image, detect_set
@@ -81,8 +81,7 @@ def _swapped_spec_found(target, stereo_set: StereoSet, tries: int = 3) -> str | 
 def write_outcome(outcome: CalibrationOutcome, out_dir, facts, *, overwrite: bool = False) -> dict:
     """rig.json (the refractive rig), rig_opencv.yaml, rig_pinhole_underwater.json (a),
     rig_selfcal.json (c) and the report."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_folder(out_dir)
     rig = outcome.refractive.rig
     rig.save_json(out / "rig.json", overwrite=overwrite)
     rig.export_opencv_yaml(out / "rig_opencv.yaml", overwrite=overwrite)

@@ -15,6 +15,7 @@ def cmd_calibrate(args) -> int:
     from ..geometry.ports import water_index
     from ..imaging.imagesets import open_stereo_set
     from ..imaging.targets import parse_target
+    from ..io.files import prepare_output_folder
 
     if args.n_water is not None:
         n_water = args.n_water
@@ -31,6 +32,7 @@ def cmd_calibrate(args) -> int:
     if (args.scene is None) != (args.baseline_mm is None):
         raise UWStereoError("baseline (c) needs both --scene (a stereo set of a textured scene) and --baseline-mm")
     scene_set = open_stereo_set(args.scene, args.pattern) if args.scene else None
+    prepare_output_folder(args.out)  # a file or an unwritable folder refused now, not after the calibration
     outcome = calibrate_sets(air_set, water_set, target, facts, air_target=air_target, estimate_water=args.estimate_water,
                              free_extrinsics=args.free_extrinsics, joint=not args.two_step,
                              processes=args.processes, scene_set=scene_set,

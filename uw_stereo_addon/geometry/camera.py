@@ -31,6 +31,16 @@ from ..io.arrays import check_last_dim
 #: Number of distortion coefficients we model (OpenCV's rational model).
 N_DIST = 8
 
+#: The most pixels an image (and so a camera's image size) may have: above every stills camera
+#: (150 megapixels) and below OpenCV's decoding limit (2**30), so that an absurd size in a rig file or an
+#: image header is refused by name instead of failing for memory or inside OpenCV.
+MAX_IMAGE_PIXELS = 250_000_000
+
+
+def _size_text(size) -> str:
+    """'W x H px' of an image size, a dimension of many digits shortened (it would fill the screen)."""
+    return "x".join(str(v) if v < 10**12 else f"(a {len(str(v))}-digit number)" for v in size) + " px"
+
 
 def _as_dist8(dist) -> np.ndarray:
     d = np.asarray(dist, dtype=float).ravel()
@@ -68,6 +78,9 @@ class PinholeCamera:
         if K[0, 0] <= 0 or K[1, 1] <= 0:
             raise CameraModelError(f"K: focal lengths must be positive, got fx={K[0, 0]}, fy={K[1, 1]}")
         size = tuple(int(v) for v in np.asarray(self.image_size).ravel())
+        if len(size) == 2 and min(size) > 0 and size[0] * size[1] > MAX_IMAGE_PIXELS:
+            raise CameraModelError(f"image_size: {_size_text(size)} is more than the {MAX_IMAGE_PIXELS // 10**6} "
+                                   f"megapixels an image may have; is it the camera's image size in pixels?")
         if len(size) != 2 or min(size) <= 0 or np.any(np.asarray(self.image_size, dtype=float) != size):
             raise CameraModelError(f"image_size: expected (width, height) positive integers, got {self.image_size}")
         dist = _as_dist8(self.dist)

@@ -142,6 +142,8 @@ class StereoRig:
             data = json.loads(text, parse_constant=_reject_constant)
         except json.JSONDecodeError as e:
             raise RigFileError(f"{path}: not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})") from None
+        except ValueError as e:  # an integer of thousands of digits (Python's int_max_str_digits)
+            raise RigFileError(f"{path}: not a rig file ({e})") from None
         try:
             return cls.from_dict(data)
         except UWStereoError as e:
@@ -217,6 +219,8 @@ def _matrix(value: Any, name: str, shape: tuple) -> np.ndarray:
         a = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise RigFileError(f"{name}: expected numbers of shape {shape}, got {value!r}") from None
+    except OverflowError:  # an integer beyond the float range, e.g. 1 followed by 400 zeros
+        raise RigFileError(f"{name}: holds a number too large to be a float") from None
     if a.shape != shape:
         raise RigFileError(f"{name}: expected shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -225,9 +229,16 @@ def _matrix(value: Any, name: str, shape: tuple) -> np.ndarray:
 
 
 def _number(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise RigFileError(f"{name}: expected a finite number, got {value!r}")
-    return float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # JSON integers have no limit
+        raise RigFileError(f"{name}: expected a finite number, got an integer of {len(str(abs(value)))} "
+                           f"digits") from None
+    if not math.isfinite(v):
+        raise RigFileError(f"{name}: expected a finite number, got {value!r}")
+    return v
 
 
 def _camera_to_dict(cam: RefractiveCamera) -> dict:

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UWStereoError
+from ..geometry.camera import MAX_IMAGE_PIXELS
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
 _SHOW = 5  # how many file names an error message lists
@@ -158,7 +159,13 @@ def _decode(path, flags) -> np.ndarray:
         data = np.fromfile(path, dtype=np.uint8)  # not cv2.imread: it fails on non-ASCII paths on Windows
     except OSError as e:
         raise ImageSetError(f"{path}: cannot read it ({e.strerror})") from None
-    image = cv2.imdecode(data, flags) if data.size else None
+    previous = cv2.setLogLevel(2)  # errors only: a damaged file is the ImageSetError below, not OpenCV's warnings
+    try:
+        image = cv2.imdecode(data, flags) if data.size else None
+    except cv2.error as e:  # e.g. more pixels than OpenCV decodes (CV_IO_MAX_IMAGE_PIXELS)
+        raise ImageSetError(f"{path}: OpenCV cannot decode it ({e.err})") from None
+    finally:
+        cv2.setLogLevel(previous)
     if image is None:
         raise ImageSetError(f"{path}: not a readable image (truncated, damaged or not an image); "
                             f"replace or remove it")
@@ -226,12 +233,17 @@ def _pair(folder: Path, left: dict, right: dict, labels: tuple[str, str], search
 
 
 def _image_size(path: Path) -> tuple[int, int] | None:
-    """(width, height) px from the PNG/JPEG header, else by decoding; None if unreadable."""
+    """(width, height) px from the PNG/JPEG header, else by decoding; None if unreadable; an
+    ImageSetError for a header with more than MAX_IMAGE_PIXELS (before anything decodes it)."""
     try:
         with open(path, "rb") as f:
             size = _header_size(f)
     except OSError:
         return None
+    if size is not None and size[0] * size[1] > MAX_IMAGE_PIXELS:
+        raise ImageSetError(f"{path}: its header says {size[0]}x{size[1]} px, more than the "
+                            f"{MAX_IMAGE_PIXELS // 10**6} megapixels an image may have (damaged, or not a camera "
+                            f"image)")
     if size is not None:
         return size
     try:
@@ -245,7 +257,7 @@ def _header_size(f) -> tuple[int, int] | None:
     """(width, height) from a PNG IHDR or a JPEG frame header; None if the file is neither or the
     header is not where it should be (the caller then decodes the image)."""
     head = f.read(24)
-    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR" and len(head) == 24:
         w, h = struct.unpack(">II", head[16:24])
         return (w, h) if w and h else None
     if head[:2] != b"\xff\xd8":

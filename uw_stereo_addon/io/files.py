@@ -1,4 +1,5 @@
-"""Atomic file output: write to a temporary file beside the target, then rename over it.
+"""Atomic file output: write to a temporary file beside the target, then rename over it; and the
+output folders those files go into, made and checked before any work (:func:`prepare_output_folder`).
 
 Nothing the user owns is replaced silently: an existing target is an error unless the caller
 passes ``overwrite=True`` (which the UI and CLI only do when the user asked for it).
@@ -16,6 +17,34 @@ from ..errors import UWStereoError
 
 class OutputExistsError(UWStereoError, FileExistsError):
     """The output file exists and overwriting was not requested."""
+
+
+class OutputFolderError(UWStereoError):
+    """An output folder that is a file, lies under a file, or cannot be made or written into."""
+
+
+def prepare_output_folder(folder) -> Path:
+    """Make the output folder ``folder`` (with its parents) unless it exists, and check that files
+    can be written into it; returns it as a Path. Meant to be called before any long work, so that
+    an unusable ``--out`` is refused at once: an :class:`OutputFolderError` naming the folder when
+    it is a file, lies under a file, or cannot be made or written into (no permission, read-only
+    disk). Nothing is left behind by the check (an unnamed temporary file where the system has them)."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputFolderError(f"{folder}: is a file, not a folder; choose another output folder")
+    blocking = next((p for p in folder.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise OutputFolderError(f"{folder}: cannot be made, {blocking} is a file; choose another output folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputFolderError(f"{folder}: cannot make the output folder ({e.strerror or e})") from None
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as e:
+        raise OutputFolderError(f"{folder}: cannot write into the output folder ({e.strerror or e})") from None
+    return folder
 
 
 def _check_target(path: Path, overwrite: bool) -> None:

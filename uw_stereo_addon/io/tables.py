@@ -23,6 +23,9 @@ def read_columns(path, required: tuple[str, ...]) -> dict[str, np.ndarray]:
         text = path.read_text(encoding="utf-8-sig")
     except OSError as e:
         raise TableError(f"{path}: cannot read it ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        why = "it is UTF-16" if e.object[:2] in (b"\xff\xfe", b"\xfe\xff") else f"byte {e.start} is not UTF-8"
+        raise TableError(f"{path}: not UTF-8 text ({why}); save it as CSV in UTF-8") from None
     rows = list(csv.reader(io.StringIO(text)))
     if not rows:
         raise TableError(f"{path}: empty; expected a header row with {', '.join(required)}")

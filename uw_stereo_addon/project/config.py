@@ -71,6 +71,9 @@ def _number(value, where: str) -> float:
         v = float(value)
     except (TypeError, ValueError):
         raise ProjectError(f"{where}: expected a number, got {value!r}") from None
+    except OverflowError:  # JSON integers have no limit
+        raise ProjectError(f"{where}: expected a finite number, got an integer of {len(str(abs(value)))} "
+                           f"digits") from None
     if not np.isfinite(v):
         raise ProjectError(f"{where}: expected a finite number, got {value!r}")
     return v
@@ -94,7 +97,7 @@ def load_project(folder) -> Project:
         raise ProjectError(f"{folder}: not a uw-stereo project (no {PROJECT_FILE} in it)")
     try:
         d = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+    except (OSError, ValueError) as e:  # UnicodeDecodeError, JSONDecodeError, an integer of thousands of digits
         raise ProjectError(f"{path}: cannot read it ({e})") from None
     where = str(path)
     if not isinstance(d, dict):
@@ -116,9 +119,11 @@ def load_project(folder) -> Project:
     housings = _get(d, "housings", where, dict)
     for side in ("left", "right"):
         h, at = _get(housings, side, f"{where}: housings", dict), f"{where}: housings: {side}"
-        facts.append(HousingFacts(glass_thickness_m=_number(_get(h, "glass_thickness_mm", at), at) * 1e-3,
-                                  n_glass=_number(_get(h, "n_glass", at), at), n_water=n_water,
-                                  initial_distance_m=_number(h.get("port_distance_guess_mm", 30.0), at) * 1e-3))
+        facts.append(HousingFacts(glass_thickness_m=_number(_get(h, "glass_thickness_mm", at),
+                                                            f"{at}: glass_thickness_mm") * 1e-3,
+                                  n_glass=_number(_get(h, "n_glass", at), f"{at}: n_glass"), n_water=n_water,
+                                  initial_distance_m=_number(h.get("port_distance_guess_mm", 30.0),
+                                                             f"{at}: port_distance_guess_mm") * 1e-3))
     near, far = _range(d.get("working_range_m", [0.5, 4.0]), f"{where}: working_range_m")
     clicks, truth = d.get("clicks"), d.get("truth")
     for key, value in (("clicks", clicks), ("truth", truth), ("name", d.get("name", ""))):
@@ -170,6 +175,11 @@ def read_truth(path: Path | None) -> dict | None:
     except (OSError, UnicodeDecodeError, ValueError, AttributeError) as e:
         raise ProjectError(f"{path}: cannot read it ({e})") from None
     truth.setdefault("measurements", {})
+    for name, m in truth["measurements"].items():  # now, not when the results are tabulated after the work
+        value = m["value_mm"]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ProjectError(f"{path}: measurements: {name}: value_mm: expected a number (mm), got {value!r}")
+        m["value_mm"] = _number(value, f"{path}: measurements: {name}: value_mm")
     return truth
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import UWStereoError
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import load_grey, output_stems, read_stereo_set
-from ..io.files import atomic_write_text
+from ..io.files import atomic_write_text, prepare_output_folder
 from ..io.tables import write_table
 from .clicks import check_clicked, read_clicks
 from .config import Project, ProjectError, check_output, read_truth
@@ -41,9 +41,9 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     truth = read_truth(project.truth)
     truth_rig = StereoRig.from_dict(truth["rig"]) if truth and "rig" in truth else None
     air_set, water_set = read_stereo_set(project.air), read_stereo_set(project.water)
+    prepare_output_folder(out)  # a file or an unwritable folder refused before the calibration, not after it
     progress(f"calibrating: {len(air_set)} pairs in air, {len(water_set)} underwater, target {project.target}")
     outcome = calibrate_sets(air_set, water_set, parse_target(project.target), project.facts, processes=processes)
-    out.mkdir(parents=True, exist_ok=True)
     write_outcome(outcome, out / "calibration", project.facts, overwrite=overwrite)
     rig = outcome.refractive.rig
     lines = _calibration_lines(outcome, truth_rig)
@@ -82,7 +82,7 @@ def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_
 
     rectification = rectify(rig, depth_range)
     maps = StereoMaps(rectification)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_output_folder(out)
     summaries = []
     stems = output_stems(stereo_set)
     for name, stem, left, right in zip(stereo_set.names, stems, stereo_set.left_paths, stereo_set.right_paths):

@@ -16,7 +16,6 @@ from ..errors import UWStereoError
 from ..rectification.correction import Rectification
 from .triangulation import triangulate
 
-
 #: the largest SGBM block accepted (px): beyond it the block spans whole objects
 MAX_BLOCK_PX = 31
 

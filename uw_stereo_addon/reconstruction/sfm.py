@@ -181,6 +181,7 @@ def prepare_output_folder(out, *, keep_colmap: bool = False, overwrite: bool = F
     """Make the output folder ``out`` of :func:`write_model` (and, with ``keep_colmap``, an empty
     ``out``/colmap/ for COLMAP's workspace), refusing earlier outputs there unless ``overwrite``;
     returns the ``work_dir`` to give :func:`reconstruct_set` (None: a temporary one)."""
+    from ..io import files
     from ..io.files import OutputExistsError
 
     out = Path(out)
@@ -188,7 +189,7 @@ def prepare_output_folder(out, *, keep_colmap: bool = False, overwrite: bool = F
     if not overwrite and any(p.exists() for p in outputs):
         raise OutputExistsError(f"{out}: earlier outputs exist (points.ply, poses.json or colmap/); choose another "
                                 f"folder or pass --overwrite")
-    out.mkdir(parents=True, exist_ok=True)
+    files.prepare_output_folder(out)
     if keep_colmap and (out / "colmap").exists():
         shutil.rmtree(out / "colmap")
     return out / "colmap" if keep_colmap else None

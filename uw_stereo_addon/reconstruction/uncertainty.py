@@ -24,6 +24,10 @@ from ..geometry.rig import StereoRig
 #: names in rig files written before the port distance had one name everywhere
 LEGACY_NAMES = {"left.d_m": "left.interface_distance_m", "right.d_m": "right.interface_distance_m"}
 _INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+_PORT = ("tilt_a", "tilt_b", "interface_distance_m")
+#: every parameter name :func:`perturbed` knows
+PARAMETERS = ("n_water", *(f"rig.{k}" for k in ("rx", "ry", "rz", "tx_m", "ty_m", "tz_m")),
+              *(f"{side}.{k}" for side in ("left", "right") for k in _PORT + _INTRINSICS))
 
 
 def calibration_covariance(rig: StereoRig) -> tuple[list, np.ndarray] | None:
@@ -33,9 +37,13 @@ def calibration_covariance(rig: StereoRig) -> tuple[list, np.ndarray] | None:
         return None
     try:
         names, C = list(data["names"]), np.array(data["matrix"], dtype=float)
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):
         raise RigFileError("metadata.parameter_covariance: expected names and a square matrix") from None
-    names = [LEGACY_NAMES.get(n, n) for n in names]
+    names = [LEGACY_NAMES.get(n, n) if isinstance(n, str) else n for n in names]
+    unknown = [n for n in names if n not in PARAMETERS]
+    if unknown:
+        raise RigFileError(f"metadata.parameter_covariance: unknown parameter name {unknown[0]!r} (known: n_water, "
+                           f"rig.rx .. rig.tz_m, left. or right. + {', '.join(_PORT + _INTRINSICS)})")
     if C.shape != (len(names), len(names)) or not np.all(np.isfinite(C)):
         raise RigFileError(f"metadata.parameter_covariance: a {len(names)}x{len(names)} finite matrix expected, "
                            f"got shape {C.shape}")

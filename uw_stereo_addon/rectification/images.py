@@ -23,7 +23,7 @@ import numpy as np
 
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import StereoSet, load_image, output_stems
-from ..io.files import atomic_output_path, atomic_write_text
+from ..io.files import atomic_output_path, atomic_write_text, prepare_output_folder
 from .correction import MAP_GRID_PX, CorrectionError, Rectification, rectify, residual_map
 
 
@@ -138,13 +138,13 @@ def correct_set(rig: StereoRig, stereo_set: StereoSet, out, *, depth_range_m, ce
     out = Path(out)
     _check_output_folder(out, stereo_set)
     stems = output_stems(stereo_set)  # before any work: two pairs must not write one file
+    for side in ("left", "right"):  # and an --out that is a file or cannot be written into
+        prepare_output_folder(out / side)
     t0 = time.perf_counter()
     rectification = rectify(rig, depth_range_m, centre=centre, alpha=alpha)
     maps = StereoMaps(rectification)
     t_maps = time.perf_counter() - t0
     stats = residual_stats(rectification)
-    for side in ("left", "right"):
-        (out / side).mkdir(parents=True, exist_ok=True)
     targets = [(out / side / (stem + ".png")) for stem in stems for side in ("left", "right")]
     if not overwrite:
         existing = [p for p in targets + [out / f for f in ("rectification.json", "correction.json", "residuals.png",
