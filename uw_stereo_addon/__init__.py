@@ -25,15 +25,8 @@ layers, each importing only lower ones (tests/core/test_layers.py, docs/architec
 
 from .calibration.pipeline import CalibrationOutcome, calibrate_sets, write_outcome
 from .calibration.refractive import HousingFacts
-from .errors import (
-                     CalibrationError,
-                     CameraModelError,
-                     HousingGeometryError,
-                     RigFileError,
-                     ShapeError,
-                     UWStereoError,
-                     ValueRangeError,
-)
+from .errors import (CalibrationError, CameraModelError, HousingGeometryError, RigFileError, ShapeError,
+                     UWStereoError, ValueRangeError)
 from .geometry.camera import PinholeCamera
 from .geometry.ports import FlatPort, normal_from_tilt, water_index
 from .geometry.refractive import Projection, Rays, RefractiveCamera, refract
@@ -41,7 +34,7 @@ from .geometry.rig import StereoRig
 from .imaging.imagesets import ImageSetError, StereoSet, load_grey, pair_by_pattern, read_stereo_set
 from .imaging.targets import TargetSpecError, parse_target
 from .imaging.video import VideoError
-from .io.files import OutputExistsError
+from .io.files import OutputExistsError, OutputFolderError
 from .io.ply import PlyError, read_ply, write_ply
 from .io.tables import TableError
 from .measurement.measures import MeasurementError, fit_plane, measure_height, measure_polyline
@@ -68,6 +61,7 @@ __all__ = [
     "load_project", "read_clicks", "refine_clicks", "run_project",
     # errors
     "CalibrationError", "CameraModelError", "CorrectionError", "HousingGeometryError", "ImageSetError",
-    "MeasurementError", "OutputExistsError", "PlyError", "ProjectError", "ReconstructionError", "RigFileError",
-    "SfmError", "ShapeError", "TableError", "TargetSpecError", "UWStereoError", "ValueRangeError", "VideoError",
+    "MeasurementError", "OutputExistsError", "OutputFolderError", "PlyError", "ProjectError", "ReconstructionError",
+    "RigFileError", "SfmError", "ShapeError", "TableError", "TargetSpecError", "UWStereoError", "ValueRangeError",
+    "VideoError",
 ]
