@@ -57,6 +57,8 @@ def test_sample_project_loads():
     ({"pixel_sigma_px": {"none": "x"}}, "expected a number"),
     ({"pixel_sigma_px": {"clicked": 0.2}}, "modes none, corner, match"),
     ({"pixel_sigma_px": -1}, "positive pixels"),
+    ({"schema_version": 999}, "schema_version 999; this uw-stereo reads version 1"),
+    ({"kind": "uw_stereo.rig"}, "a 'uw_stereo.rig' file, not a uw-stereo project"),
 ])
 def test_project_errors_say_what_is_wrong(tmp_path, changes, message):
     with pytest.raises(ProjectError, match=message):

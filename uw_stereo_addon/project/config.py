@@ -17,6 +17,7 @@ from ..errors import UWStereoError
 from ..geometry.ports import water_index
 
 PROJECT_FILE = "project.json"
+PROJECT_KIND, PROJECT_SCHEMA = "uw_stereo.project", 1  # project.json's "kind" and "schema_version", when given
 
 
 REFINE = ("none", "corner", "match", "plane", "top")
@@ -102,6 +103,11 @@ def load_project(folder) -> Project:
     where = str(path)
     if not isinstance(d, dict):
         raise ProjectError(f"{where}: expected an object with the project's settings")
+    if d.get("kind", PROJECT_KIND) != PROJECT_KIND:
+        raise ProjectError(f"{where}: a {d['kind']!r} file, not a uw-stereo project ({PROJECT_KIND!r})")
+    if d.get("schema_version", PROJECT_SCHEMA) != PROJECT_SCHEMA:
+        raise ProjectError(f"{where}: schema_version {d['schema_version']!r}; this uw-stereo reads version "
+                           f"{PROJECT_SCHEMA} (a newer uw-stereo wrote it, or it is not a project file)")
     sets = _get(d, "sets", where, dict)
     scenes = sets.get("scenes", [])
     if not isinstance(scenes, list) or not all(isinstance(n, str) and n for n in scenes):
