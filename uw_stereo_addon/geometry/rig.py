@@ -18,7 +18,6 @@ See docs/file-formats.md for the JSON layout.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import RigFileError, UWStereoError
+from ..io.arrays import finite_number
 from ..io.files import atomic_output_path, atomic_write_text
 from .camera import PinholeCamera
 from .ports import FlatPort
@@ -229,16 +229,7 @@ def _matrix(value: Any, name: str, shape: tuple) -> np.ndarray:
 
 
 def _number(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise RigFileError(f"{name}: expected a finite number, got {value!r}")
-    try:
-        v = float(value)
-    except OverflowError:  # JSON integers have no limit
-        raise RigFileError(f"{name}: expected a finite number, got an integer of {len(str(abs(value)))} "
-                           f"digits") from None
-    if not math.isfinite(v):
-        raise RigFileError(f"{name}: expected a finite number, got {value!r}")
-    return v
+    return finite_number(value, name, RigFileError)
 
 
 def _camera_to_dict(cam: RefractiveCamera) -> dict:

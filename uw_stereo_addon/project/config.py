@@ -10,11 +10,11 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 
 from ..calibration.refractive import HousingFacts
 from ..errors import UWStereoError
 from ..geometry.ports import water_index
+from ..io.arrays import finite_number
 
 PROJECT_FILE = "project.json"
 PROJECT_KIND, PROJECT_SCHEMA = "uw_stereo.project", 1  # project.json's "kind" and "schema_version", when given
@@ -68,16 +68,7 @@ def _get(d: dict, key: str, where: str, kind=None):
 
 
 def _number(value, where: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ProjectError(f"{where}: expected a number, got {value!r}") from None
-    except OverflowError:  # JSON integers have no limit
-        raise ProjectError(f"{where}: expected a finite number, got an integer of {len(str(abs(value)))} "
-                           f"digits") from None
-    if not np.isfinite(v):
-        raise ProjectError(f"{where}: expected a finite number, got {value!r}")
-    return v
+    return finite_number(value, where, ProjectError, text=True)
 
 
 def _range(value, where: str) -> tuple[float, float]:
