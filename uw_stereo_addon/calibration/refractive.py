@@ -47,6 +47,7 @@ from ..geometry.ports import FlatPort
 from ..geometry.poses import axis_angle_from_rotation, rotation_from_axis_angle
 from ..geometry.refractive import RefractiveCamera
 from ..geometry.rig import StereoRig
+from ..reconstruction.uncertainty import INTRINSICS, PORT_PARAMETERS
 from .least_squares import covariance, levenberg_marquardt
 
 #: Residual (px) given to a point that the current parameters cannot image at all.
@@ -104,9 +105,6 @@ def _initial_poses(pinhole: PinholeCamera, views, n_water: float) -> list[np.nda
     return out
 
 
-INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
-
-
 class _Problem:
     """Parameter vector <-> model, residuals and the Jacobian's block structure.
 
@@ -119,7 +117,7 @@ class _Problem:
         self.views = list(views) + list(air_views)
         self.n_water_views = len(views)
         self.R0, self.T0 = R, T
-        self.names = ["left.tilt_a", "left.tilt_b", "left.interface_distance_m", "right.tilt_a", "right.tilt_b", "right.interface_distance_m"]
+        self.names = [f"{side}.{k}" for side in ("left", "right") for k in PORT_PARAMETERS]
         if estimate_water:
             self.names.append("n_water")
         if free_extrinsics:

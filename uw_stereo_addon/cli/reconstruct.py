@@ -31,11 +31,11 @@ def cmd_sfm(args) -> int:
 
     from ..geometry.rig import StereoRig
     from ..imaging.imagesets import open_stereo_set
-    from ..reconstruction.sfm import prepare_output_folder, reconstruct_set, write_model
+    from ..reconstruction.sfm import prepare_model_folder, reconstruct_set, write_model
 
     rig = StereoRig.load_json(args.rig)
     stereo_set = open_stereo_set(args.set, args.pattern)
-    work_dir = prepare_output_folder(args.out, keep_colmap=args.keep_colmap, overwrite=args.overwrite)
+    work_dir = prepare_model_folder(args.out, keep_colmap=args.keep_colmap, overwrite=args.overwrite)
     print(f"{len(stereo_set)} pairs, distance range {args.range[0]:g}-{args.range[1]:g} m", flush=True)
     model = reconstruct_set(rig, stereo_set, args.range, work_dir=work_dir, progress=lambda msg: print(msg, flush=True))
     points, poses = write_model(model, Path(args.out), overwrite=args.overwrite)

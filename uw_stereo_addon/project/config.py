@@ -10,7 +10,6 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-
 from ..calibration.refractive import HousingFacts
 from ..errors import UWStereoError
 from ..geometry.ports import water_index

@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import UWStereoError
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import StereoSet, load_grey, output_stems
+from ..io.files import OutputExistsError, prepare_output_folder
 from ..rectification.correction import rectify
 from ..rectification.images import StereoMaps, write_image
 from .triangulation import triangulate
@@ -177,19 +178,16 @@ def _exact_model(rec, rectification, rectified: dict) -> SfmModel:
                     gap_m=tri.gap[keep])
 
 
-def prepare_output_folder(out, *, keep_colmap: bool = False, overwrite: bool = False) -> Path | None:
+def prepare_model_folder(out, *, keep_colmap: bool = False, overwrite: bool = False) -> Path | None:
     """Make the output folder ``out`` of :func:`write_model` (and, with ``keep_colmap``, an empty
     ``out``/colmap/ for COLMAP's workspace), refusing earlier outputs there unless ``overwrite``;
     returns the ``work_dir`` to give :func:`reconstruct_set` (None: a temporary one)."""
-    from ..io import files
-    from ..io.files import OutputExistsError
-
     out = Path(out)
     outputs = [out / "points.ply", out / "poses.json"] + ([out / "colmap"] if keep_colmap else [])
     if not overwrite and any(p.exists() for p in outputs):
         raise OutputExistsError(f"{out}: earlier outputs exist (points.ply, poses.json or colmap/); choose another "
-                                f"folder or pass --overwrite")
-    files.prepare_output_folder(out)
+                                f"folder or allow overwriting")
+    prepare_output_folder(out)
     if keep_colmap and (out / "colmap").exists():
         shutil.rmtree(out / "colmap")
     return out / "colmap" if keep_colmap else None

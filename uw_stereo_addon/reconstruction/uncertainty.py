@@ -23,11 +23,12 @@ from ..geometry.rig import StereoRig
 
 #: names in rig files written before the port distance had one name everywhere
 LEGACY_NAMES = {"left.d_m": "left.interface_distance_m", "right.d_m": "right.interface_distance_m"}
-_INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
-_PORT = ("tilt_a", "tilt_b", "interface_distance_m")
+#: the calibration's parameter names per camera (``left.<name>``, ``right.<name>``), in its order
+INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+PORT_PARAMETERS = ("tilt_a", "tilt_b", "interface_distance_m")
 #: every parameter name :func:`perturbed` knows
 PARAMETERS = ("n_water", *(f"rig.{k}" for k in ("rx", "ry", "rz", "tx_m", "ty_m", "tz_m")),
-              *(f"{side}.{k}" for side in ("left", "right") for k in _PORT + _INTRINSICS))
+              *(f"{side}.{k}" for side in ("left", "right") for k in PORT_PARAMETERS + INTRINSICS))
 
 
 def calibration_covariance(rig: StereoRig) -> tuple[list, np.ndarray] | None:
@@ -43,7 +44,7 @@ def calibration_covariance(rig: StereoRig) -> tuple[list, np.ndarray] | None:
     unknown = [n for n in names if n not in PARAMETERS]
     if unknown:
         raise RigFileError(f"metadata.parameter_covariance: unknown parameter name {unknown[0]!r} (known: n_water, "
-                           f"rig.rx .. rig.tz_m, left. or right. + {', '.join(_PORT + _INTRINSICS)})")
+                           f"rig.rx .. rig.tz_m, left. or right. + {', '.join(PORT_PARAMETERS + INTRINSICS)})")
     if C.shape != (len(names), len(names)) or not np.all(np.isfinite(C)):
         raise RigFileError(f"metadata.parameter_covariance: a {len(names)}x{len(names)} finite matrix expected, "
                            f"got shape {C.shape}")
@@ -51,7 +52,7 @@ def calibration_covariance(rig: StereoRig) -> tuple[list, np.ndarray] | None:
 
 
 def _camera_with(cam: RefractiveCamera, key: str, delta: float) -> RefractiveCamera:
-    if key in _INTRINSICS:
+    if key in INTRINSICS:
         K = cam.pinhole.K.copy()
         dist = cam.pinhole.dist.copy()
         where = {"fx": (0, 0), "fy": (1, 1), "cx": (0, 2), "cy": (1, 2)}
