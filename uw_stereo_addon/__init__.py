@@ -11,6 +11,8 @@
 - 3-D: :func:`triangulate` (exact, through the ports), :func:`reconstruct_pair` (dense surface),
   :func:`write_ply` / :func:`read_ply`;
 - measurement: :func:`measure_polyline`, :func:`measure_height`, :func:`fit_plane`;
+- planning: :class:`RigDesign` (a planned rig), :class:`Grid`, :func:`predict_volume` (precision over
+  the working volume), :func:`length_sigma`, :func:`pinhole_absorbed_rig`, :func:`write_prediction`;
 - projects: :func:`load_project`, :func:`read_clicks`, :func:`refine_clicks`, :func:`run_project`;
 - every error class, all derived from :class:`UWStereoError`.
 
@@ -38,6 +40,10 @@ from .io.files import OutputExistsError, OutputFolderError
 from .io.ply import PlyError, read_ply, write_ply
 from .io.tables import TableError
 from .measurement.measures import MeasurementError, fit_plane, measure_height, measure_polyline
+from .planning.design import DesignError, RigDesign
+from .planning.pinhole import pinhole_absorbed_rig
+from .planning.precision import Grid, length_sigma, predict_volume
+from .planning.report import write_prediction
 from .project.clicks import read_clicks, refine_clicks
 from .project.config import ProjectError, load_project
 from .project.job import run_project
@@ -59,8 +65,10 @@ __all__ = [
     "read_ply", "reconstruct_pair", "triangulate", "write_ply",
     "fit_plane", "measure_height", "measure_polyline",
     "load_project", "read_clicks", "refine_clicks", "run_project",
+    # planning
+    "Grid", "RigDesign", "length_sigma", "pinhole_absorbed_rig", "predict_volume", "write_prediction",
     # errors
-    "CalibrationError", "CameraModelError", "CorrectionError", "HousingGeometryError", "ImageSetError",
+    "CalibrationError", "CameraModelError", "CorrectionError", "DesignError", "HousingGeometryError", "ImageSetError",
     "MeasurementError", "OutputExistsError", "OutputFolderError", "PlyError", "ProjectError", "ReconstructionError",
     "RigFileError", "SfmError", "ShapeError", "TableError", "TargetSpecError", "UWStereoError", "ValueRangeError",
     "VideoError",

@@ -8,6 +8,7 @@ from conftest import REPO
 CORE = REPO / "uw_stereo_addon"
 #: bottom to top; ``errors`` (the error base classes) is below everything
 LAYERS = ["errors", "io", "geometry", "imaging", "rectification", "reconstruction", "calibration", "measurement",
+          "planning",
           "project", "cli"]
 #: the package's own entry points, above every layer
 TOP = {"__init__", "__main__"}

@@ -16,7 +16,9 @@ Commands (one module per group; the options they share are declared once, in opt
 - ``reconstruct``, ``sfm`` (reconstruct.py): the dense surface of one pair as a PLY mesh; several
   pairs of a set into one model (COLMAP on the rectified images, exact points);
 - ``video-frames`` (video.py): frame pairs of two videos (offset given or found from a flash) ->
-  a stereo set.
+  a stereo set;
+- ``plan`` (plan.py): the predicted precision of calibrated or planned rigs over a working volume,
+  side by side when several (plots, JSON, CSV).
 
 This is the top layer: it parses, calls the core and prints; no core module imports it. Errors in
 the input are reported in one line on stderr with exit status 2.
@@ -33,12 +35,12 @@ import threading
 import traceback
 
 from ..errors import UWStereoError
-from . import calibrate, correct, measure, project, reconstruct, rig, video
+from . import calibrate, correct, measure, plan, project, reconstruct, rig, video
 
 #: the subcommands in the order ``--help`` lists them
 COMMANDS = (project.add_run, rig.add_refraction_table, rig.add_export_yaml, calibrate.add_calibrate,
             correct.add_correct, measure.add_triangulate, measure.add_measure, reconstruct.add_reconstruct,
-            reconstruct.add_sfm, video.add_video_frames, rig.add_water_index)
+            reconstruct.add_sfm, video.add_video_frames, plan.add_plan, rig.add_water_index)
 
 
 def build_parser() -> argparse.ArgumentParser:
