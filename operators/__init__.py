@@ -10,6 +10,7 @@ from . import (
     measure_ops,
     model_ops,
     overlay,
+    plan_ops,
     preferences,
     properties,
     reconstruct_ops,
@@ -18,7 +19,8 @@ from . import (
 )
 
 classes = (properties.classes + import_ops.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
-           + reconstruct_ops.classes + measure_ops.classes + model_ops.classes + click_tool.classes + preferences.classes)
+           + reconstruct_ops.classes + measure_ops.classes + model_ops.classes + plan_ops.classes + click_tool.classes
+           + preferences.classes)
 
 
 def register():

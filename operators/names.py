@@ -56,6 +56,27 @@ RECONSTRUCTION = "UW Reconstruction"  # the collection of the surfaces and model
 POINTS = "UW Points"  # the main job's clicked points, one mesh (scripts/uw_job.py)
 
 
+# ---- the planner's view of the predicted precision (plan_ops): a collection inside the rig's, its
+# objects in the rig frame (children of "UW Left Frame")
+PLAN_COLLECTION = "UW Plan"
+PLAN_MATERIAL = "UW Plan Colours"  # shows the colour attribute below (Material Preview, Rendered)
+PLAN_LEGEND = "UW Plan Legend"  # the colour bar's mesh object
+PLAN_TITLE = "UW Plan Legend Title"
+PLAN_COLOUR = "uw_colour"  # corner colour attribute, one colour per face (Solid shading: Color > Attribute)
+PLAN_VALUE = "uw_value_mm"  # face float attribute: the value a face is coloured by (mm)
+PLAN_POINT_VALUE = "uw_point_value_mm"  # point float attribute: the prediction at the grid point (mm)
+
+
+def plan_slice(label: str) -> str:
+    """The mesh object of one slice of the planner's volume (``label``: "horizontal", "range 2 m"...)."""
+    return f"UW Plan {label.capitalize()}"
+
+
+def plan_label(index: int) -> str:
+    """The text object of the legend's ``index``-th value (0: the smallest)."""
+    return f"UW Plan Legend Value {index}"
+
+
 def surface(set_label: str, pair_name: str) -> str:
     """The mesh object of a pair's dense surface (the operator and the main job give the same name)."""
     return f"UW Surface {set_label} {Path(pair_name).stem}"

@@ -180,6 +180,33 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     base_plane_object: bpy.props.StringProperty(description="The object the base plane was fitted on")
     max_curve_px: bpy.props.FloatProperty(name="Epipolar Warning (px)", default=3.0, min=0.0,
                                           description="Warn when a right click is farther from the epipolar curve")
+    # ---- planning: the predicted precision over a grid of the rig frame (x right, y down, z forward)
+    plan_x_m: bpy.props.FloatVectorProperty(name="X (m)", size=2, default=(-2.0, 2.0), unit='LENGTH',
+                                            description="Low and high x of the grid (rig frame: right), metres")
+    plan_y_m: bpy.props.FloatVectorProperty(name="Y (m)", size=2, default=(-1.5, 1.5), unit='LENGTH',
+                                            description="Low and high y of the grid (rig frame: down), metres")
+    plan_z_m: bpy.props.FloatVectorProperty(name="Z (m)", size=2, default=(0.2, 4.0), unit='LENGTH',
+                                            description="Low and high z of the grid (rig frame: forward), metres")
+    plan_points: bpy.props.IntVectorProperty(name="Points", size=3, default=(24, 24, 24), min=2, max=128,
+                                             description="Grid points along x, y and z")
+    plan_pixel_sigma: bpy.props.FloatProperty(name="Pixel Sigma (px)", default=0.3, min=0.01, max=10.0,
+                                              description="1-sigma of a clicked or matched point in each image "
+                                                          "coordinate")
+    plan_length_mm: bpy.props.FloatProperty(name="Length (mm)", default=500.0, min=1.0, soft_max=5000.0,
+                                            description="The length whose precision is predicted (e.g. a scale "
+                                                        "bar, a fish)")
+    plan_quantity: bpy.props.EnumProperty(
+        name="Show", default='length_worst',
+        description="What the slices show (pixels + calibration where the rig carries its calibration's "
+                    "covariance, pixels only otherwise)",
+        items=[('length_worst', "Length Sigma, Worst", "Sigma of the length in its worst orientation"),
+               ('length_mean', "Length Sigma, Mean", "Sigma of the length, mean over its orientations"),
+               ('depth', "Depth Sigma", "Point sigma along the line of sight from the rig's centre"),
+               ('lateral', "Lateral Sigma", "Point sigma across the line of sight (RMS of the two directions)")])
+    plan_ranges: bpy.props.StringProperty(name="Range Slices (m)", default="",
+                                          description="Ranges (rig z, metres) of extra slices across the view, "
+                                                      "separated by spaces; empty: none")
+    plan_summary: bpy.props.StringProperty(description="One line on the last prediction (overlap, value range)")
 
 
 classes = (UWSTEREO_PG_measurement, UWSTEREO_PG_pair, UWSTEREO_PG_settings)

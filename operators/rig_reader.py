@@ -121,7 +121,10 @@ def _differences(a, b, path="") -> list[str]:
     if isinstance(a, dict) and isinstance(b, dict):
         return [d for k in sorted(set(a) | set(b)) for d in _differences(a.get(k), b.get(k), f"{path}.{k}".lstrip("."))]
     if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
-        x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        try:
+            x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        except (TypeError, ValueError):  # not numbers (e.g. the covariance's parameter names): equal or not
+            return [] if a == b else [f"{path}: stored {a}, scene {b}"]
         if x.shape == y.shape and np.all(np.abs(x - y) <= FLOAT32_TOLERANCE * np.maximum(1.0, np.abs(x))):
             return []
         return [f"{path}: stored {a}, scene {b}"]

@@ -2,10 +2,19 @@
 
 import bpy
 
-from . import calibrate_panel, correct_panel, import_panel, measure_panel, reconstruct_panel, render_panel, rig_panel
+from . import (
+    calibrate_panel,
+    correct_panel,
+    import_panel,
+    measure_panel,
+    plan_panel,
+    reconstruct_panel,
+    render_panel,
+    rig_panel,
+)
 
 classes = (import_panel.classes + rig_panel.classes + calibrate_panel.classes + correct_panel.classes + render_panel.classes
-           + reconstruct_panel.classes + measure_panel.classes)
+           + reconstruct_panel.classes + measure_panel.classes + plan_panel.classes)
 
 
 def register():
