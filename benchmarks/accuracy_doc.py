@@ -102,6 +102,21 @@ SECTIONS = {
          "second table: all pairs of a set in one COLMAP model (`sfm`), its points against the surface "
          "in the reference pair's frame (so the other pairs' pose errors count) and how far each "
          "pair's position lands from the truth.")),
+    "plan_accuracy": (
+        "Precision planner: predictions against renders, and its speed",
+        ("The planner's length sigma (`planning.precision.length_sigma`, pixel share) at the true ends of "
+         "30 rendered 500 mm bars per housing (`thin_close`, `thick_far`; 800x600 Cycles renders at "
+         "0.8-3.5 m), against the errors of the same bars measured from refined (saddle-point) ends "
+         "with the TRUE rig, so only the end localisation errs. The click sigma is tuned on one "
+         "housing's set (RMS offset of the refined ends from their exact projections) and the "
+         "prediction is reported on the other. Then the time of the `plan` command and of "
+         "`predict_volume` on a 50x50x50 grid, against `triangulate` of as many exact pixel pairs in "
+         "the same run.")),
+    "calibration_plan": (
+        "Calibration planner: predicted parameter sigmas against repeated calibrations",
+        ("For a planned calibration (boards, views, ranges, tilts), the parameter sigmas predicted by "
+         "`planning.calibration_plan` against the scatter of repeated calibrations of simulated "
+         "views with independent pixel noise (Monte Carlo).")),
 }
 
 HEADER = """\
