@@ -18,7 +18,9 @@ Commands (one module per group; the options they share are declared once, in opt
 - ``video-frames`` (video.py): frame pairs of two videos (offset given or found from a flash) ->
   a stereo set;
 - ``plan`` (plan.py): the predicted precision of calibrated or planned rigs over a working volume,
-  side by side when several (plots, JSON, CSV).
+  side by side when several (plots, JSON, CSV);
+- ``plan-calibration`` (plan_calibration.py): the housing parameters' sigmas a planned board set
+  will give, and board distances and tilts that reach a target.
 
 This is the top layer: it parses, calls the core and prints; no core module imports it. Errors in
 the input are reported in one line on stderr with exit status 2.
@@ -35,12 +37,13 @@ import threading
 import traceback
 
 from ..errors import UWStereoError
-from . import calibrate, correct, measure, plan, project, reconstruct, rig, video
+from . import calibrate, correct, measure, plan, plan_calibration, project, reconstruct, rig, video
 
 #: the subcommands in the order ``--help`` lists them
 COMMANDS = (project.add_run, rig.add_refraction_table, rig.add_export_yaml, calibrate.add_calibrate,
             correct.add_correct, measure.add_triangulate, measure.add_measure, reconstruct.add_reconstruct,
-            reconstruct.add_sfm, video.add_video_frames, plan.add_plan, rig.add_water_index)
+            reconstruct.add_sfm, video.add_video_frames, plan.add_plan,
+            plan_calibration.add_plan_calibration, rig.add_water_index)
 
 
 def build_parser() -> argparse.ArgumentParser:
