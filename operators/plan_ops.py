@@ -25,6 +25,7 @@ from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.planning.precision import Grid, predict_volume
 from ..uw_stereo_addon.planning.slices import legend, plan_slices, ramp_colours, shown_field, summary
 from .errors import reports_errors
+from .meshes import new_mesh
 from .names import (
     LEFT_FRAME,
     PLAN_COLLECTION,
@@ -106,15 +107,7 @@ def _add(coll, frame, name: str, data, local=None) -> bpy.types.Object:
 
 def _coloured_quads(name: str, vertices, faces, point_values, face_values, lo: float, hi: float, material):
     """A mesh of quads ``faces`` (F, 4) on ``vertices`` (V, 3) m, with the plan's three attributes."""
-    mesh = bpy.data.meshes.new(name)
-    mesh.vertices.add(len(vertices))
-    mesh.vertices.foreach_set("co", np.asarray(vertices, np.float32).ravel())
-    mesh.loops.add(4 * len(faces))
-    mesh.loops.foreach_set("vertex_index", np.asarray(faces, np.int32).ravel())
-    mesh.polygons.add(len(faces))
-    mesh.polygons.foreach_set("loop_start", np.arange(0, 4 * len(faces), 4, dtype=np.int32))
-    mesh.polygons.foreach_set("loop_total", np.full(len(faces), 4, np.int32))
-    mesh.update(calc_edges=True)
+    mesh = new_mesh(name, vertices, faces)
     mesh.attributes.new(PLAN_POINT_VALUE, 'FLOAT', 'POINT').data.foreach_set(
         "value", np.asarray(point_values, np.float32))
     mesh.attributes.new(PLAN_VALUE, 'FLOAT', 'FACE').data.foreach_set("value", np.asarray(face_values, np.float32))

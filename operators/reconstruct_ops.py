@@ -7,7 +7,6 @@ exact points), each through :class:`cli_job.CliJobOperator` (progress, Esc cance
 from pathlib import Path
 
 import bpy
-import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon import UWStereoError
@@ -15,6 +14,7 @@ from ..uw_stereo_addon.io.ply import read_ply
 from . import names
 from .cli_job import CliJobOperator
 from .errors import reports_errors
+from .meshes import new_mesh
 from .names import LEFT_FRAME, RECONSTRUCTION
 
 
@@ -39,16 +39,7 @@ def add_surface(scene, name: str, path: Path, vertices, faces):
         bpy.data.objects.remove(old)
         if old_mesh is not None and old_mesh.users == 0:
             bpy.data.meshes.remove(old_mesh)
-    mesh = bpy.data.meshes.new(name)
-    mesh.vertices.add(len(vertices))
-    mesh.vertices.foreach_set("co", np.asarray(vertices, np.float32).ravel())
-    if len(faces):  # triangles in bulk (from_pydata on a million vertices stalls the UI)
-        mesh.loops.add(3 * len(faces))
-        mesh.loops.foreach_set("vertex_index", np.asarray(faces, np.int32).ravel())
-        mesh.polygons.add(len(faces))
-        mesh.polygons.foreach_set("loop_start", np.arange(0, 3 * len(faces), 3, dtype=np.int32))
-        mesh.polygons.foreach_set("loop_total", np.full(len(faces), 3, np.int32))
-    mesh.update(calc_edges=True)
+    mesh = new_mesh(name, vertices, faces)
     mesh.validate()
     obj = bpy.data.objects.new(name, mesh)
     coll = bpy.data.collections.get(RECONSTRUCTION)
