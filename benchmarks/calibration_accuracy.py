@@ -29,18 +29,18 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
 
-from accuracy_doc import publish  # noqa: E402
+from accuracy_doc import publish
 
-from uw_stereo_addon.calibration.air import calibrate_air  # noqa: E402
-from uw_stereo_addon.calibration.baselines import pinhole_underwater  # noqa: E402
-from uw_stereo_addon.calibration.observations import detect_set  # noqa: E402
-from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refractive  # noqa: E402
-from uw_stereo_addon.calibration.selfcal import self_calibrate  # noqa: E402
-from uw_stereo_addon.geometry.examples import example_rig  # noqa: E402
-from uw_stereo_addon.imaging.imagesets import load_grey, read_stereo_set  # noqa: E402
-from uw_stereo_addon.imaging.targets import parse_target  # noqa: E402
-from uw_stereo_addon.measurement.clicks import refine_saddle  # noqa: E402
-from uw_stereo_addon.reconstruction.triangulation import triangulate_midpoint  # noqa: E402
+from uw_stereo_addon.calibration.air import calibrate_air
+from uw_stereo_addon.calibration.baselines import pinhole_underwater
+from uw_stereo_addon.calibration.observations import detect_set
+from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refractive
+from uw_stereo_addon.calibration.selfcal import self_calibrate
+from uw_stereo_addon.geometry.examples import example_rig
+from uw_stereo_addon.imaging.imagesets import load_grey, read_stereo_set
+from uw_stereo_addon.imaging.targets import parse_target
+from uw_stereo_addon.measurement.clicks import refine_saddle
+from uw_stereo_addon.reconstruction.triangulation import triangulate_midpoint
 
 HOUSINGS = ("thin_close", "thick_far")
 SETS = {  # name: (rig, target, poses, near, far, max tilt, seed)
@@ -139,33 +139,36 @@ def evaluate(work: Path, housing: str) -> dict:
             "views": {"in air": len(air_det.stereo_views), "underwater": len(views), "bar": len(depths)}}
 
 
-def plot(results: list, path: Path) -> None:
-    """Length error (%) against distance (m), one panel per housing (cv2 drawing, no matplotlib)."""
-    import cv2
+#: the calibrations drawn by :func:`plot` (the others are off its scale: their RMS is written instead)
+PLOTTED = {"refractive joint": ("C2", "o"), "refractive two-step": ("C1", "s"), "pinhole underwater (a)": ("C3", "^")}
 
-    W, H, pad = 640, 360, 50
-    colours = {"refractive joint": (0, 120, 0), "refractive two-step": (200, 120, 0),
-               "pinhole underwater (a)": (0, 0, 200)}
-    panels = []
-    for r in results:
-        img = np.full((H, W, 3), 255, np.uint8)
-        errors = r["length_error_pct"]["exact"]
-        ymax = max(0.2, max(max(abs(e) for e in errors[k]) for k in colours)) * 1.1
-        def xy(d, e):
-            return int(pad + (d - 0.6) / 3.1 * (W - 2 * pad)), int(H / 2 - e / ymax * (H / 2 - pad))
-        cv2.line(img, xy(0.6, 0), xy(3.7, 0), (150, 150, 150), 1)
-        for k, c in colours.items():
-            pts = [xy(d, e) for d, e in zip(r["depths_m"], errors[k])]
-            for a, b in zip(pts, pts[1:]):
-                cv2.line(img, a, b, c, 2)
-            for p in pts:
-                cv2.circle(img, p, 4, c, -1)
-        cv2.putText(img, f"{r['housing']}: 500 mm bar length error (%, exact ends), +-{ymax:.2f} % full scale, 0.6-3.7 m",
-                    (10, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
-        for i, (k, c) in enumerate(colours.items()):
-            cv2.putText(img, k, (10, H - 10 - 16 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, c, 1)
-        panels.append(img)
-    cv2.imwrite(str(path), np.vstack(panels))
+
+def plot(results: list, path: Path) -> Path:
+    """Length error of the 500 mm bar (%, exact ends: the calibration's error alone) against its
+    distance (m), one panel per housing, one line per calibration in :data:`PLOTTED`; the distances of
+    the underwater calibration boards shaded; the RMS (%) of the calibrations off the scale noted.
+    ``results``: the dicts of :func:`evaluate` (as saved in calibration_accuracy.json). Overwrites
+    ``path``; returns it."""
+    from uw_stereo_addon.io.figures import figure, save_figure
+
+    near, far = SETS["{h}_boards"][3:5]
+    fig = figure(6.5, 3.2 * len(results) + 0.4)
+    axes = np.atleast_1d(fig.subplots(len(results), 1, sharex=True))
+    for ax, r in zip(axes, results):
+        errors, summary = r["length_error_pct"]["exact"], r["summary"]["exact"]
+        ax.axvspan(near, far, color="0.92", label=f"calibration boards ({near:g}-{far:g} m)")
+        ax.axhline(0, color="0.4", linewidth=0.8)
+        for name, (colour, marker) in PLOTTED.items():
+            ax.plot(r["depths_m"], errors[name], marker=marker, color=colour, markersize=4, linewidth=0.8,
+                    label=f"{name}: RMS {summary[name]['rms_pct']:.3f} %")
+        off = [f"{k}: RMS {v['rms_pct']:.2f} %" for k, v in summary.items() if k not in PLOTTED and "true rig" not in k]
+        ax.set_title(f"{r['housing']} housing" + (f" (off scale: {'; '.join(off)})" if off else ""), fontsize=8)
+        ax.set_ylabel("length error (%)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    axes[-1].set_xlabel("distance of the bar (m, mean depth of its ends)")
+    fig.suptitle("500 mm scale bar: length error against distance (exact bar ends)", fontsize=10)
+    return save_figure(fig, path, overwrite=True)
 
 
 def render_arguments(description: str) -> argparse.ArgumentParser:
@@ -185,8 +188,8 @@ def main():
     if args.render:
         render_missing(work, args.samples, args.housings)
     results = [evaluate(work, h) for h in args.housings]
-    lines = ["| housing | calibration | exact ends: mean abs (%) | max (%) | RMS (%) | RMS vs joint "
-             "| clicked ends: mean abs (%) | max (%) | RMS (%) |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [("| housing | calibration | exact ends: mean abs (%) | max (%) | RMS (%) | RMS vs joint "
+             "| clicked ends: mean abs (%) | max (%) | RMS (%) |"), "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in results:
         ref = r["summary"]["exact"]["refractive joint"]["rms_pct"]
         for k, s in r["summary"]["exact"].items():

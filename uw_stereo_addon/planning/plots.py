@@ -14,27 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.files import atomic_output_path
+from ..io.figures import figure, save_figure
 from .precision import VolumePrediction
 from .report import headline, range_curves
 
 LABELS = {"length_worst": "length, worst orientation", "length_mean": "length, mean orientation",
           "depth": "depth", "lateral": "lateral"}
-
-
-def _figure(width_in: float, height_in: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width_in, height_in), dpi=110, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path, overwrite: bool) -> Path:
-    with atomic_output_path(path, overwrite=overwrite) as tmp:
-        fig.savefig(tmp, format="png")
-    return Path(path)
 
 
 def _label(field: str, pred: VolumePrediction) -> str:
@@ -51,7 +36,7 @@ def plot_slices(pred: VolumePrediction, path, *, title: str = "", overwrite: boo
     fields = [headline(pred), "depth_total_mm" if "depth_total_mm" in pred.fields else "depth_pixels_mm"]
     iy = int(np.argmin(np.abs(y)))  # the cameras' height
     ix = int(np.argmin(np.abs(x - pred.centre_m[0])))  # midway between the cameras
-    fig = _figure(11, 8)
+    fig = figure(11, 8)
     axes = fig.subplots(2, 2)
     for row, field in enumerate(fields):
         values = pred.fields[field]
@@ -73,14 +58,14 @@ def plot_slices(pred: VolumePrediction, path, *, title: str = "", overwrite: boo
         fig.colorbar(im, ax=axes[row, :], label=_label(field, pred), shrink=0.9)
     fig.suptitle(f"{title}: predicted precision, {pred.pixel_sigma:g} px per image point" if title else
                  f"predicted precision, {pred.pixel_sigma:g} px per image point")
-    return _save(fig, path, overwrite)
+    return save_figure(fig, path, overwrite=overwrite)
 
 
 def plot_range(preds: dict, path, *, overwrite: bool = False) -> Path:
     """range.png: median precision over the overlap against range, for each rig in ``preds``
     ({name: VolumePrediction}); a second panel with the pinhole-absorbed error where computed."""
     has_pinhole = any("pinhole_error_mean_pct" in p.fields for p in preds.values())
-    fig = _figure(11 if has_pinhole else 7, 4.5)
+    fig = figure(11 if has_pinhole else 7, 4.5)
     axes = np.atleast_1d(fig.subplots(1, 2 if has_pinhole else 1))
     styles = {"length_worst": "-", "length_mean": "--", "depth": ":", "lateral": "-."}
     for k, (name, pred) in enumerate(preds.items()):
@@ -108,4 +93,4 @@ def plot_range(preds: dict, path, *, overwrite: bool = False) -> Path:
         axes[1].set_title("pinhole-absorbed calibration (median over the overlap)", fontsize=9)
         axes[1].grid(True, alpha=0.3)
         axes[1].legend(fontsize=7)
-    return _save(fig, path, overwrite)
+    return save_figure(fig, path, overwrite=overwrite)

@@ -8,7 +8,8 @@ input folder:
   channels and bit depth), written atomically, existing files only replaced when asked;
 - ``rectification.json``: the rig and both virtual views (:func:`correction.rectification_from_dict`
   rebuilds the exact maps: any rectified pixel maps back to its original pixel);
-- ``residuals.png``: the residual map of each camera (worst misplacement over the distance range);
+- ``residuals.png``: the residual map of each camera (worst misplacement over the distance range, px,
+  with a colour bar; :func:`residual_picture`);
 - ``preview.png``: the first pair side by side with horizontal epipolar lines;
 - ``correction.json``: residual statistics and the list of images written.
 """
@@ -23,6 +24,7 @@ import numpy as np
 
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import StereoSet, load_image, output_stems
+from ..io.figures import figure, save_figure
 from ..io.files import atomic_output_path, atomic_write_text, prepare_output_folder
 from .correction import MAP_GRID_PX, CorrectionError, Rectification, rectify, residual_map
 
@@ -82,26 +84,43 @@ def epipolar_preview(left: np.ndarray, right: np.ndarray, *, lines: int = 24) ->
     h = out.shape[0]
     for k, y in enumerate(np.linspace(0, h - 1, lines + 2)[1:-1]):
         colour = ((0, 255, 0), (0, 128, 255), (255, 0, 255))[k % 3]
-        cv2.line(out, (0, int(round(y))), (out.shape[1] - 1, int(round(y))), colour, 1, cv2.LINE_AA)
+        row = round(float(y))
+        cv2.line(out, (0, row), (out.shape[1] - 1, row), colour, 1, cv2.LINE_AA)
     return out
 
 
-def residual_picture(maps: dict, image_size, *, scale_px: float | None = None) -> np.ndarray:
-    """Colour picture (BGR) of the residual maps {side: (gh, gw) px}, side by side at image size,
-    with the colour scale (0 .. ``scale_px``, default the largest residual) written on it."""
-    import cv2
-
+def residual_picture(maps: dict, image_size, path, *, scale_px: float | None = None, depth_range_m=None,
+                     overwrite: bool = False) -> Path:
+    """Write residuals.png at ``path``: one panel per camera of the residual maps {side: (gh, gw) px}
+    (the worst misplacement, px, over the distance range, on a grid of the original image), axes in
+    image px (origin top-left, y down), one colour scale 0 .. ``scale_px`` (default the largest
+    residual) with a labelled colour bar; max, mean and 95th percentile (px) in each panel's title,
+    grey where no ray reaches the water; ``depth_range_m`` (near, far) m, when given, is named in the
+    colour bar's label. Written atomically (an existing ``path`` is refused unless
+    ``overwrite``); returns ``path``."""
     w, h = image_size
     top = scale_px or max(float(np.nanmax(m)) for m in maps.values())
-    panels = []
-    for side, m in maps.items():
-        level = np.nan_to_num(np.clip(m / max(top, 1e-12), 0, 1) * 255).astype(np.uint8)
-        panel = cv2.applyColorMap(cv2.resize(level, (w, h), interpolation=cv2.INTER_NEAREST), cv2.COLORMAP_VIRIDIS)
-        panel[cv2.resize(np.isnan(m).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0] = 0
-        text = f"{side}: max {np.nanmax(m):.2f} px, 95% {np.nanpercentile(m, 95):.2f} px (scale 0-{top:.2f} px)"
-        cv2.putText(panel, text, (20, 50), cv2.FONT_HERSHEY_SIMPLEX, max(w / 1600, 0.5), (255, 255, 255), 2, cv2.LINE_AA)
-        panels.append(panel)
-    return np.concatenate(panels, axis=1)
+    fig = figure(5.2 * len(maps) + 1.2, 4.4 * h / w + 1.0)
+    axes = np.atleast_1d(fig.subplots(1, len(maps)))
+    for ax, (side, m) in zip(axes, maps.items()):
+        image = ax.imshow(m, extent=(0, w, h, 0), origin="upper", cmap=_viridis_grey(), vmin=0, vmax=max(top, 1e-12),
+                          interpolation="nearest")
+        ax.set_xlabel("x (px)")
+        ax.set_ylabel("y (px, down)")
+        ax.set_title(f"{side}: max {np.nanmax(m):.2f} px, mean {np.nanmean(m):.2f} px, "
+                     f"95% {np.nanpercentile(m, 95):.2f} px", fontsize=9)
+    over = "the range" if depth_range_m is None else f"{depth_range_m[0]:g}-{depth_range_m[1]:g} m"
+    fig.colorbar(image, ax=list(axes), shrink=0.9, label=f"worst misplacement over {over} (px)")
+    fig.suptitle("correction residual (grey: no ray in the water)", fontsize=10)
+    return save_figure(fig, path, overwrite=overwrite)
+
+
+def _viridis_grey():
+    from matplotlib import colormaps
+
+    cmap = colormaps["viridis"].copy()
+    cmap.set_bad("0.75")
+    return cmap
 
 
 def residual_stats(rectification: Rectification) -> dict:
@@ -153,8 +172,8 @@ def correct_set(rig: StereoRig, stereo_set: StereoSet, out, *, depth_range_m, ce
             raise CorrectionError(f"{out}: {len(existing)} output file(s) exist already (e.g. {existing[0].name}); "
                                   f"choose another folder or allow overwriting")
     atomic_write_text(out / "rectification.json", json.dumps(rectification.to_dict(), indent=1), overwrite=overwrite)
-    write_image(out / "residuals.png", residual_picture({s: stats[s][0] for s in stats}, stereo_set.image_size),
-                overwrite=overwrite)
+    residual_picture({s: stats[s][0] for s in stats}, stereo_set.image_size, out / "residuals.png",
+                     depth_range_m=rectification.depth_range_m, overwrite=overwrite)
     written, cancelled = [], False
     for k, name in enumerate(stereo_set.names):
         if should_stop is not None and should_stop():
