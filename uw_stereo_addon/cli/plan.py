@@ -53,10 +53,10 @@ def cmd_plan(args) -> int:
     from ..planning.report import comparison_markdown, comparison_rows, write_prediction
 
     rigs = _rigs(args)
-    out = prepare_output_folder(args.out)
     z = tuple(args.z or DEFAULT_RANGE_M)
-    auto_x, auto_y = _auto_xy(rigs.values(), z[1])
+    auto_x, auto_y = _auto_xy(rigs.values(), max(z))
     grid = Grid(x_m=tuple(args.x or auto_x), y_m=tuple(args.y or auto_y), z_m=z, shape=tuple(args.points))
+    out = prepare_output_folder(args.out)
     preds = {}
     for name, rig in rigs.items():
         pinhole = None if args.no_pinhole else pinhole_absorbed_rig(rig, depth_range_m=tuple(args.pinhole_range))
