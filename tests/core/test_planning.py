@@ -215,3 +215,14 @@ def test_plan_cli_writes_compares_and_never_overwrites(tmp_path):
                          check=False, cwd=REPO,
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "at least one --rig" in bad.stderr
+
+
+@pytest.mark.parametrize("bad, words", [(["--pixel-sigma", "-1"], "pixel_sigma"), (["--pixel-sigma", "nan"], "pixel_sigma"),
+                                        (["--length-mm", "0"], "length"), (["--orientations", "0"], "orientations"),
+                                        (["--z", "3", "1"], "grid z"), (["--points", "1", "5", "5"], "grid shape")])
+def test_plan_refuses_bad_settings_before_making_anything(tmp_path, capsys, bad, words):
+    from uw_stereo_addon.cli import main
+
+    (tmp_path / "a.json").write_text(json.dumps(DESIGN))
+    assert main(["plan", "--design", str(tmp_path / "a.json"), *bad, "--out", str(tmp_path / "out")]) == 2
+    assert words in capsys.readouterr().err and not (tmp_path / "out").exists()

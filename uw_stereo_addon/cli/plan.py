@@ -49,13 +49,14 @@ def _auto_xy(rigs, z_far: float) -> tuple[tuple[float, float], tuple[float, floa
 def cmd_plan(args) -> int:
     from ..io.files import atomic_write_text, prepare_output_folder
     from ..planning.pinhole import pinhole_absorbed_rig
-    from ..planning.precision import Grid, predict_volume
+    from ..planning.precision import Grid, check_settings, predict_volume
     from ..planning.report import comparison_markdown, comparison_rows, write_prediction
 
     rigs = _rigs(args)
     z = tuple(args.z or DEFAULT_RANGE_M)
     auto_x, auto_y = _auto_xy(rigs.values(), max(z))
     grid = Grid(x_m=tuple(args.x or auto_x), y_m=tuple(args.y or auto_y), z_m=z, shape=tuple(args.points))
+    check_settings(args.pixel_sigma, args.length_mm * 1e-3, args.orientations)
     out = prepare_output_folder(args.out)
     preds = {}
     for name, rig in rigs.items():

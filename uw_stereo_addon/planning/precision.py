@@ -238,6 +238,16 @@ def _axes_sigmas(X: np.ndarray, C: np.ndarray, centre: np.ndarray) -> tuple[np.n
     return np.sqrt(np.clip(along, 0, None)), np.sqrt(np.clip(across, 0, None) / 2)
 
 
+def check_settings(pixel_sigma: float, length_m: float, orientations: int) -> None:
+    """Refuse settings :func:`predict_volume` cannot use, naming them (before any work)."""
+    if not (np.isfinite(pixel_sigma) and pixel_sigma > 0):
+        raise ValueRangeError(f"pixel_sigma: expected positive pixels, got {pixel_sigma}")
+    if not (np.isfinite(length_m) and length_m > 0):
+        raise ValueRangeError(f"length: expected a positive length in metres, got {length_m}")
+    if orientations < 1:
+        raise ValueRangeError(f"orientations: expected at least 1, got {orientations}")
+
+
 def predict_volume(rig: StereoRig, grid: Grid, *, pixel_sigma: float = 0.3, length_m: float = 0.5,
                    orientations: int = 13, calibration: bool = True, pinhole_rig: StereoRig | None = None
                    ) -> VolumePrediction:
@@ -249,8 +259,7 @@ def predict_volume(rig: StereoRig, grid: Grid, *, pixel_sigma: float = 0.3, leng
     :param pinhole_rig: a pinhole-absorbed calibration of the same rig (planning.pinhole); its
         systematic length error is mapped too.
     """
-    if not (np.isfinite(length_m) and length_m > 0):
-        raise ValueRangeError(f"length: expected a positive length in metres, got {length_m}")
+    check_settings(pixel_sigma, length_m, orientations)
     X = grid.points()
     pf = point_fields(rig, X, pixel_sigma=pixel_sigma, calibration=calibration)
     shape = grid.shape
