@@ -40,7 +40,8 @@ def calibrate(out, facts):
             "--temperature", 15, "--salinity", 35, "--wavelength", 550, "--out", out]
     for flag, values in facts.items():
         args += [flag, *values]
-    cli(*args)
+    printed = cli(*args).stdout
+    assert (out / "report.html").is_file() and str(out / "report.html") in printed  # the one-file report
     return StereoRig.load_json(out / "rig.json"), json.loads((out / "report.json").read_text())
 
 

@@ -9,7 +9,9 @@
 - ``coverage_<side>.png`` (:func:`plot_coverage`): where the detected points lie in each image, per
   view, and how many fall in each cell of a coarse grid ([2]: poor coverage spoils a calibration);
 - ``residuals_<side>.png`` (:func:`plot_residuals`): the reprojection residuals as arrows (x 200,
-  with a scale arrow in px), their histogram and their mean / sigma / max per view.
+  with a scale arrow in px), their histogram and their mean / sigma / max per view;
+- ``report.html`` (:func:`write_html_report`): report.md's tables and warnings with the four pictures
+  embedded, one self-contained file.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from ..errors import CalibrationError
 from ..geometry.rig import StereoRig
 from ..io.figures import figure, save_figure
 from ..io.files import atomic_write_text
+from ..io.html import Picture, Warnings, markdown_blocks, write_html
 from ..reconstruction.triangulation import triangulate_midpoint
 
 
@@ -236,7 +239,7 @@ def plot_residuals(image_size, points_by_view, residuals_by_view, path, *, names
 
 def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts, statuses=None,
                  selfcal=None, overwrite: bool = False) -> dict:
-    """Write report.json, report.md, coverage_*.png and residuals_*.png into ``out_dir``; returns
+    """Write report.json, report.md, coverage_*.png, residuals_*.png and report.html into ``out_dir``; returns
     the report dict. ``refractive``: RefractiveCalibration; ``air``: AirCalibration; ``baseline``:
     PinholeBaseline or None (fewer than 3 views); ``views``: the underwater stereo views;
     ``statuses``: {set name: [ImageStatus, ...]}, the detection status of every image; ``selfcal``:
@@ -277,7 +280,29 @@ def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts
                       overwrite=overwrite)
         plot_residuals(image_size, pts, res, out / f"residuals_{side}.png", names=names, title=f"{side} camera",
                        overwrite=overwrite)
+    write_html_report(out, report, overwrite=overwrite)
     return report
+
+
+#: the calibration report's pictures, in the order report.html shows them
+PICTURES = ("coverage_left.png", "coverage_right.png", "residuals_left.png", "residuals_right.png")
+
+
+def picture_blocks(folder) -> list:
+    """:class:`Picture` blocks of the calibration pictures (:data:`PICTURES`) found in ``folder``."""
+    folder = Path(folder)
+    return [Picture(folder / name, name[:-4].replace("_", ", ") + " camera") for name in PICTURES
+            if (folder / name).is_file()]
+
+
+def write_html_report(out_dir, report: dict, *, overwrite: bool = False) -> Path:
+    """report.html in ``out_dir``: report.md's text and tables, the warnings highlighted, and the
+    pictures written beside it embedded."""
+    out = Path(out_dir)
+    blocks = [b for b in markdown_blocks(_markdown(report)) if not isinstance(b, Warnings)]
+    sections = [("Warnings", [Warnings(report["underwater"]["warnings"])])] if report["underwater"]["warnings"] else []
+    sections += [("Results", blocks), ("Pictures", picture_blocks(out))]
+    return write_html(out / "report.html", "Calibration report", sections, overwrite=overwrite)
 
 
 def _markdown(r: dict) -> str:

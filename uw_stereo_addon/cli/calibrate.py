@@ -39,7 +39,8 @@ def cmd_calibrate(args) -> int:
                              baseline_m=args.baseline_mm * 1e-3 if args.baseline_mm else None)
     write_outcome(outcome, args.out, facts, overwrite=args.overwrite)
     _print_outcome(outcome)
-    print(f"wrote {Path(args.out) / 'rig.json'} and the report {Path(args.out) / 'report.md'}")
+    print(f"wrote {Path(args.out) / 'rig.json'} and the report {Path(args.out) / 'report.md'} "
+          f"({Path(args.out) / 'report.html'} with its pictures)")
     return 0
 
 

@@ -20,7 +20,7 @@ def cmd_run(args) -> int:
     print(result["table"])
     surfaces = f", {out}/surfaces" if result["surfaces"] else ""
     print(f"\nwrote {out}/calibration (rig.json, report.md), {out}/rectified{surfaces}, {out}/measurements.csv and "
-          f"{out}/summary.md")
+          f"{out}/summary.md; the report {out}/report.html")
     return 0
 
 

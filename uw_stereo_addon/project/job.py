@@ -21,12 +21,13 @@ from ..io.files import atomic_write_text, prepare_output_folder
 from ..io.tables import write_table
 from .clicks import check_clicked, read_clicks
 from .config import Project, ProjectError, check_output, read_truth
-from .results import _calibration_lines, measure_clicks, results_columns, results_table
+from .results import _calibration_lines, measure_clicks, results_columns, results_table, write_run_html
 
 
 def run_project(project: Project, out, *, overwrite: bool = False, processes: int = 2, progress=print) -> dict:
     """The main job: writes ``out``/calibration/ (rig.json, report), ``out``/rectified/<set>/,
-    ``out``/measurements.csv, ``out``/surfaces/<set>/<pair>.ply and ``out``/summary.md; returns
+    ``out``/measurements.csv, ``out``/surfaces/<set>/<pair>.ply, ``out``/summary.md and
+    ``out``/report.html (the summary, warnings and calibration pictures in one file); returns
     {"outcome", "results", "table", "correction", "surfaces"}. ``progress(str)`` hears each step."""
     from ..calibration.pipeline import calibrate_sets, write_outcome
     from ..imaging.targets import parse_target
@@ -69,6 +70,7 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
               f"{s['near_m']:.2f}-{s['far_m']:.2f} m, ray gap median {s['gap_median_mm']:.2f} mm" for s in surfaces]
     table = "\n".join(lines) + "\n\n" + results_table(results)
     atomic_write_text(out / "summary.md", f"# {project.name}\n\n{table}\n", overwrite=overwrite)
+    write_run_html(out / "report.html", project.name, lines, results, out / "calibration", overwrite=overwrite)
     return {"outcome": outcome, "results": results, "table": table, "correction": correction, "surfaces": surfaces}
 
 

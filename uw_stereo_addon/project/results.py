@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import load_grey, read_stereo_set
+from ..io.html import Text, Warnings, markdown_blocks, write_html
 from ..measurement.clicks import check_clicks
 from ..measurement.measures import MeasurementError, measure_height, measure_polyline
 from .clicks import Clicked, refine_clicks
@@ -152,3 +154,19 @@ def _calibration_lines(outcome, truth_rig: StereoRig | None) -> list[str]:
         lines.append(f"  {side} port: d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg{true}")
     return lines + [f"  warning: {w}" for w in r.warnings]
 
+
+
+def write_run_html(path, title: str, lines: list[str], results: list[Result], calibration_dir, *,
+                   overwrite: bool = False) -> Path:
+    """report.html of a run: the warnings (the calibration's and each measurement's), the summary
+    lines, the measurements table (value, sigma, truth, error) and the calibration report's pictures
+    from ``calibration_dir``, in one self-contained file."""
+    from ..calibration.report import picture_blocks
+
+    warnings = [ln.strip()[len("warning:"):].strip() for ln in lines if ln.strip().startswith("warning:")]
+    warnings += [f"{r.clicked.name} ({r.clicked.set}/{r.clicked.pair}): {w}" for r in results for w in r.warnings]
+    summary = [Text(ln.strip()) for ln in lines if not ln.strip().startswith("warning:")]
+    sections = [("Warnings", [Warnings(warnings)])] if warnings else []
+    sections += [("Summary", summary), ("Measurements", markdown_blocks(results_table(results))),
+                 ("Calibration pictures", picture_blocks(Path(calibration_dir)))]
+    return write_html(path, title, sections, overwrite=overwrite)
