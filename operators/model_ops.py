@@ -1,6 +1,7 @@
 """Measurements on a model: lengths, a base plane and heights from the selected vertices of a mesh
-(recovered points, a dense surface or a multi-pair model; world coordinates, metres), kept in the
-same measurement list as the click measurements (measure_ops)."""
+(recovered points, a dense surface or a multi-pair model; metres, in the left camera's frame where
+the rig is in the file, else world coordinates), kept in the same measurement list as the click
+measurements (measure_ops)."""
 
 import json
 import uuid
@@ -12,11 +13,13 @@ from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.measurement.measures import fit_plane, heights_above_plane, polyline_length
 from .errors import reports_errors
 from .measure_ops import rig_digest
+from .names import LEFT_FRAME
 
 
 def selected_points(context) -> tuple[object, np.ndarray]:
-    """The active mesh object and its selected vertices (N, 3) in world coordinates (m), in the order
-    they were selected where Blender knows it (edit mode), else by index."""
+    """The active mesh object and its selected vertices (N, 3) in metres, in the left camera's frame
+    ("UW Left Frame", the rig frame of the click measurements; world coordinates where there is no
+    rig), in the order they were selected where Blender knows it (edit mode), else by index."""
     import bmesh
 
     obj = context.active_object
@@ -29,8 +32,15 @@ def selected_points(context) -> tuple[object, np.ndarray]:
         cos = [v.co for v in ordered + rest]
     else:
         cos = [v.co for v in obj.data.vertices if v.select]
-    # world coordinates (the object's scale and parents applied), metres as Blender's units are
-    return obj, np.array([tuple(obj.matrix_world @ co) for co in cos]).reshape(-1, 3)
+    # world coordinates (the object's scale and parents applied), metres as Blender's units are, then
+    # the left camera's frame (the rig frame, as the click measurements) where the rig is in the file
+    context.view_layer.update()  # matrix_world is refreshed by a depsgraph update only
+    world = np.array([tuple(obj.matrix_world @ co) for co in cos]).reshape(-1, 3)
+    frame = bpy.data.objects.get(LEFT_FRAME)
+    if frame is None:
+        return obj, world
+    rig_from_world = np.linalg.inv(np.array([list(row) for row in frame.matrix_world], dtype=float))
+    return obj, world @ rig_from_world[:3, :3].T + rig_from_world[:3, 3]
 
 
 def _store_model(context, kind, label, obj, value_m, points) -> object:

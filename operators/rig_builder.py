@@ -3,7 +3,8 @@
 Layout of what :func:`build_rig` creates (all in the collection "UW Stereo Rig"):
 
 - "UW Rig": an empty whose local frame IS the rig frame (the left camera's OpenCV frame: x right,
-  y down, z forward); move it to move everything;
+  y down, z forward), placed in Blender's Z-up world by :func:`world_from_rig` (the rig looks along
+  +Y with Z up); move it to move everything;
 - "UW Left Frame" / "UW Right Frame": empties in that camera's OpenCV frame (children of "UW Rig");
 - "UW Left Camera" / "UW Right Camera": Blender cameras (children of their frame; Blender cameras
   look down -z with +y up, hence the local rotation diag(1, -1, -1));
@@ -33,6 +34,20 @@ from .names import LEFT_CAMERA, RIG_COLLECTION, RIG_ROOT, SIDES, WATER, camera, 
 from .node_trees import node_tree
 
 RIG_PROPERTY = "uw_stereo_rig"
+
+# rig x (right) -> world +X, rig y (down) -> world -Z, rig z (forward) -> world +Y (docs/conventions.md)
+_WORLD_FROM_RIG = np.array([[1.0, 0.0, 0.0, 0.0],
+                            [0.0, 0.0, 1.0, 0.0],
+                            [0.0, -1.0, 0.0, 0.0],
+                            [0.0, 0.0, 0.0, 1.0]])
+
+
+def world_from_rig() -> np.ndarray:
+    """The one transform (4x4) placing the rig frame (OpenCV: x right, y down, z forward) in Blender's
+    Z-up world as built: the rig looks along +Y, its up (-y) is +Z. It is the initial matrix of
+    "UW Rig"; everything else of the rig is parented under it, and whatever reads rig-frame
+    coordinates back goes through the rig's objects' matrices, never assumes world == rig frame."""
+    return _WORLD_FROM_RIG.copy()
 
 
 # ---------------------------------------------------------------------- objects
@@ -180,7 +195,9 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
         obj.matrix_basis = _matrix(local)
         return obj
 
-    root = new_object(RIG_ROOT, None, None, np.eye(4))
+    scene.unit_settings.system = 'METRIC'  # 1 Blender unit = 1 m (docs/conventions.md)
+    scene.unit_settings.scale_length = 1.0
+    root = new_object(RIG_ROOT, None, None, world_from_rig())
     root.empty_display_type = 'ARROWS'
     root.empty_display_size = 0.1
     root[RIG_PROPERTY] = json.dumps(rig.to_dict())
