@@ -28,6 +28,13 @@ class UWSTEREO_PG_measurement(bpy.types.PropertyGroup):
     rig_digest: bpy.props.StringProperty(description="SHA-1 of the rig the measurement was made with")
 
 
+def _show_active_pair(settings, context):
+    """Choosing a pair shows its dense surface, where it has one, and hides the others'."""
+    from .reconstruct_ops import show_active_pair
+
+    show_active_pair(settings, context)
+
+
 class UWSTEREO_PG_pair(bpy.types.PropertyGroup):
     """One imported stereo pair: its key and the two image files (image datablocks of the same paths)."""
 
@@ -110,7 +117,7 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     import_pack: bpy.props.BoolProperty(name="Pack Pixels", default=False,
                                         description="Store the images' pixels in the .blend (large files)")
     pairs: bpy.props.CollectionProperty(type=UWSTEREO_PG_pair)
-    active_pair: bpy.props.IntProperty(default=0, min=0)
+    active_pair: bpy.props.IntProperty(default=0, min=0, update=_show_active_pair)
     import_report: bpy.props.StringProperty(description="What the last import paired and left out")
     # ---- calibration
     air_set: bpy.props.StringProperty(name="In Air", subtype='DIR_PATH',

@@ -31,8 +31,9 @@ def _output(s, relative: Path) -> Path:
 
 
 def add_surface(scene, name: str, path: Path, vertices, faces):
-    """The surface as the mesh object ``name`` in the collection RECONSTRUCTION, in the left camera's frame (an object of
-    that name, the same pair's older surface, is replaced)."""
+    """The surface as the mesh object ``name`` in the left camera's frame, in a collection of its
+    own (also ``name``) inside RECONSTRUCTION, and the only surface shown (:func:`show_surface`). An
+    object of that name, the same pair's older surface, is replaced."""
     old = bpy.data.objects.get(name)
     if old is not None:
         old_mesh = old.data
@@ -42,17 +43,57 @@ def add_surface(scene, name: str, path: Path, vertices, faces):
     mesh = new_mesh(name, vertices, faces)
     mesh.validate()
     obj = bpy.data.objects.new(name, mesh)
-    coll = bpy.data.collections.get(RECONSTRUCTION)
+    parent = bpy.data.collections.get(RECONSTRUCTION)
+    if parent is None:
+        parent = bpy.data.collections.new(RECONSTRUCTION)
+        scene.collection.children.link(parent)
+    coll = parent.children.get(name)
     if coll is None:
-        coll = bpy.data.collections.new(RECONSTRUCTION)
-        scene.collection.children.link(coll)
+        coll = bpy.data.collections.new(name)
+        parent.children.link(coll)
     coll.objects.link(obj)
     frame = bpy.data.objects.get(LEFT_FRAME)
     if frame is not None:
         obj.parent = frame
         obj.matrix_parent_inverse = Matrix.Identity(4)
     obj["uw_stereo_surface"] = str(path)
+    show_surface(scene, name)
     return obj
+
+
+def _layer_collection(layer, name: str):
+    """The layer collection of the collection ``name`` under ``layer`` (depth first), or None."""
+    if layer.collection.name == name:
+        return layer
+    for child in layer.children:
+        found = _layer_collection(child, name)
+        if found is not None:
+            return found
+    return None
+
+
+def show_surface(scene, name: str) -> bool:
+    """Show the surface collection ``name`` and hide the other surfaces' (each pair's surface lies in
+    its own left camera frame: shown together they would sit on top of each other). False when
+    there is no surface of that name (nothing changes)."""
+    parent = bpy.data.collections.get(RECONSTRUCTION)
+    if parent is None or parent.children.get(name) is None:
+        return False
+    for view_layer in scene.view_layers:
+        for coll in parent.children:
+            layer = _layer_collection(view_layer.layer_collection, coll.name)
+            if layer is not None:
+                layer.hide_viewport = coll.name != name
+    for coll in parent.children:
+        coll.hide_render = coll.name != name
+    return True
+
+
+def show_active_pair(settings, context) -> None:
+    """The active pair's update: show its surface, where it has one."""
+    if 0 <= settings.active_pair < len(settings.pairs):
+        pair = settings.pairs[settings.active_pair]
+        show_surface(context.scene, names.surface(set_name(pair), pair.name))
 
 
 class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):

@@ -47,7 +47,7 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
     read_stereo_set = dev_blender.core("imaging.imagesets").read_stereo_set
     read_ply = dev_blender.core("io.ply").read_ply
     triangulate = dev_blender.core("reconstruction.triangulation").triangulate
-    names, add_surface = dev_blender.operators("names"), dev_blender.operators("reconstruct_ops").add_surface
+    names, reconstruct_ops = dev_blender.operators("names"), dev_blender.operators("reconstruct_ops")
 
     ops, s = bpy.ops.uw_stereo, bpy.context.scene.uw_stereo
     ops.load_rig(filepath=str((out / "calibration" / "rig.json").resolve()), replace_existing=True)
@@ -84,8 +84,11 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
             obj.parent = frame
     for surface in result["surfaces"]:
         vertices, faces = read_ply(surface["path"])
-        add_surface(bpy.context.scene, names.surface(surface["set"], surface["pair"]), Path(surface["path"]),
-                    vertices, faces)
+        reconstruct_ops.add_surface(bpy.context.scene, names.surface(surface["set"], surface["pair"]),
+                                    Path(surface["path"]), vertices, faces)
+    if result["surfaces"]:  # one surface shown: each lies in its own pair's camera frame
+        first = result["surfaces"][0]
+        reconstruct_ops.show_surface(bpy.context.scene, names.surface(first["set"], first["pair"]))
     text = bpy.data.texts.get(names.SUMMARY_TEXT) or bpy.data.texts.new(names.SUMMARY_TEXT)
     text.from_string(result["table"] + "\n")
     return disagreements

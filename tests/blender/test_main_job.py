@@ -14,6 +14,7 @@ from conftest import REPO, bpy, extension
 
 SAMPLE = REPO / "sample_projects" / "flat_port_pair"
 names = extension("names")
+set_name = extension("reconstruct_ops").set_name
 SURFACE = names.surface("specimens", "0000.png")  # the first pair's surface
 
 
@@ -66,6 +67,14 @@ def test_the_blend_reopens_and_measuring_goes_on(addon, job):
         assert name in bpy.data.objects
     assert names.SUMMARY_TEXT in bpy.data.texts and len(s.pairs) > 0
     assert len(bpy.data.objects[SURFACE].data.polygons) > 10000
+    # each pair's surface in its own collection, one shown (they lie in their own camera frames)
+    surfaces = bpy.data.collections[names.RECONSTRUCTION].children
+    assert len(surfaces) >= 2 and [c.name for c in surfaces if not c.hide_render] == [SURFACE]
+    other = next(k for k, p in enumerate(s.pairs) if names.surface(set_name(p), p.name) in surfaces and
+                 names.surface(set_name(p), p.name) != SURFACE)
+    s.active_pair = other  # choosing a pair shows its surface alone
+    assert [c.name for c in surfaces if not c.hide_render] == [names.surface(set_name(s.pairs[other]),
+                                                                             s.pairs[other].name)]
     assert all(Path(m.left_image).is_file() and Path(m.right_image).is_file() for m in s.measurements)
     first = s.measurements[0]
     value, left, right = first.value_mm, first.left_image, first.right_image  # (adding may move the items)
