@@ -6,7 +6,7 @@ from pathlib import Path
 
 import bpy
 
-from ..uw_stereo_addon import StereoRig
+from ..uw_stereo_addon import StereoRig, UWStereoError
 from .cli_job import CliJobOperator
 from .errors import reports_errors
 from .names import CALIBRATION_TEXT
@@ -55,4 +55,25 @@ class UWSTEREO_OT_calibrate(CliJobOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (UWSTEREO_OT_calibrate,)
+class UWSTEREO_OT_open_report(bpy.types.Operator):
+    """Open the calibration's report.html (tables, warnings and pictures in one file) in the web browser"""
+
+    bl_idname = "uw_stereo.open_report"
+    bl_label = "Open Report"
+
+    @reports_errors
+    def execute(self, context):
+        import webbrowser
+
+        path = Path(bpy.path.abspath(context.scene.uw_stereo.calibration_dir)) / "report.html"
+        if not path.is_file():
+            raise UWStereoError(f"{path}: no report there yet; calibrate first (or set the Output folder to a "
+                                f"calibration's folder)")
+        if not webbrowser.open(path.resolve().as_uri()):
+            self.report({'WARNING'}, f"no web browser found here; open {path} yourself")
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"opened {path}")
+        return {'FINISHED'}
+
+
+classes = (UWSTEREO_OT_calibrate, UWSTEREO_OT_open_report)

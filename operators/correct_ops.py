@@ -22,7 +22,7 @@ class UWSTEREO_OT_correct(CliJobOperator, bpy.types.Operator):
     """Write corrected and rectified images of the underwater set (or one pair) with the scene's rig (Esc cancels)"""
 
     bl_idname = "uw_stereo.correct"
-    bl_label = "Correct && Rectify"
+    bl_label = "Correct and Rectify"
     job_label = "correction"
 
     overwrite: bpy.props.BoolProperty(name="Overwrite", default=False, description="Replace existing outputs")

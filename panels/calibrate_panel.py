@@ -28,6 +28,7 @@ class UWSTEREO_PT_calibrate(SidebarPanel, bpy.types.Panel):
             layout.label(text="Choose an in-air and an underwater stereo set", icon='INFO')
         if CALIBRATION_TEXT in bpy.data.texts:
             layout.label(text=f"Report: text '{CALIBRATION_TEXT}'", icon='TEXT')
+            layout.operator("uw_stereo.open_report", icon='URL')
 
 
 classes = (UWSTEREO_PT_calibrate,)
