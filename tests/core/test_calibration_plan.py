@@ -34,7 +34,8 @@ from uw_stereo_addon.geometry.examples import example_rig
 from uw_stereo_addon.geometry.refractive import RefractiveCamera
 from uw_stereo_addon.geometry.rig import StereoRig
 from uw_stereo_addon.imaging.targets import parse_target
-from uw_stereo_addon.planning.calibration_plan import PlannedViews, predict_calibration, recommend
+from uw_stereo_addon.planning.board_recommendation import recommend
+from uw_stereo_addon.planning.calibration_plan import PlannedViews, predict_calibration
 from uw_stereo_addon.planning.pinhole import simulated_views
 from uw_stereo_addon.reconstruction.uncertainty import calibration_covariance
 

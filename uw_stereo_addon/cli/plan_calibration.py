@@ -91,7 +91,8 @@ def recommendation_lines(rec) -> list[str]:
 
 def cmd_plan_calibration(args) -> int:
     from ..io.files import OutputExistsError, atomic_write_text
-    from ..planning.calibration_plan import predict_calibration, recommend
+    from ..planning.board_recommendation import recommend
+    from ..planning.calibration_plan import predict_calibration
 
     if args.out and Path(args.out).exists() and not args.overwrite:
         raise OutputExistsError(f"{args.out}: already exists; choose another name or pass --overwrite")
