@@ -11,6 +11,7 @@ from .cli_job import CliJobOperator
 from .errors import reports_errors
 from .names import CALIBRATION_TEXT
 from .rig_store import store_rig, stored_rig_text
+from .texts import write_text
 
 
 def calibrate_command(s) -> list[str]:
@@ -23,7 +24,7 @@ def calibrate_command(s) -> list[str]:
 
 
 class UWSTEREO_OT_calibrate(CliJobOperator, bpy.types.Operator):
-    """Calibrate the rig in air and underwater from two stereo sets (Esc cancels)"""
+    """Calibrate the rig in air and underwater from two stereo sets (Esc cancels). Undo restores the scene's rig and report; the calibration files written (rig.json, report, pictures) stay on disk, replaced ones are not restored"""
 
     bl_idname = "uw_stereo.calibrate"
     bl_label = "Calibrate"
@@ -49,14 +50,13 @@ class UWSTEREO_OT_calibrate(CliJobOperator, bpy.types.Operator):
         rig = StereoRig.load_json(out / "rig.json")
         text = (out / "report.md").read_text(encoding="utf-8")
         store_rig(context.scene, rig)
-        report = bpy.data.texts.get(CALIBRATION_TEXT) or bpy.data.texts.new(CALIBRATION_TEXT)
-        report.from_string(text)
+        report = write_text(CALIBRATION_TEXT, text)
         self.report({'INFO'}, f"Calibrated; rig stored in the scene, report in text '{report.name}'")
         return {'FINISHED'}
 
 
 class UWSTEREO_OT_open_report(bpy.types.Operator):
-    """Open the calibration's report.html (tables, warnings and pictures in one file) in the web browser"""
+    """Open the calibration's report.html (tables, warnings and pictures in one file) in the web browser; changes no scene data (nothing to undo)"""
 
     bl_idname = "uw_stereo.open_report"
     bl_label = "Open Report"

@@ -27,8 +27,14 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # holds uw_stereo_addon/
 
 
 class CliJobOperator:
-    """Mixin for a bpy.types.Operator; one job per operator class runs at a time."""
+    """Mixin for a bpy.types.Operator; one job per operator class runs at a time.
 
+    A finished job is one undo step (OPTYPE_UNDO: Blender pushes it when the modal operator returns
+    FINISHED): Ctrl+Z restores the scene as it was before the job; the files the command wrote stay on
+    disk (say so in the subclass's docstring, Blender's tooltip). A cancelled or failed job stores
+    nothing in the scene and pushes no step."""
+
+    bl_options = {'REGISTER', 'UNDO'}  # noqa: RUF012 (Blender's own class attribute, read at registration)
     job_label = "job"
     _process = None
     _timer = None
@@ -67,6 +73,11 @@ class CliJobOperator:
     @classmethod
     def job_running(cls) -> bool:
         return cls._process is not None
+
+    def draw(self, context):
+        """The Adjust Last Operation panel: no settings to change there (a change would undo the job and
+        run it again in the background); the job runs again from its button."""
+        redo_note(self.layout)
 
     @reports_errors
     def execute(self, context):
@@ -142,6 +153,12 @@ class CliJobOperator:
             if line.startswith("warning:"):
                 self.report({'WARNING'}, line)
         return self.done(context, lines)
+
+
+def redo_note(layout) -> None:
+    """What the Adjust Last Operation panel of a long job shows instead of its settings."""
+    layout.label(text="Run it again from the sidebar to change its settings", icon='INFO')
+    layout.label(text="Undo restores the scene; the files written stay on disk")
 
 
 def _read_lines(stream, lines: queue.Queue) -> None:

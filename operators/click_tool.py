@@ -45,6 +45,7 @@ class UWSTEREO_OT_click_points(bpy.types.Operator):
 
     bl_idname = "uw_stereo.click_points"
     bl_label = "Click Points"
+    bl_options = {'REGISTER', 'UNDO'}  # noqa: RUF012 (Blender's own class attribute, read at registration)
 
     _handle = None
 

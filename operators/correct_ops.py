@@ -12,6 +12,7 @@ import bpy
 from .cli_job import CliJobOperator
 from .errors import reports_errors
 from .names import PREVIEW_IMAGE, RECTIFICATION_TEXT
+from .texts import write_text
 
 
 def images_folder(s) -> str:
@@ -19,7 +20,7 @@ def images_folder(s) -> str:
 
 
 class UWSTEREO_OT_correct(CliJobOperator, bpy.types.Operator):
-    """Write corrected and rectified images of the underwater set (or one pair) with the scene's rig (Esc cancels)"""
+    """Write corrected and rectified images of the underwater set (or one pair) with the scene's rig (Esc cancels). Undo restores the scene (rectification text, preview image); the images and files written stay on disk"""
 
     bl_idname = "uw_stereo.correct"
     bl_label = "Correct and Rectify"
@@ -50,8 +51,7 @@ class UWSTEREO_OT_correct(CliJobOperator, bpy.types.Operator):
         out = Path(bpy.path.abspath(context.scene.uw_stereo.corrected_dir))
         rectification = json.loads((out / "rectification.json").read_text(encoding="utf-8"))
         summary = json.loads((out / "correction.json").read_text(encoding="utf-8"))
-        text = bpy.data.texts.get(RECTIFICATION_TEXT) or bpy.data.texts.new(RECTIFICATION_TEXT)
-        text.from_string(json.dumps(rectification, indent=1) + "\n")
+        write_text(RECTIFICATION_TEXT, json.dumps(rectification, indent=1) + "\n")
         image = bpy.data.images.get(PREVIEW_IMAGE)
         if image is None:
             image = bpy.data.images.load(str(out / "preview.png"))

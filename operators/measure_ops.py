@@ -231,7 +231,7 @@ class UWSTEREO_OT_remove_measurement(bpy.types.Operator):
 
 
 class UWSTEREO_OT_export_measurements(bpy.types.Operator):
-    """Export the measurement list as CSV"""
+    """Export the measurement list as CSV; changes no scene data: the file is written on disk only and undo does not remove it"""
 
     bl_idname = "uw_stereo.export_measurements"
     bl_label = "Export Measurements (CSV)"

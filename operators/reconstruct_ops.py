@@ -97,7 +97,7 @@ def show_active_pair(settings, context) -> None:
 
 
 class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
-    """Dense surface of the active pair (semi-global matching, exact refractive triangulation) as a mesh (Esc cancels)"""
+    """Dense surface of the active pair (semi-global matching, exact refractive triangulation) as a mesh (Esc cancels). Undo removes the mesh; the PLY file written stays on disk"""
 
     bl_idname = "uw_stereo.reconstruct"
     bl_label = "Reconstruct Pair"
@@ -150,7 +150,7 @@ def set_folder(s) -> tuple[str, list[str]]:
 
 
 class UWSTEREO_OT_reconstruct_set(CliJobOperator, bpy.types.Operator):
-    """All imported pairs into one model: COLMAP on the rectified images with the rig known, points triangulated exactly through the housings (Esc cancels)"""
+    """All imported pairs into one model: COLMAP on the rectified images with the rig known, points triangulated exactly through the housings (Esc cancels). Undo removes the model's mesh; the model folder (PLY, COLMAP files) stays on disk"""
 
     bl_idname = "uw_stereo.reconstruct_set"
     bl_label = "Reconstruct Set (COLMAP)"

@@ -8,6 +8,7 @@ from ..uw_stereo_addon.geometry.rig import StereoRig, describe_camera
 from .errors import reports_errors
 from .names import REFRACTION_TEXT
 from .rig_store import load_stored_rig, store_rig, stored_rig_text
+from .texts import write_text
 
 
 def _parse_distances(text: str) -> list[float]:
@@ -50,7 +51,7 @@ class UWSTEREO_OT_load_rig(bpy.types.Operator):
 
 
 class UWSTEREO_OT_export_rig(bpy.types.Operator):
-    """Export the scene's stereo rig as uw-stereo JSON or OpenCV YAML"""
+    """Export the scene's stereo rig as uw-stereo JSON or OpenCV YAML; changes no scene data: the file is written on disk only and undo does not remove it"""
 
     bl_idname = "uw_stereo.export_rig"
     bl_label = "Export Rig"
@@ -88,6 +89,7 @@ class UWSTEREO_OT_refraction_report(bpy.types.Operator):
 
     bl_idname = "uw_stereo.refraction_report"
     bl_label = "Refraction Report"
+    bl_options = {'REGISTER', 'UNDO'}  # noqa: RUF012 (Blender's own class attribute, read at registration)
 
     report_text: bpy.props.StringProperty(name="Text", default=REFRACTION_TEXT)
 
@@ -106,8 +108,7 @@ class UWSTEREO_OT_refraction_report(bpy.types.Operator):
             parts.append(describe_camera(name, cam))
             if cam.port is not None:
                 parts.append(format_table(refraction_table(cam, distances, reference_m=ref), reference_m=ref))
-        text = bpy.data.texts.get(self.report_text) or bpy.data.texts.new(self.report_text)
-        text.from_string("\n\n".join(parts) + "\n")
+        text = write_text(self.report_text, "\n\n".join(parts) + "\n")
         self.report({'INFO'}, f"Refraction report written to text '{text.name}'")
         return {'FINISHED'}
 

@@ -5,6 +5,7 @@ import json
 import bpy
 
 from ..uw_stereo_addon import RigFileError, StereoRig
+from .texts import write_text
 
 
 def stored_rig_text(scene):
@@ -25,8 +26,6 @@ def load_stored_rig(scene) -> StereoRig:
 
 
 def store_rig(scene, rig: StereoRig) -> bpy.types.Text:
-    """Write ``rig`` into the scene's rig Text datablock (created if needed)."""
+    """Write ``rig`` into the scene's rig Text datablock (created if needed, else replaced: texts.py)."""
     name = scene.uw_stereo.rig_text
-    text = bpy.data.texts.get(name) or bpy.data.texts.new(name)
-    text.from_string(json.dumps(rig.to_dict(), indent=2, allow_nan=False) + "\n")
-    return text
+    return write_text(name, json.dumps(rig.to_dict(), indent=2, allow_nan=False) + "\n")

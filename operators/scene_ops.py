@@ -11,10 +11,12 @@ from ..uw_stereo_addon.geometry.poses import Pose
 from ..uw_stereo_addon.imaging.synthetic import sample_poses
 from ..uw_stereo_addon.imaging.targets import parse_target
 from . import render, rig_builder, scene_builder, water
+from .cli_job import redo_note
 from .errors import reports_errors
 from .names import POSES_TEXT, RIG_ROOT, TARGET, WATER
 from .rig_reader import read_rig
 from .rig_store import load_stored_rig, store_rig, stored_rig_text
+from .texts import write_text
 
 
 def stored_poses() -> tuple[str, list[Pose]]:
@@ -136,19 +138,19 @@ class UWSTEREO_OT_generate_poses(bpy.types.Operator):
         target = parse_target(bpy.data.objects[TARGET]["uw_target"])
         poses = sample_poses(rig, target.outline, s.pose_count, depth_range_m=(s.depth_near, s.depth_far),
                              max_tilt_deg=s.max_tilt_deg, seed=s.seed)
-        text = bpy.data.texts.get(POSES_TEXT) or bpy.data.texts.new(POSES_TEXT)
-        text.from_string(json.dumps({"target": target.spec, "seed": s.seed, "poses": [p.to_dict() for p in poses]},
-                                    indent=1) + "\n")
+        write_text(POSES_TEXT, json.dumps({"target": target.spec, "seed": s.seed, "poses": [p.to_dict() for p in poses]},
+                                          indent=1) + "\n")
         scene_builder.place_target(bpy.data.objects[TARGET], poses[0])
         self.report({'INFO'}, f"{len(poses)} poses at {s.depth_near:g}-{s.depth_far:g} m")
         return {'FINISHED'}
 
 
 class UWSTEREO_OT_render_set(bpy.types.Operator):
-    """Render left/right images of every pose with Cycles, with ground_truth.json (Esc cancels)"""
+    """Render left/right images of every pose with Cycles, with ground_truth.json (Esc cancels). Undo restores the scene (render settings, target pose); the images written stay on disk"""
 
     bl_idname = "uw_stereo.render_set"
     bl_label = "Render Stereo Set"
+    bl_options = {'REGISTER', 'UNDO'}  # noqa: RUF012 (Blender's own class attribute, read at registration)
 
     overwrite: bpy.props.BoolProperty(name="Overwrite", default=False,
                                       description="Replace images already in the output folder")
@@ -161,6 +163,10 @@ class UWSTEREO_OT_render_set(bpy.types.Operator):
     def poll(cls, context):
         return (not cls.running and RIG_ROOT in bpy.data.objects
                 and TARGET in bpy.data.objects and POSES_TEXT in bpy.data.texts)
+
+    def draw(self, context):
+        """The Adjust Last Operation panel: no settings (a change would undo and render everything again)."""
+        redo_note(self.layout)
 
     def _start(self, context):
         scene = context.scene

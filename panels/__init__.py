@@ -1,10 +1,12 @@
-"""UI drawing only: the "UW Stereo" tab of the 3D View sidebar."""
+"""UI drawing only: the "UW Stereo" tab of the 3D View sidebar: three top-level panels (groups.py) and
+the other panels as their sub-panels, registered after them in the order they are shown."""
 
 import bpy
 
 from . import (
     calibrate_panel,
     correct_panel,
+    groups,
     import_panel,
     measure_panel,
     plan_panel,
@@ -13,8 +15,11 @@ from . import (
     rig_panel,
 )
 
-classes = (import_panel.classes + rig_panel.classes + calibrate_panel.classes + correct_panel.classes + render_panel.classes
-           + reconstruct_panel.classes + measure_panel.classes + plan_panel.classes)
+# parents first (a sub-panel's bl_parent_id must be registered), then each parent's sub-panels in order
+classes = (groups.classes
+           + import_panel.classes + rig_panel.classes + calibrate_panel.classes
+           + correct_panel.classes + reconstruct_panel.classes + measure_panel.classes
+           + render_panel.classes + plan_panel.classes)
 
 
 def register():

@@ -3,12 +3,14 @@
 import bpy
 
 from ..operators.names import CALIBRATION_TEXT
+from .groups import IMAGES_AND_RIG
 from .sidebar import SidebarPanel
 
 
 class UWSTEREO_PT_calibrate(SidebarPanel, bpy.types.Panel):
     bl_label = "Calibrate"
     bl_idname = "UWSTEREO_PT_calibrate"
+    bl_parent_id = IMAGES_AND_RIG
 
     def draw(self, context):
         layout = self.layout

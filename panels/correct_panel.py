@@ -3,12 +3,14 @@
 import bpy
 
 from ..operators.names import PREVIEW_IMAGE
+from .groups import RECONSTRUCT_AND_MEASURE
 from .sidebar import SidebarPanel
 
 
 class UWSTEREO_PT_correct(SidebarPanel, bpy.types.Panel):
     bl_label = "Correct"
     bl_idname = "UWSTEREO_PT_correct"
+    bl_parent_id = RECONSTRUCT_AND_MEASURE
 
     def draw(self, context):
         layout = self.layout

@@ -2,6 +2,7 @@
 
 import bpy
 
+from .groups import IMAGES_AND_RIG
 from .sidebar import SidebarPanel
 
 
@@ -17,7 +18,7 @@ class UWSTEREO_UL_pairs(bpy.types.UIList):
 class UWSTEREO_PT_import(SidebarPanel, bpy.types.Panel):
     bl_label = "Import"
     bl_idname = "UWSTEREO_PT_import"
-    bl_order = 0
+    bl_parent_id = IMAGES_AND_RIG
 
     def draw(self, context):
         layout = self.layout

@@ -19,6 +19,7 @@ class UWSTEREO_UL_measurements(bpy.types.UIList):
 class UWSTEREO_PT_measure(SidebarPanel, bpy.types.Panel):
     bl_label = "Measure"
     bl_idname = "UWSTEREO_PT_measure"
+    bl_parent_id = "UWSTEREO_PT_reconstruct_and_measure"
 
     def draw(self, context):
         from ..operators.measure_ops import measurement_problems

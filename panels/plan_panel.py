@@ -3,12 +3,14 @@
 import bpy
 
 from ..operators.names import RIG_ROOT
+from .groups import SIMULATE_AND_PLAN
 from .sidebar import SidebarPanel
 
 
 class UWSTEREO_PT_plan(SidebarPanel, bpy.types.Panel):
     bl_label = "Plan"
     bl_idname = "UWSTEREO_PT_plan"
+    bl_parent_id = SIMULATE_AND_PLAN
 
     def draw(self, context):
         layout = self.layout

@@ -2,12 +2,14 @@
 
 import bpy
 
+from .groups import RECONSTRUCT_AND_MEASURE
 from .sidebar import SidebarPanel
 
 
 class UWSTEREO_PT_reconstruct(SidebarPanel, bpy.types.Panel):
     bl_label = "Reconstruct"
     bl_idname = "UWSTEREO_PT_reconstruct"
+    bl_parent_id = RECONSTRUCT_AND_MEASURE
 
     def draw(self, context):
         layout = self.layout

@@ -3,12 +3,14 @@
 import bpy
 
 from ..operators.names import POSES_TEXT, RIG_ROOT, TARGET
+from .groups import SIMULATE_AND_PLAN
 from .sidebar import SidebarPanel
 
 
 class UWSTEREO_PT_render(SidebarPanel, bpy.types.Panel):
     bl_label = "Rig & Render"
     bl_idname = "UWSTEREO_PT_render"
+    bl_parent_id = SIMULATE_AND_PLAN
 
     def draw(self, context):
         layout = self.layout

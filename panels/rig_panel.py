@@ -5,12 +5,14 @@ import bpy
 from ..operators.rig_store import load_stored_rig, stored_rig_text
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.geometry.rig import describe_camera
+from .groups import IMAGES_AND_RIG
 from .sidebar import SidebarPanel
 
 
 class UWSTEREO_PT_rig(SidebarPanel, bpy.types.Panel):
     bl_label = "Rig"
     bl_idname = "UWSTEREO_PT_rig"
+    bl_parent_id = IMAGES_AND_RIG
 
     def draw(self, context):
         layout = self.layout

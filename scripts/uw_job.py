@@ -89,8 +89,7 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
     if result["surfaces"]:  # one surface shown: each lies in its own pair's camera frame
         first = result["surfaces"][0]
         reconstruct_ops.show_surface(bpy.context.scene, names.surface(first["set"], first["pair"]))
-    text = bpy.data.texts.get(names.SUMMARY_TEXT) or bpy.data.texts.new(names.SUMMARY_TEXT)
-    text.from_string(result["table"] + "\n")
+    dev_blender.operators("texts").write_text(names.SUMMARY_TEXT, result["table"] + "\n")
     return disagreements
 
 

@@ -174,6 +174,8 @@ def test_correct_set_writes_everything_and_never_overwrites(tmp_path, rng):
         assert (out / name).is_file(), name
     image = load_image(out / "left" / "a.png")
     assert image.shape == (300, 400, 3) and image.dtype == np.uint8
+    preview = load_image(out / "preview.png")  # a figure of the first pair (axes, lines), not the raw pair
+    assert preview.ndim == 3 and preview.shape[:2] != (300, 800) and preview.shape[1] > 800
     assert summary["residual_px"]["left"]["max_px"] > summary["residual_px"]["left"]["p95_px"] > 0
     rect = rectification_from_dict(json.loads((out / "rectification.json").read_text()))
     assert rect.rig.equals(rig)

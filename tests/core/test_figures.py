@@ -23,7 +23,7 @@ from uw_stereo_addon.io.figures import figure, save_figure
 from uw_stereo_addon.io.files import OutputExistsError
 from uw_stereo_addon.planning.plots import plot_range, plot_slices
 from uw_stereo_addon.planning.precision import Grid, predict_volume
-from uw_stereo_addon.rectification.images import residual_picture
+from uw_stereo_addon.rectification.images import epipolar_preview, preview_step_px, residual_picture
 
 SIZE = (800, 600)  # image (width, height) px
 
@@ -89,6 +89,35 @@ def test_correction_residual_picture(tmp_path):
     path = residual_picture(maps, SIZE, tmp_path / "residuals.png")
     check_png(path)
     check_refused(lambda overwrite: residual_picture(maps, SIZE, path, overwrite=overwrite), path)
+
+
+def green_lines(path) -> int:
+    """How many horizontal green lines (the epipolar lines) cross most of the figure."""
+    image = cv2.imread(str(path)).astype(int)
+    green = (image[..., 1] > 170) & (image[..., 2] < 90) & (image[..., 0] < 160)  # BGR
+    rows = green.sum(axis=1) > 0.4 * image.shape[1]
+    return int(np.count_nonzero(rows[1:] & ~rows[:-1]) + rows[0])  # runs of such rows
+
+
+@pytest.mark.parametrize("shape, dtype, value", [((300, 400), np.uint8, 128), ((300, 400, 3), np.uint8, 90),
+                                                 ((300, 400), np.uint16, 3000)])
+def test_epipolar_preview(tmp_path, shape, dtype, value):
+    """A figure (not the raw pair): both images with pixel axes and lines every N px across both."""
+    left, right = np.full(shape, value, dtype), np.full(shape, value // 2, dtype)
+    path = epipolar_preview(left, right, tmp_path / "preview.png")
+    check_png(path)
+    h, w = shape[:2]
+    assert cv2.imread(str(path)).shape[:2] != (h, 2 * w)
+    step = preview_step_px(h)
+    assert step == 20 and green_lines(path) == len(range(step, h, step)) == 14
+    check_refused(lambda overwrite: epipolar_preview(left, right, path, every_px=50, overwrite=overwrite), path)
+    assert green_lines(path) == 5  # 50 ... 250 px
+
+
+def test_preview_step_is_round_and_gives_at_most_24_lines():
+    for h in (120, 300, 600, 1080, 1200, 3000, 4000):
+        step = preview_step_px(h)
+        assert h / step <= 24 and step in (10, 20, 25, 50, 100, 200, 250, 500, 1000), h
 
 
 def test_planning_plots(tmp_path):

@@ -10,7 +10,8 @@ input folder:
   rebuilds the exact maps: any rectified pixel maps back to its original pixel);
 - ``residuals.png``: the residual map of each camera (worst misplacement over the distance range, px,
   with a colour bar; :func:`residual_picture`);
-- ``preview.png``: the first pair side by side with horizontal epipolar lines;
+- ``preview.png``: the first rectified pair side by side with horizontal epipolar lines (a
+  matplotlib figure, :func:`epipolar_preview`);
 - ``correction.json``: residual statistics and the list of images written.
 """
 
@@ -71,22 +72,56 @@ def write_image(path, image: np.ndarray, *, overwrite: bool = False) -> Path:
     return Path(path)
 
 
-def epipolar_preview(left: np.ndarray, right: np.ndarray, *, lines: int = 24) -> np.ndarray:
-    """The rectified pair side by side (8-bit BGR) with ``lines`` horizontal lines across both."""
-    import cv2
+#: spacing (px) of the preview's epipolar lines: the smallest of these giving at most 24 lines
+PREVIEW_STEPS_PX = (10, 20, 25, 50, 100, 200, 250, 500, 1000)
 
-    pair = []
-    for image in (left, right):
-        if image.dtype != np.uint8:
-            image = (image / max(float(image.max()), 1.0) * 255).astype(np.uint8)
-        pair.append(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image[..., :3].copy())
-    out = np.concatenate(pair, axis=1)
-    h = out.shape[0]
-    for k, y in enumerate(np.linspace(0, h - 1, lines + 2)[1:-1]):
-        colour = ((0, 255, 0), (0, 128, 255), (255, 0, 255))[k % 3]
-        row = round(float(y))
-        cv2.line(out, (0, row), (out.shape[1] - 1, row), colour, 1, cv2.LINE_AA)
-    return out
+
+def preview_step_px(height_px: int, max_lines: int = 24) -> int:
+    """The spacing (px) of the preview's epipolar lines for images ``height_px`` tall."""
+    return next((s for s in PREVIEW_STEPS_PX if height_px / s <= max_lines), PREVIEW_STEPS_PX[-1])
+
+
+def _display(image: np.ndarray) -> tuple[np.ndarray, str | None]:
+    """(image for ``imshow`` with values in 0..1, the colour map: "gray" for one channel, None for
+    RGB); OpenCV's BGR(A) becomes RGB, any bit depth is scaled by its own maximum."""
+    scale = 255.0 if image.dtype == np.uint8 else max(float(image.max()), 1.0)
+    shown = image.astype(np.float32) / scale
+    if shown.ndim == 3 and shown.shape[2] == 1:
+        shown = shown[..., 0]
+    if shown.ndim == 2:
+        return shown, "gray"
+    return shown[..., 2::-1][..., :3], None
+
+
+def epipolar_preview(left: np.ndarray, right: np.ndarray, path, *, every_px: int | None = None,
+                     overwrite: bool = False) -> Path:
+    """Write preview.png at ``path``: the rectified pair (OpenCV images, any channels and bit depth)
+    side by side, titled "left (rectified)" / "right (rectified)", axes in rectified px (origin at the
+    top-left, y down), with horizontal epipolar lines every ``every_px`` px (default
+    :func:`preview_step_px`) across both and a legend naming the spacing. After rectification a
+    point lies on the same row in both images. Written atomically (an existing ``path`` is refused
+    unless ``overwrite``); returns ``path``."""
+    h, w = left.shape[:2]
+    step = every_px or preview_step_px(h)
+    fig = figure(11.0, 5.5 * h / w + 1.3)
+    axes = fig.subplots(1, 2, sharey=True)
+    rows = np.arange(step, h, step)
+    for ax, image, side in zip(axes, (left, right), ("left", "right")):
+        shown, cmap = _display(image)
+        ax.imshow(shown, cmap=cmap, vmin=0.0, vmax=1.0, extent=(-0.5, w - 0.5, h - 0.5, -0.5),
+                  interpolation="antialiased")
+        for k, y in enumerate(rows):
+            ax.axhline(y, color="#00e060", linewidth=0.7, alpha=0.9,
+                       label=f"epipolar lines, every {step} px" if k == 0 else None)
+        ax.set_xlim(-0.5, w - 0.5)
+        ax.set_ylim(h - 0.5, -0.5)
+        ax.set_xlabel("x (px)")
+        ax.set_title(f"{side} (rectified)", fontsize=10)
+    axes[0].set_ylabel("y (px, down)")
+    if len(rows):
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", fontsize=9, frameon=False)
+    fig.suptitle("rectified pair: a point lies on the same row in both images", fontsize=10)
+    return save_figure(fig, path, overwrite=overwrite)
 
 
 def residual_picture(maps: dict, image_size, path, *, scale_px: float | None = None, depth_range_m=None,
@@ -184,7 +219,7 @@ def correct_set(rig: StereoRig, stereo_set: StereoSet, out, *, depth_range_m, ce
             pair[side] = maps.remap(side, load_image(path))
             write_image(out / side / (stems[k] + ".png"), pair[side], overwrite=overwrite)
         if k == 0:
-            write_image(out / "preview.png", epipolar_preview(pair["left"], pair["right"]), overwrite=overwrite)
+            epipolar_preview(pair["left"], pair["right"], out / "preview.png", overwrite=overwrite)
         written.append(stems[k] + ".png")
         if progress is not None:
             progress(k + 1, len(stereo_set), name)
