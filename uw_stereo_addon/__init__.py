@@ -10,7 +10,10 @@
 - correction: :func:`rectify`, :class:`StereoMaps`, :func:`correct_set` (virtual pinhole, rectified images);
 - 3-D: :func:`triangulate` (exact, through the ports), :func:`reconstruct_pair` (dense surface),
   :func:`write_ply` / :func:`read_ply`;
-- measurement: :func:`measure_polyline`, :func:`measure_height`, :func:`fit_plane`;
+- measurement: :func:`measure_polyline`, :func:`measure_height`, :func:`fit_plane`; the field
+  dataset (:class:`Record`, :class:`QualityRules`, :func:`write_dataset` / :func:`read_dataset`,
+  :func:`write_fish_table`) and a detector's seeds (:func:`read_detections`,
+  :func:`clicked_from_detections`);
 - planning: :class:`RigDesign` (a planned rig), :class:`Grid`, :func:`predict_volume` (precision over
   the working volume), :func:`length_sigma`, :func:`pinhole_absorbed_rig`, :func:`write_prediction`;
 - projects: :func:`load_project`, :func:`read_clicks`, :func:`refine_clicks`, :func:`run_project`;
@@ -39,6 +42,8 @@ from .imaging.video import VideoError
 from .io.files import OutputExistsError, OutputFolderError
 from .io.ply import PlyError, read_ply, write_ply
 from .io.tables import TableError
+from .measurement.dataset import DatasetError, QualityRules, Record, read_dataset, write_dataset, write_fish_table
+from .measurement.detections import DetectionError, read_detections
 from .measurement.measures import MeasurementError, fit_plane, measure_height, measure_polyline
 from .planning.design import DesignError, RigDesign
 from .planning.pinhole import pinhole_absorbed_rig
@@ -47,6 +52,7 @@ from .planning.report import write_prediction
 from .project.clicks import read_clicks, refine_clicks
 from .project.config import ProjectError, load_project
 from .project.job import run_project
+from .project.seeds import clicked_from_detections
 from .reconstruction.dense import ReconstructionError, reconstruct_pair
 from .reconstruction.sfm import SfmError
 from .reconstruction.triangulation import triangulate
@@ -64,11 +70,14 @@ __all__ = [
     "StereoMaps", "correct_set", "rectify",
     "read_ply", "reconstruct_pair", "triangulate", "write_ply",
     "fit_plane", "measure_height", "measure_polyline",
+    "QualityRules", "Record", "read_dataset", "write_dataset", "write_fish_table", "read_detections",
+    "clicked_from_detections",
     "load_project", "read_clicks", "refine_clicks", "run_project",
     # planning
     "Grid", "RigDesign", "length_sigma", "pinhole_absorbed_rig", "predict_volume", "write_prediction",
     # errors
-    "CalibrationError", "CameraModelError", "CorrectionError", "DesignError", "HousingGeometryError", "ImageSetError",
+    "CalibrationError", "CameraModelError", "CorrectionError", "DatasetError", "DesignError", "DetectionError",
+    "HousingGeometryError", "ImageSetError",
     "MeasurementError", "OutputExistsError", "OutputFolderError", "PlyError", "ProjectError", "ReconstructionError",
     "RigFileError", "SfmError", "ShapeError", "TableError", "TargetSpecError", "UWStereoError", "ValueRangeError",
     "VideoError",

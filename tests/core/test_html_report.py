@@ -122,7 +122,8 @@ def test_run_report_html(tmp_path, rng):
     calibration.mkdir()
     pngs = pictures(calibration, rng)
     clicked = Clicked("bar", "0000.png", "bar 1", "length")
-    result = Result(clicked, np.zeros((2, 2)), np.zeros((2, 2)), 500.3, 0.4, 0.3, 0.2, 1.5, 0.1, ["curve <b>"],
+    result = Result(clicked, np.zeros((2, 2)), np.zeros((2, 2)), 500.3, 0.4, 0.3, 0.2, 1.5, 0.1, 0.05,
+                    np.array([[0.0, 0.0, 1.5], [0.5, 0.0, 1.5]]), ["curve <b>"],
                     true_mm=500.0)
     lines = ["calibration: in air RMS 0.100 px (20 pairs), underwater RMS 0.200 px (16 pairs)",
              f"  warning: {EVIL}"]

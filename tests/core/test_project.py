@@ -132,9 +132,10 @@ def test_saddle_refinement_on_a_synthetic_checker_corner_and_its_refusal():
 
 def test_table_marks_unknown_truth():
     m = Clicked("bar", "0000.png", "fish 1", "length", ["a", "b"], ["none", "none"], [[0, 0], [1, 1]], [[0, 0], [1, 1]])
-    r = Result(m, np.zeros((2, 2)), np.zeros((2, 2)), 312.4, 1.2, 1.0, 0.5, 1.8, 0.2, [])
+    r = Result(m, np.zeros((2, 2)), np.zeros((2, 2)), 312.4, 1.2, 1.0, 0.5, 1.8, 0.2, 0.1,
+               np.array([[0.0, 0.0, 1.8], [0.3, 0.0, 1.8]]), [])
     table = results_table([r])
-    assert "| fish 1 | 1.80 | 312.40 | 1.20 | - | - | - | - |" in table
+    assert "| fish 1 | 1.80 | 312.40 | 1.20 | - | - | - | - | pass |" in table
     assert "lengths:" not in table  # no summary without truth
 
 
@@ -172,7 +173,7 @@ def test_cli_measures_a_clicks_file(tmp_path):
     assert len(values) == 6 and max(abs(v - 500.0) for v in values) < 1.2
     r = subprocess.run(cmd[:-2] + ["--points", str(bar), "--out", str(tmp_path / "n.csv")], cwd=REPO,
                        capture_output=True, text=True)
-    assert r.returncode == 2 and "either --points" in r.stderr
+    assert r.returncode == 2 and "give one of --points" in r.stderr
 
 
 @pytest.mark.parametrize("surfaces, message", [

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import UWStereoError
+from ..measurement.dataset import QualityRules
 from . import options
 
 PAIR_COLUMNS = ("xl", "yl", "xr", "yr")
@@ -37,9 +38,11 @@ def cmd_triangulate(args) -> int:
 
 
 def cmd_measure(args) -> int:
-    if (args.points is None) == (args.clicks is None):
-        raise UWStereoError("give either --points (end pairs) or --clicks (a clicks CSV, with --sets)")
-    return _measure_clicks(args) if args.clicks else _measure_points(args)
+    given = [name for name in ("points", "clicks", "detections") if getattr(args, name) is not None]
+    if len(given) != 1:
+        raise UWStereoError("give one of --points (end pairs), --clicks (a clicks CSV, with --sets) or --detections "
+                            "(a detector's COCO JSON or CSV, with --sets)")
+    return _measure_points(args) if args.points else _measure_clicks(args)
 
 
 def _measure_points(args) -> int:
@@ -73,12 +76,20 @@ def _measure_points(args) -> int:
 
 
 def _measure_clicks(args) -> int:
+    """--clicks or --detections: measured on the images of --sets, written as the field dataset."""
     from ..geometry.rig import StereoRig
+    from ..io.files import check_output_file
     from ..io.tables import write_table
+    from ..measurement.dataset import QualityRules, write_fish_table
     from ..project.clicks import check_clicked, read_clicks
     from ..project.config import DEFAULT_PIXEL_SIGMA_PX
-    from ..project.results import measure_clicks, results_columns, results_table
+    from ..project.results import measure_clicks, records, results_columns, results_table
 
+    rules = QualityRules(max_sigma_pct=args.max_sigma_pct, max_range_m=args.max_range_m, max_gap_mm=args.max_gap_mm,
+                         max_obliquity_deg=args.max_obliquity_deg, max_reprojection_px=args.max_reprojection_px)
+    for path in (args.out, args.fish_table):
+        if path:
+            check_output_file(path, args.overwrite)  # before the work, not after it
     rig = StereoRig.load_json(args.rig)
     scenes = {}
     for item in args.sets or []:
@@ -86,13 +97,27 @@ def _measure_clicks(args) -> int:
         if not sep or not name or not folder:
             raise UWStereoError(f"--sets: expected NAME=FOLDER, got '{item}'")
         scenes[name] = Path(folder)
-    sigmas = dict(DEFAULT_PIXEL_SIGMA_PX, none=args.pixel_sigma)  # --pixel-sigma: the clicks used as they are
-    clicked = read_clicks(args.clicks, scenes)
-    check_clicked(clicked, scenes)
+    if not scenes:
+        raise UWStereoError("--sets: name the stereo sets the clicks or detections are in (NAME=FOLDER ...)")
+    if args.detections:
+        from ..measurement.detections import read_detections
+        from ..project.seeds import clicked_from_detections
+
+        seed_sigma = args.detector_sigma  # the points as detected: a detector's error, not a click's
+        sigmas = dict(DEFAULT_PIXEL_SIGMA_PX, none=seed_sigma, match=seed_sigma)
+        clicked = clicked_from_detections(rig, read_detections(args.detections, pixel_origin=args.pixel_origin),
+                                          scenes, refine=args.refine)
+    else:
+        sigmas = dict(DEFAULT_PIXEL_SIGMA_PX, none=args.pixel_sigma)  # --pixel-sigma: the clicks used as they are
+        clicked = read_clicks(args.clicks, scenes)
+        check_clicked(clicked, scenes)
     results = measure_clicks(rig, clicked, scenes, pixel_sigma=sigmas)
-    write_table(args.out, results_columns(results), overwrite=args.overwrite)
-    print(results_table(results))
+    write_table(args.out, results_columns(results, rules), overwrite=args.overwrite)
+    print(results_table(results, rules))
     print(f"wrote {args.out}")
+    if args.fish_table:
+        path, left_out = write_fish_table(args.fish_table, records(results), overwrite=args.overwrite)
+        print(f"wrote {path} (the fish-measurement tools' layout{f'; {left_out} heights left out' if left_out else ''})")
     return 0
 
 
@@ -112,10 +137,33 @@ def add_measure(sub) -> None:
                                          "ORIGINAL pixels)")
     inputs.add_argument("--clicks", help="instead: a clicks CSV (lengths and heights, refined on the images; see "
                                          "docs/file-formats.md), with --sets")
+    inputs.add_argument("--detections", help="instead: a detector's boxes or keypoints (COCO JSON or CSV; see "
+                                             "docs/measurements.md) as length seeds, with --sets")
     inputs.add_argument("--sets", nargs="+", metavar="NAME=FOLDER",
-                        help="the stereo sets the clicks' 'set' column names")
-    options.command(sub, "measure", "point pairs clicked in both images (CSV) -> lengths (mm) with sigma",
-                    cmd_measure, options.rig(), inputs,
+                        help="the stereo sets the clicks' 'set' column names, or the detections' images are in")
+    seeds = options.parser()
+    seeds.add_argument("--refine", choices=("match", "corner", "none"), default="match",
+                       help="detections: how each seed point is refined (match: the right point matched along the "
+                            "exact epipolar curve; corner: both onto the nearest checker corner; default match)")
+    seeds.add_argument("--detector-sigma", type=float, default=1.0,
+                       help="detections: pixel noise of a detected point not refined onto a corner (px, default 1)")
+    seeds.add_argument("--pixel-origin", choices=("centre", "corner"), default="centre",
+                       help="detections: (0, 0) is the centre of the top-left pixel (default, OpenCV) or its "
+                            "top-left corner")
+    quality = options.parser()
+    defaults = QualityRules()
+    for name, unit, what in (("max_sigma_pct", "%", "sigma as a share of a length"),
+                             ("max_range_m", "m", "range from the left camera"),
+                             ("max_gap_mm", "mm", "ray gap of a point"),
+                             ("max_obliquity_deg", "deg", "turn from facing the cameras"),
+                             ("max_reprojection_px", "px", "reprojection error of a point")):
+        quality.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(defaults, name),
+                             help=f"quality rule: largest {what} ({unit}, default {getattr(defaults, name):g}; 0: off)")
+    quality.add_argument("--fish-table", help="also write the lengths in the fish-measurement tools' column layout "
+                                              "(CSV; docs/measurements.md)")
+    options.command(sub, "measure", "points clicked or detected in both images -> lengths and heights (mm) with "
+                                    "sigma and quality, as a field dataset (CSV)",
+                    cmd_measure, options.rig(), inputs, seeds, quality,
                     options.pixel_sigma("pixel noise of the clicks as clicked (px, default 0.3; with --clicks, points "
                                         "refined onto a corner count 0.03 px and matched ones 0.15 px)"),
                     *options.outputs("output CSV", "replace an existing output"))

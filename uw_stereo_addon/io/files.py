@@ -47,7 +47,10 @@ def prepare_output_folder(folder) -> Path:
     return folder
 
 
-def _check_target(path: Path, overwrite: bool) -> None:
+def check_output_file(path, overwrite: bool) -> None:
+    """Before writing ``path``: an OutputExistsError if it exists (unless ``overwrite``), an error if
+    its folder does not exist."""
+    path = Path(path)
     if path.exists() and not overwrite:
         raise OutputExistsError(f"{path}: already exists; choose another name or allow overwriting")
     if not path.parent.is_dir():
@@ -59,7 +62,7 @@ def atomic_output_path(path, *, overwrite: bool = False):
     """Context manager yielding a temporary path (same folder, same suffix) to write; on success it
     is renamed onto ``path``, on error it is removed and ``path`` is untouched."""
     path = Path(path)
-    _check_target(path, overwrite)
+    check_output_file(path, overwrite)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     except OSError as e:

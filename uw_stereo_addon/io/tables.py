@@ -16,8 +16,9 @@ class TableError(UWStereoError, ValueError):
     """A CSV file that is missing, lacks columns or holds something that is not a number."""
 
 
-def read_columns(path, required: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """The ``required`` columns (by header name) of the CSV at ``path`` as float arrays."""
+def read_text_table(path) -> tuple[list[str], list[list[str]]]:
+    """(header, rows) of the CSV at ``path``: the cells as text, blank rows left out; a TableError
+    names what is wrong (missing, not UTF-8, empty)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8-sig")
@@ -26,15 +27,22 @@ def read_columns(path, required: tuple[str, ...]) -> dict[str, np.ndarray]:
     except UnicodeDecodeError as e:
         why = "it is UTF-16" if e.object[:2] in (b"\xff\xfe", b"\xfe\xff") else f"byte {e.start} is not UTF-8"
         raise TableError(f"{path}: not UTF-8 text ({why}); save it as CSV in UTF-8") from None
-    rows = list(csv.reader(io.StringIO(text)))
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as e:
+        raise TableError(f"{path}: not a CSV table ({e})") from None
     if not rows:
-        raise TableError(f"{path}: empty; expected a header row with {', '.join(required)}")
-    header = [h.strip() for h in rows[0]]
+        raise TableError(f"{path}: empty; expected a header row")
+    return [h.strip() for h in rows[0]], [r for r in rows[1:] if any(v.strip() for v in r)]
+
+
+def read_columns(path, required: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The ``required`` columns (by header name) of the CSV at ``path`` as float arrays."""
+    header, body = read_text_table(path)
     missing = [c for c in required if c not in header]
     if missing:
         raise TableError(f"{path}: no column {', '.join(missing)} in the header ({', '.join(header)}); "
                          f"expected {', '.join(required)}")
-    body = [r for r in rows[1:] if any(v.strip() for v in r)]
     if not body:
         raise TableError(f"{path}: a header but no rows")
     out = {}

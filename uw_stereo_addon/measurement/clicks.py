@@ -74,8 +74,9 @@ def refine_along_curve(left_image: np.ndarray, right_image: np.ndarray, left_px,
                        half: int = 10, search_px: float = 30.0) -> tuple[np.ndarray, float]:
     """The right-image match of ``left_px`` on its epipolar ``curve`` (M, 2), near ``right_guess``:
     the patch of (2 half + 1)^2 px around the left point compared (normalised cross-correlation)
-    with patches centred on the curve, resampled every 0.25 px within ``search_px`` of the guess; the
-    peak is interpolated by a parabola. Returns (right px (2,), correlation). Grey uint8 or float images (H, W)."""
+    with patches centred on the curve, resampled every 0.25 px within ``search_px`` of the guess
+    (``right_guess`` None: along the whole curve inside the image); the peak is interpolated by a
+    parabola. Returns (right px (2,), correlation). Grey uint8 or float images (H, W)."""
     import cv2
 
     c = curve[np.all(np.isfinite(curve), axis=1)]
@@ -85,9 +86,15 @@ def refine_along_curve(left_image: np.ndarray, right_image: np.ndarray, left_px,
     arc = np.concatenate([[0.0], np.cumsum(seg)])
     fine = np.arange(0.0, arc[-1], 0.25)
     pts = np.column_stack([np.interp(fine, arc, c[:, 0]), np.interp(fine, arc, c[:, 1])])
-    pts = pts[np.linalg.norm(pts - np.asarray(right_guess, float), axis=1) <= search_px]
-    if len(pts) == 0:
-        raise MeasurementError(f"the right click is more than {search_px:g} px from the epipolar curve")
+    if right_guess is None:
+        h, w = right_image.shape[:2]
+        pts = pts[(pts[:, 0] >= half) & (pts[:, 1] >= half) & (pts[:, 0] <= w - 1 - half) & (pts[:, 1] <= h - 1 - half)]
+        if len(pts) == 0:
+            raise MeasurementError("the epipolar curve of this point does not cross the right image")
+    else:
+        pts = pts[np.linalg.norm(pts - np.asarray(right_guess, float), axis=1) <= search_px]
+        if len(pts) == 0:
+            raise MeasurementError(f"the right click is more than {search_px:g} px from the epipolar curve")
     size = (2 * half + 1, 2 * half + 1)
     template = cv2.getRectSubPix(np.ascontiguousarray(left_image, np.float32), size,
                                  tuple(float(v) for v in left_px)).ravel()
@@ -141,3 +148,27 @@ def refine_saddle(image: np.ndarray, px, *, half: int = 4, blur_px: float = 1.5,
     raise MeasurementError(f"the corner near ({px[0]:.1f}, {px[1]:.1f}) px does not settle (blurred or not a "
                            f"checker corner)")
 
+
+
+def nearest_saddle(image: np.ndarray, px, *, radius: int = 8, blur_px: float = 1.5) -> np.ndarray:
+    """The checker corner nearest ``px`` (2,) within ``radius`` px, for a point that may lie farther
+    from it than :func:`refine_saddle` reaches (a detector's keypoint): the strongest saddle
+    (the most negative Hessian determinant of the image smoothed by ``blur_px``) in the window,
+    then refined by refine_saddle. Raises MeasurementError as refine_saddle does."""
+    import cv2
+
+    px = np.asarray(px, dtype=float)
+    h, w = image.shape[:2]
+    if not (np.all(np.isfinite(px)) and 0 <= px[0] <= w - 1 and 0 <= px[1] <= h - 1):
+        raise MeasurementError(f"({px[0]:.1f}, {px[1]:.1f}) px is not inside the {w}x{h} image")
+    margin = radius + 3  # the derivatives' support, cut off again below
+    smooth = cv2.GaussianBlur(np.ascontiguousarray(image, np.float32), (0, 0), blur_px)
+    patch = cv2.getRectSubPix(smooth, (2 * margin + 1, 2 * margin + 1), (float(px[0]), float(px[1])))
+    det = (cv2.Sobel(patch, cv2.CV_32F, 2, 0) * cv2.Sobel(patch, cv2.CV_32F, 0, 2)
+           - cv2.Sobel(patch, cv2.CV_32F, 1, 1) ** 2)
+    g = np.arange(-margin, margin + 1)
+    det[np.hypot(*np.meshgrid(g, g)) > radius] = np.inf
+    row, col = np.unravel_index(int(np.argmin(det)), det.shape)
+    if not det[row, col] < 0:
+        raise MeasurementError(f"no checker corner within {radius} px of ({px[0]:.1f}, {px[1]:.1f}) px")
+    return refine_saddle(image, px + [g[col], g[row]])

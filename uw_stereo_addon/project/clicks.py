@@ -37,6 +37,7 @@ class Clicked:
     refine: list = field(default_factory=list)
     left: list = field(default_factory=list)
     right: list = field(default_factory=list)
+    source: str = "clicks"  # or "detections" (project.seeds)
 
 
 def read_clicks(path, scenes: dict) -> list[Clicked]:
@@ -125,14 +126,15 @@ def refine_clicks(rig: StereoRig, m: Clicked, left_image: np.ndarray, right_imag
 
 def match_along_curves(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarray, left, right, which):
     """The right clicks ``which`` (indices) moved to the best match of their left clicks along the
-    left clicks' exact epipolar curves (over CURVE_RANGE_M; measures.refine_along_curve). ``left``,
-    ``right`` (N, 2) ORIGINAL pixels. Returns (right (N, 2), [(index, correlation)] of the matches
-    that correlate less than MIN_MATCH_SCORE)."""
+    left clicks' exact epipolar curves (over CURVE_RANGE_M; measures.refine_along_curve; a NaN right
+    click: searched along the whole curve). ``left``, ``right`` (N, 2) ORIGINAL pixels. Returns
+    (right (N, 2), [(index, correlation)] of the matches that correlate less than MIN_MATCH_SCORE)."""
     left, right = np.asarray(left, float), np.array(right, float)
     weak = []
     for k in which:
         curve = epipolar_curve(rig, left[k], CURVE_RANGE_M)
-        right[k], score = refine_along_curve(left_image, right_image, left[k], curve, right[k])
+        guess = right[k] if np.all(np.isfinite(right[k])) else None
+        right[k], score = refine_along_curve(left_image, right_image, left[k], curve, guess)
         if score < MIN_MATCH_SCORE:
             weak.append((k, score))
     return right, weak

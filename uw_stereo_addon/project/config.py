@@ -7,13 +7,14 @@ Units: metres and pixels; the file's ``*_mm`` fields are converted here, at the 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from ..calibration.refractive import HousingFacts
 from ..errors import UWStereoError
 from ..geometry.ports import water_index
 from ..io.arrays import finite_number
+from ..measurement.dataset import QualityRules
 
 PROJECT_FILE = "project.json"
 PROJECT_KIND, PROJECT_SCHEMA = "uw_stereo.project", 1  # project.json's "kind" and "schema_version", when given
@@ -54,6 +55,7 @@ class Project:
     pixel_sigma_px: dict  # refine mode -> localisation sigma of a point refined so (px)
     truth: Path | None
     surfaces: dict = field(default_factory=dict)  # scene set -> (near, far) m: dense surfaces of its pairs
+    quality: QualityRules = field(default_factory=QualityRules)  # the rules each measurement is checked by
 
 
 def _get(d: dict, key: str, where: str, kind=None):
@@ -131,7 +133,21 @@ def load_project(folder) -> Project:
                    scenes={name: folder / name for name in scenes}, facts=tuple(facts),
                    range_m=(near, far), clicks=folder / clicks if clicks else None,
                    pixel_sigma_px=_pixel_sigmas(d.get("pixel_sigma_px", {}), where),
-                   truth=folder / truth if truth else None, surfaces=_surfaces(d.get("surfaces", {}), scenes, where))
+                   truth=folder / truth if truth else None, surfaces=_surfaces(d.get("surfaces", {}), scenes, where),
+                   quality=_quality(d.get("quality", {}), where))
+
+
+def _quality(given, where: str) -> QualityRules:
+    """The project's quality rules: {rule: threshold} (measurement.dataset.QualityRules; the rest at
+    their defaults)."""
+    names = [f.name for f in fields(QualityRules)]
+    if not isinstance(given, dict) or any(k not in names for k in given):
+        raise ProjectError(f"{where}: quality must be {{rule: threshold}} with rules from {', '.join(names)}, got "
+                           f"{given!r}")
+    try:
+        return QualityRules(**{k: _number(v, f"{where}: quality: {k}") for k, v in given.items()})
+    except UWStereoError as e:
+        raise ProjectError(f"{where}: {e}") from None
 
 
 def _surfaces(given, scenes: list, where: str) -> dict:

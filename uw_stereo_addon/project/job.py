@@ -60,7 +60,7 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     results = measure_clicks(rig, clicked, project.scenes, pixel_sigma=project.pixel_sigma_px,
                              truth=truth["measurements"] if truth else None,
                              pinhole_rig=outcome.baseline.rig if outcome.baseline else None)
-    write_table(out / "measurements.csv", results_columns(results), overwrite=overwrite)  # (header only: none)
+    write_table(out / "measurements.csv", results_columns(results, project.quality), overwrite=overwrite)  # (header only: none)
     surfaces = []
     for name, depth_range in project.surfaces.items():
         progress(f"reconstructing {name}: dense surfaces at {depth_range[0]:g}-{depth_range[1]:g} m")
@@ -68,9 +68,10 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
                                     depth_range, overwrite=overwrite)
     lines += [f"surface {s['set']}/{s['pair']}: {s['points']} points, {s['triangles']} triangles at "
               f"{s['near_m']:.2f}-{s['far_m']:.2f} m, ray gap median {s['gap_median_mm']:.2f} mm" for s in surfaces]
-    table = "\n".join(lines) + "\n\n" + results_table(results)
+    table = "\n".join(lines) + "\n\n" + results_table(results, project.quality)
     atomic_write_text(out / "summary.md", f"# {project.name}\n\n{table}\n", overwrite=overwrite)
-    write_run_html(out / "report.html", project.name, lines, results, out / "calibration", overwrite=overwrite)
+    write_run_html(out / "report.html", project.name, lines, results, out / "calibration", rules=project.quality,
+                   overwrite=overwrite)
     return {"outcome": outcome, "results": results, "table": table, "correction": correction, "surfaces": surfaces}
 
 
