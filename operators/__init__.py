@@ -6,6 +6,7 @@ from . import (
     calibrate_ops,
     click_tool,
     correct_ops,
+    dataset_ops,
     import_ops,
     measure_ops,
     model_ops,
@@ -19,7 +20,7 @@ from . import (
 )
 
 classes = (properties.classes + import_ops.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
-           + reconstruct_ops.classes + measure_ops.classes + model_ops.classes + plan_ops.classes + click_tool.classes
+           + reconstruct_ops.classes + measure_ops.classes + dataset_ops.classes + model_ops.classes + plan_ops.classes + click_tool.classes
            + preferences.classes)
 
 

@@ -4,34 +4,22 @@ operator also runs headless with its inputs as properties), the measurement list
 in the left camera's frame "UW Left Frame" when the rig is built). The measurements on a model
 (selected vertices) are in model_ops."""
 
-import hashlib
-import json
-import uuid
 from pathlib import Path
 
 import bpy
 import numpy as np
-from mathutils import Matrix
 
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.imaging.imagesets import load_grey, single_pair
-from ..uw_stereo_addon.io.tables import write_table
 from ..uw_stereo_addon.measurement.clicks import check_clicks
-from ..uw_stereo_addon.measurement.measures import measure_height, measure_polyline, quality_problems
+from ..uw_stereo_addon.measurement.dataset import Record, write_dataset, write_fish_table
+from ..uw_stereo_addon.measurement.measures import measure_height, measure_polyline
 from ..uw_stereo_addon.measurement.photometric import refine_height
 from ..uw_stereo_addon.project.clicks import match_along_curves
 from ..uw_stereo_addon.project.config import CURVE_RANGE_M, DEFAULT_PIXEL_SIGMA_PX
 from .errors import reports_errors
-from .names import LEFT_FRAME, MEASUREMENTS
-from .rig_store import load_stored_rig, stored_rig_text
-
-CSV_COLUMNS = ("label", "kind", "source", "left_image", "right_image", "value_mm", "sigma_mm", "sigma_pixels_mm",
-               "sigma_calibration_mm", "range_m", "gap_mm", "reprojection_px", "pixels", "points_m")
-
-
-def rig_digest(scene) -> str:
-    text = stored_rig_text(scene)
-    return hashlib.sha1(text.as_string().encode()).hexdigest() if text else ""
+from .measurement_records import failures, record_of, rig_digest, rules_of, store_record
+from .rig_store import load_stored_rig
 
 
 def parse_points(text: str) -> np.ndarray:
@@ -58,23 +46,6 @@ def measurement_problems(scene, item) -> list[str]:
     if on_model and item.source not in bpy.data.objects:
         problems.append(f"object {item.source} was deleted (the values are kept)")
     return problems
-
-
-def _show(item, points: np.ndarray) -> None:
-    """The measurement as a polyline object in the collection MEASUREMENTS, in the left camera's frame."""
-    coll = bpy.data.collections.get(MEASUREMENTS)
-    if coll is None:
-        coll = bpy.data.collections.new(MEASUREMENTS)
-        bpy.context.scene.collection.children.link(coll)
-    mesh = bpy.data.meshes.new(item.label)
-    mesh.from_pydata([tuple(map(float, p)) for p in points], [(i, i + 1) for i in range(len(points) - 1)], [])
-    obj = bpy.data.objects.new(item.label, mesh)
-    coll.objects.link(obj)
-    frame = bpy.data.objects.get(LEFT_FRAME)
-    if frame is not None:
-        obj.parent = frame
-        obj.matrix_parent_inverse = Matrix.Identity(4)
-    obj["uw_stereo_measurement"] = item.uid
 
 
 class _ClickInputs:
@@ -137,28 +108,31 @@ class _ClickInputs:
         return sigmas
 
     def _measured(self, context, measure):
-        """(clicks (N, 4), measure(rig, left px, right px, pixel_sigma=...)), the warnings reported;
-        raises UWStereoError with the reason."""
+        """(clicks (N, 4), measure(rig, left px, right px, pixel_sigma=...), warnings), the warnings
+        reported; raises UWStereoError with the reason."""
         rig, q, warnings = self._inputs(context)
         result = measure(rig, q[:, :2], q[:, 2:], pixel_sigma=self._sigmas(context, len(q)))
         for w in warnings:
             self.report({'WARNING'}, w)
-        return q, result
+        return q, result, warnings
 
-    def _store(self, context, kind, value_m, sigma_m, sigma_pixels_m, sigma_cal_m, q, points, gap_m, reproj_px):
+    def _store(self, context, kind, value_m, sigma_m, sigma_pixels_m, sigma_cal_m, q, points, gap_m, reproj_px,
+               warnings):
+        """The measurement as a list item (and its polyline); the quality rules it fails reported."""
         s = context.scene.uw_stereo
-        item = s.measurements.add()
-        item.label = self.label or f"{kind.title()} {len(s.measurements)}"
-        item.uid = uuid.uuid4().hex
-        item.kind, item.left_image, item.right_image = kind, self.left_image, self.right_image
-        item.source = f"{Path(self.left_image).name} / {Path(self.right_image).name}" if self.left_image else "clicks"
-        item.pixels_json, item.points_json = json.dumps(q.tolist()), json.dumps(np.asarray(points).tolist())
-        item.value_mm, item.sigma_mm, item.sigma_pixels_mm = value_m * 1e3, sigma_m * 1e3, sigma_pixels_m * 1e3
-        item.sigma_calibration_mm = -1.0 if sigma_cal_m is None else sigma_cal_m * 1e3
-        item.range_m = float(np.mean(np.linalg.norm(points, axis=1)))
-        item.gap_mm, item.reprojection_px, item.rig_digest = gap_m * 1e3, reproj_px, rig_digest(context.scene)
-        s.active_measurement = len(s.measurements) - 1
-        _show(item, np.asarray(points))
+        left, right = self.left_image, self.right_image
+        record = Record(label=self.label or f"{kind.title()} {len(s.measurements) + 1}", kind=kind,
+                        value_mm=value_m * 1e3, points_m=points, pixels=q, sigma_mm=sigma_m * 1e3,
+                        sigma_pixels_mm=sigma_pixels_m * 1e3,
+                        sigma_calibration_mm=np.nan if sigma_cal_m is None else sigma_cal_m * 1e3,
+                        range_m=float(np.mean(np.linalg.norm(points, axis=1))), gap_mm=gap_m * 1e3,
+                        reprojection_px=reproj_px, left_image=left, right_image=right, pair=Path(left).name,
+                        source=f"{Path(left).name} / {Path(right).name}" if left else "clicks",
+                        warnings="; ".join(warnings))
+        item = store_record(context.scene, record)
+        failed = failures(context.scene, item)
+        if failed:
+            self.report({'WARNING'}, f"{item.label} fails the quality rules: " + "; ".join(failed))
         return item
 
 
@@ -171,14 +145,9 @@ class UWSTEREO_OT_measure_length(_ClickInputs, bpy.types.Operator):
 
     @reports_errors
     def execute(self, context):
-        s = context.scene.uw_stereo
-        q, m = self._measured(context, measure_polyline)
-        problems = quality_problems(m, max_gap_m=s.max_gap_mm * 1e-3, max_sigma_pct=s.max_sigma_pct)
-        if problems:
-            self.report({'ERROR'}, "Rejected by the quality filter: " + "; ".join(problems) + " (nothing stored)")
-            return {'CANCELLED'}
-        item = self._store(context, 'LENGTH', m.length_m, m.sigma_m, m.sigma_pixels_m, m.sigma_calibration_m, q,
-                           m.points, m.max_gap_m, m.max_reprojection_px)
+        q, m, warnings = self._measured(context, measure_polyline)
+        item = self._store(context, "length", m.length_m, m.sigma_m, m.sigma_pixels_m, m.sigma_calibration_m, q,
+                           m.points, m.max_gap_m, m.max_reprojection_px, warnings)
         self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} +- {item.sigma_mm:.2f} mm at {item.range_m:.2f} m")
         return {'FINISHED'}
 
@@ -200,9 +169,9 @@ class UWSTEREO_OT_measure_height(_ClickInputs, bpy.types.Operator):
 
     @reports_errors
     def execute(self, context):
-        q, h = self._measured(context, measure_height)
-        item = self._store(context, 'HEIGHT', h.height_m, h.sigma_m, h.sigma_pixels_m, h.sigma_calibration_m, q,
-                           np.array([h.top, h.foot]), h.max_gap_m, h.max_reprojection_px)
+        q, h, warnings = self._measured(context, measure_height)
+        item = self._store(context, "height", h.height_m, h.sigma_m, h.sigma_pixels_m, h.sigma_calibration_m, q,
+                           np.array([h.top, h.foot]), h.max_gap_m, h.max_reprojection_px, warnings)
         self.report({'INFO'}, f"{item.label}: {item.value_mm:.2f} +- {item.sigma_mm:.2f} mm above a base plane "
                               f"(residual RMS {h.plane.rms_m * 1e3:.2f} mm)")
         return {'FINISHED'}
@@ -231,13 +200,19 @@ class UWSTEREO_OT_remove_measurement(bpy.types.Operator):
 
 
 class UWSTEREO_OT_export_measurements(bpy.types.Operator):
-    """Export the measurement list as CSV; changes no scene data: the file is written on disk only and undo does not remove it"""
+    """Export the measurement list as CSV (the field dataset, or the fish-measurement tools' layout); changes no scene data: the file is written on disk only and undo does not remove it"""
 
     bl_idname = "uw_stereo.export_measurements"
     bl_label = "Export Measurements (CSV)"
 
     filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH')
     filter_glob: bpy.props.StringProperty(default="*.csv", options={'HIDDEN'})
+    table: bpy.props.EnumProperty(
+        name="Table", default='DATASET',
+        items=[('DATASET', "Field Dataset", ("Every field and the quality verdict (docs/measurements.md); reads back "
+                                             "with Import Measurements")),
+               ('FISH', "Fish-Measurement Tools", ("Lengths and counts in the column layout of the common stereo-video "
+                                                   "fish-measurement tools (docs/measurements.md gives the mapping)"))])
     overwrite: bpy.props.BoolProperty(name="Overwrite", default=False)
 
     @classmethod
@@ -251,21 +226,15 @@ class UWSTEREO_OT_export_measurements(bpy.types.Operator):
 
     @reports_errors
     def execute(self, context):
-        items = list(context.scene.uw_stereo.measurements)
-        columns = {c: [] for c in CSV_COLUMNS}
-        for item in items:
-            for c in CSV_COLUMNS:
-                if c == "pixels":
-                    columns[c].append(item.pixels_json)
-                elif c == "points_m":
-                    columns[c].append(item.points_json)
-                elif c in ("sigma_mm", "sigma_pixels_mm", "sigma_calibration_mm") and getattr(item, c) <= 0:
-                    columns[c].append("")  # not known (a model measurement, or a rig without covariance)
-                else:
-                    columns[c].append(getattr(item, c))
-        write_table(bpy.path.abspath(self.filepath), {c: np.array(v, dtype=object) for c, v in columns.items()},
-                    overwrite=self.overwrite)
-        self.report({'INFO'}, f"Wrote {len(items)} measurement(s) to {self.filepath}")
+        records = [record_of(item) for item in context.scene.uw_stereo.measurements]
+        path = bpy.path.abspath(self.filepath)
+        if self.table == 'FISH':
+            _, left_out = write_fish_table(path, records, overwrite=self.overwrite)
+            note = f" ({left_out} heights or planes left out: the layout holds lengths and counts)" if left_out else ""
+            self.report({'INFO'}, f"Wrote {len(records) - left_out} measurement(s) to {self.filepath}{note}")
+        else:
+            write_dataset(path, records, rules_of(context.scene), overwrite=self.overwrite)
+            self.report({'INFO'}, f"Wrote {len(records)} measurement(s) to {self.filepath}")
         return {'FINISHED'}
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from ..uw_stereo_addon import UWStereoError
 from ..uw_stereo_addon.measurement.measures import fit_plane, heights_above_plane, polyline_length
 from .errors import reports_errors
-from .measure_ops import rig_digest
+from .measurement_records import rig_digest
 from .names import LEFT_FRAME
 
 

@@ -12,7 +12,8 @@ class UWSTEREO_PG_measurement(bpy.types.PropertyGroup):
     uid: bpy.props.StringProperty(description="Identifier shared with the measurement's 3-D polyline object")
     kind: bpy.props.EnumProperty(name="Kind", items=[('LENGTH', "Length", "Polyline length between clicked points"),
                                                      ('HEIGHT', "Height", "Height of a point above a base plane"),
-                                                     ('PLANE', "Plane", "Plane fitted to model points (value: RMS)")])
+                                                     ('PLANE', "Plane", "Plane fitted to model points (value: RMS)"),
+                                                     ('COUNT', "Count", "Individuals counted at one clicked point")])
     source: bpy.props.StringProperty(name="Source", description="The images, or the mesh object measured on")
     left_image: bpy.props.StringProperty(name="Left Image", subtype='FILE_PATH')
     right_image: bpy.props.StringProperty(name="Right Image", subtype='FILE_PATH')
@@ -26,6 +27,16 @@ class UWSTEREO_PG_measurement(bpy.types.PropertyGroup):
     gap_mm: bpy.props.FloatProperty(name="Ray Gap (mm)")
     reprojection_px: bpy.props.FloatProperty()
     rig_digest: bpy.props.StringProperty(description="SHA-1 of the rig the measurement was made with")
+    # ---- where and when, and the user's own fields (the field dataset: docs/measurements.md)
+    set_name: bpy.props.StringProperty(name="Set", description="The stereo set (deployment, transect) it was made in")
+    pair: bpy.props.StringProperty(name="Pair", description="The image pair's name in its set")
+    frame: bpy.props.IntProperty(name="Frame", default=-1, min=-1,
+                                 description="Video frame of the pair (-1: not a video frame)")
+    time_s: bpy.props.FloatProperty(name="Time (s)", default=-1.0, description="Time into the video (-1: not known)")
+    species: bpy.props.StringProperty(name="Species", description="Species or class (e.g. 'Pagrus auratus')")
+    number: bpy.props.IntProperty(name="Number", default=1, min=0, description="Individuals the measurement stands for")
+    comment: bpy.props.StringProperty(name="Comment")
+    warnings: bpy.props.StringProperty(description="What the refinement warned of when it was made")
 
 
 def _show_active_pair(settings, context):
@@ -173,9 +184,20 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     pixel_sigma: bpy.props.FloatProperty(name="Click Sigma (px)", default=0.3, min=0.01, max=10.0,
                                          description="Pixel noise of a click (0.3 for careful clicks on sharp points)")
     max_gap_mm: bpy.props.FloatProperty(name="Max Ray Gap (mm)", default=5.0, min=0.0,
-                                        description="Reject a point whose two rays pass farther apart (0: off)")
+                                        description="Quality rule: a measurement with a point whose two rays pass "
+                                                    "farther apart fails (0: off)")
     max_sigma_pct: bpy.props.FloatProperty(name="Max Sigma (%)", default=2.0, min=0.0,
-                                           description="Reject a length whose sigma is a larger share of it (0: off)")
+                                           description="Quality rule: a length whose sigma is a larger share of it "
+                                                       "fails (0: off)")
+    max_range_m: bpy.props.FloatProperty(name="Max Range (m)", default=5.0, min=0.0, unit='LENGTH',
+                                         description="Quality rule: a measurement farther from the left camera fails "
+                                                     "(0: off)")
+    max_obliquity_deg: bpy.props.FloatProperty(name="Max Obliquity (deg)", default=60.0, min=0.0, max=90.0,
+                                               description="Quality rule: a measurement turned farther from facing "
+                                                           "the cameras fails (0: off)")
+    max_reprojection_px: bpy.props.FloatProperty(name="Max Reprojection (px)", default=1.0, min=0.0,
+                                                 description="Quality rule: a point reprojecting farther from its "
+                                                             "pixels fails (0: off)")
     click_left_image: bpy.props.StringProperty(name="Left Image", subtype='FILE_PATH',
                                                description="Left image of the pair to click in (Image Editor)")
     click_right_image: bpy.props.StringProperty(name="Right Image", subtype='FILE_PATH',

@@ -74,11 +74,12 @@ def test_bad_clicks_and_quality_filters(scene):
         bpy.ops.uw_stereo.measure_length(points=f"{pl[0, 0]} {pl[0, 1]} {pr[0, 0]} {pr[0, 1]}; 10 10 1700 10")
     with pytest.raises(RuntimeError, match="four numbers"):
         bpy.ops.uw_stereo.measure_length(points="1 2 3")
-    s.max_sigma_pct = 0.001
-    with pytest.raises(RuntimeError, match="Rejected by the quality filter: sigma is"):
-        bpy.ops.uw_stereo.measure_length(points=text)
-    assert len(s.measurements) == 0
+    s.max_sigma_pct = 0.001  # a quality rule stores the measurement and flags it, as a field dataset keeps it
+    assert bpy.ops.uw_stereo.measure_length(points=text) == {'FINISHED'}
+    failed = extension("measurement_records").failures(bpy.context.scene, s.measurements[0])
+    assert len(failed) == 1 and failed[0].startswith("sigma ") and "> 0.001 %" in failed[0]
     s.max_sigma_pct = 2.0
+    assert not extension("measurement_records").failures(bpy.context.scene, s.measurements[0])
     shifted = f"{pl[0, 0]} {pl[0, 1]} {pr[0, 0]} {pr[0, 1] + 10}; {pl[1, 0]} {pl[1, 1]} {pr[1, 0]} {pr[1, 1]}"
     s.max_gap_mm = 0.0  # the 10 px slip makes a ray gap: only the epipolar warning is tested here
     assert bpy.ops.uw_stereo.measure_length(points=shifted) == {'FINISHED'}  # warned, stored

@@ -117,7 +117,7 @@ def _measure_clicks(args) -> int:
     print(f"wrote {args.out}")
     if args.fish_table:
         path, left_out = write_fish_table(args.fish_table, records(results), overwrite=args.overwrite)
-        print(f"wrote {path} (the fish-measurement tools' layout{f'; {left_out} heights left out' if left_out else ''})")
+        print(f"wrote {path} (the fish-measurement tools' layout{f'; {left_out} heights or planes left out' if left_out else ''})")
     return 0
 
 

@@ -65,8 +65,9 @@ class Record:
     def __post_init__(self):
         if self.kind not in KINDS:
             raise DatasetError(f"{self.label}: kind must be one of {', '.join(KINDS)}, got '{self.kind}'")
-        self.points_m = np.asarray(self.points_m, dtype=float).reshape(-1, 3)
-        self.pixels = np.asarray(self.pixels, dtype=float).reshape(-1, 4)
+        # as the CSV keeps them (nanometres, 1e-4 px): what is derived from them reads back the same
+        self.points_m = np.round(np.asarray(self.points_m, dtype=float).reshape(-1, 3), 9)
+        self.pixels = np.round(np.asarray(self.pixels, dtype=float).reshape(-1, 4), 4)
         if len(self.points_m) == 0 or not np.all(np.isfinite(self.points_m)):
             raise DatasetError(f"{self.label}: a measurement needs finite 3-D points (m)")
         if not math.isfinite(self.range_m):
@@ -129,13 +130,14 @@ class QualityRules:
     max_sigma_pct: float = 2.0  # sigma over this share of a length fails it (lengths only)
     max_range_m: float = 5.0  # farther from the left camera than this
     max_gap_mm: float = 5.0  # the two rays of a point pass farther apart than this
-    max_obliquity_deg: float = 60.0  # turned farther than this from facing the cameras
+    max_obliquity_deg: float = 60.0  # turned farther than this from facing the cameras (lengths only: a
+    # height is mostly seen from above, along its axis)
     max_reprojection_px: float = 1.0  # a point reprojects farther than this from its pixels
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise DatasetError(f"quality rule {f.name}: expected a number >= 0 (0: off), got {v!r}")
 
     def failures(self, r: Record) -> list[str]:
@@ -148,7 +150,7 @@ class QualityRules:
             out.append(f"range {r.range_m:.2f} m > {self.max_range_m:g} m")
         if self.max_gap_mm and r.gap_mm > self.max_gap_mm:
             out.append(f"ray gap {r.gap_mm:.2f} mm > {self.max_gap_mm:g} mm")
-        if self.max_obliquity_deg and r.obliquity_deg > self.max_obliquity_deg:
+        if self.max_obliquity_deg and r.kind == "length" and r.obliquity_deg > self.max_obliquity_deg:
             out.append(f"obliquity {r.obliquity_deg:.0f} deg > {self.max_obliquity_deg:g} deg")
         if self.max_reprojection_px and r.reprojection_px > self.max_reprojection_px:
             out.append(f"reprojection {r.reprojection_px:.2f} px > {self.max_reprojection_px:g} px")
@@ -167,18 +169,22 @@ _INT = {"frame", "number"}
 
 
 def dataset_columns(records: list[Record], rules: QualityRules = QualityRules()) -> dict[str, np.ndarray]:
-    """The table of ``records``: :data:`COLUMNS`, each an array (text columns as objects)."""
+    """The table of ``records``: :data:`COLUMNS`, each an array (a value not known: a blank cell)."""
     rows = {c: [] for c in COLUMNS}
     for r in records:
         for c in COLUMNS:
             if c == "quality":
                 v = "; ".join(rules.failures(r)) or "pass"
             elif c in ("points_m", "pixels"):
-                v = json.dumps(np.round(getattr(r, c), 9 if c == "points_m" else 4).tolist())
+                v = json.dumps(getattr(r, c).tolist())
             else:
                 v = getattr(r, c)
             rows[c].append(v)
-    return {c: np.array(v, dtype=object if c in _TEXT else (int if c in _INT else float)) for c, v in rows.items()}
+    def column(c, values):
+        if c in _TEXT or c in _INT:
+            return np.array(values, dtype=object if c in _TEXT else int)
+        return np.array([float(v) if math.isfinite(v) else "" for v in values], dtype=object)  # blank: not known
+    return {c: column(c, v) for c, v in rows.items()}
 
 
 def write_dataset(path, records: list[Record], rules: QualityRules = QualityRules(), *,

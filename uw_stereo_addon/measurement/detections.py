@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UWStereoError
-from ..io.tables import read_text_table
+from ..io.tables import TableError, read_text_table
 
 
 class DetectionError(UWStereoError, ValueError):
@@ -106,7 +106,10 @@ def _read_coco(path: Path) -> list[Detection]:
 
 
 def _read_csv(path: Path) -> list[Detection]:
-    header, rows = read_text_table(path)
+    try:
+        header, rows = read_text_table(path)
+    except TableError as e:
+        raise DetectionError(str(e)) from None
     for need in ("image", "category"):
         if need not in header:
             raise DetectionError(f"{path}: no column '{need}'; expected image, category, then keypoints x1, y1, "

@@ -179,16 +179,6 @@ def heights_above_plane(normal, d: float, points) -> Heights:
     return Heights(heights_m=h, top=top, foot=X[top] - h[top] * n)
 
 
-def quality_problems(m: Measurement, *, max_gap_m: float = 0.0, max_sigma_pct: float = 0.0) -> list[str]:
-    """Why ``m`` fails the quality filters (0 switches a filter off); empty when it passes."""
-    problems = []
-    if max_gap_m > 0 and m.max_gap_m > max_gap_m:
-        problems.append(f"the rays of a point pass {m.max_gap_m * 1e3:.1f} mm apart (filter: {max_gap_m * 1e3:g} mm)")
-    if max_sigma_pct > 0 and m.relative_sigma * 100 > max_sigma_pct:
-        problems.append(f"sigma is {m.relative_sigma * 100:.2f} % of the length (filter: {max_sigma_pct:g} %)")
-    return problems
-
-
 @dataclass(frozen=True)
 class Height:
     """Height (m) of a top point above the plane through base points and its standard deviations

@@ -1,0 +1,104 @@
+"""The measurement list as a field dataset in Blender: export and import give the same table, the
+list filters and sorts by its fields with the failing quality rules flagged, and a detector's
+COCO file of the sample's bar set measures as the core does (and as the clicks do)."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import REPO, bpy, core, extension
+
+StereoRig = core("geometry.rig").StereoRig
+dataset = core("measurement.dataset")
+records = extension("measurement_records")
+SAMPLE = REPO / "sample_projects" / "flat_port_pair"
+
+
+@pytest.fixture
+def sample_rig(addon, tmp_path):
+    rig = StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"])  # the rendered rig, 800x600
+    bpy.ops.uw_stereo.load_rig(filepath=str(rig.save_json(tmp_path / "rig.json")))
+    return rig
+
+
+def measured_detections(refine="corner"):
+    assert bpy.ops.uw_stereo.import_detections(filepath=str(SAMPLE / "detections.json"),
+                                               stereo_set=str(SAMPLE / "bar"), refine=refine) == {'FINISHED'}
+    return bpy.context.scene.uw_stereo.measurements
+
+
+def test_detections_measure_as_the_core_and_the_clicks(sample_rig):
+    items = measured_detections()
+    core_seeds = core("project.seeds").clicked_from_detections(
+        sample_rig, core("measurement.detections").read_detections(SAMPLE / "detections.json"), {"bar": SAMPLE / "bar"},
+        refine="corner")
+    sigmas = core("project.config").DEFAULT_PIXEL_SIGMA_PX
+    expected = core("project.results").measure_clicks(sample_rig, core_seeds, {"bar": SAMPLE / "bar"}, pixel_sigma=sigmas)
+    sets = {"bar": SAMPLE / "bar", "specimens": SAMPLE / "specimens"}
+    clicked = [c for c in core("project.clicks").read_clicks(SAMPLE / "clicks.csv", sets) if c.set == "bar"]
+    by_clicks = core("project.results").measure_clicks(sample_rig, clicked, {"bar": SAMPLE / "bar"}, pixel_sigma=sigmas)
+    assert len(items) == 6
+    for item, e, c in zip(items, expected, by_clicks):
+        assert item.kind == 'LENGTH' and item.source == "detections" and item.pair == e.clicked.pair
+        assert item.value_mm == pytest.approx(e.value_mm, abs=1e-3)  # Blender keeps 32-bit floats
+        assert item.sigma_mm == pytest.approx(e.sigma_mm, rel=1e-5)
+        assert abs(item.value_mm - c.value_mm) < 0.02  # the detections reach the clicks' values
+    objects = [o for o in bpy.data.objects if o.get("uw_stereo_measurement")]
+    assert len(objects) == 6
+
+
+def test_export_import_gives_the_same_table(sample_rig, tmp_path):
+    items = measured_detections()
+    items[0].species, items[0].comment, items[1].number, items[2].frame = "Pagrus auratus", 'a "tagged", one', 3, 125
+    first = tmp_path / "a.csv"
+    assert bpy.ops.uw_stereo.export_measurements(filepath=str(first)) == {'FINISHED'}
+    while len(items):
+        bpy.context.scene.uw_stereo.active_measurement = 0
+        bpy.ops.uw_stereo.remove_measurement()
+    assert bpy.ops.uw_stereo.import_measurements(filepath=str(first)) == {'FINISHED'}
+    second = tmp_path / "b.csv"
+    assert bpy.ops.uw_stereo.export_measurements(filepath=str(second)) == {'FINISHED'}
+    assert second.read_text() == first.read_text()
+    again = dataset.read_dataset(second)
+    assert again[0].species == "Pagrus auratus" and again[1].number == 3 and again[2].frame == 125
+    fish = tmp_path / "fish.csv"
+    assert bpy.ops.uw_stereo.export_measurements(filepath=str(fish), table='FISH') == {'FINISHED'}
+    header = fish.read_text().splitlines()[0].split(",")
+    assert tuple(header) == dataset.FISH_COLUMNS
+    assert "Pagrus,auratus" in fish.read_text()
+    with pytest.raises(RuntimeError, match="not a uw-stereo measurement table"):
+        bpy.ops.uw_stereo.import_measurements(filepath=str(fish))
+
+
+def test_list_filters_sorts_and_flags(sample_rig):
+    items = measured_detections()
+    s = bpy.context.scene.uw_stereo
+    items[0].label = "fish 1"
+    items[0].species = "Chrysophrys"
+    values = [it.value_mm for it in items]
+    shown, order = records.list_order(bpy.context.scene, items, sort_by='VALUE')
+    assert all(shown) and [values[i] for i in order] == sorted(values)
+    shown, order = records.list_order(bpy.context.scene, items, sort_by='VALUE', reverse=True)
+    assert [values[i] for i in order] == sorted(values, reverse=True)
+    shown, _ = records.list_order(bpy.context.scene, items, name="fish")
+    assert shown == [True] + [False] * 5
+    shown, _ = records.list_order(bpy.context.scene, items, kind='HEIGHT')
+    assert not any(shown)
+    assert not any(records.list_order(bpy.context.scene, items, failing_only=True)[0])  # all pass by default
+    s.max_range_m = 2.5  # the bars at 2.7-3.1 m now fail
+    ranges = np.array([it.range_m for it in items])
+    shown, _ = records.list_order(bpy.context.scene, items, failing_only=True)
+    assert shown == list(ranges > 2.5) and 0 < sum(shown) < 6
+    failing = next(it for it, r in zip(items, ranges) if r > 2.5)
+    assert records.failures(bpy.context.scene, failing)[0].startswith("range ")
+    ul = bpy.types.UWSTEREO_UL_measurements
+    assert {"filter_kind", "failing_only", "sort_by"} <= set(ul.bl_rna.properties.keys())
+
+
+def test_bad_detections_are_reported(sample_rig, tmp_path):
+    bad = tmp_path / "d.json"
+    bad.write_text(json.dumps({"images": [{"id": 1, "file_name": "elsewhere/left/0000.png"}],
+                               "annotations": [{"image_id": 1, "keypoints": [1, 2, 2, 3, 4, 2], "category_id": 1}]}))
+    with pytest.raises(RuntimeError, match="is in none of the sets"):
+        bpy.ops.uw_stereo.import_detections(filepath=str(bad), stereo_set=str(SAMPLE / "bar"))
+    assert len(bpy.context.scene.uw_stereo.measurements) == 0
