@@ -177,6 +177,44 @@ class UWSTEREO_OT_measure_height(_ClickInputs, bpy.types.Operator):
         return {'FINISHED'}
 
 
+class UWSTEREO_OT_measure_count(_ClickInputs, bpy.types.Operator):
+    """Count individuals (fish, colonies) at a point clicked in both images: kept with its 3-D position, range and direction, as the fish-measurement tools' 3-D points"""
+
+    bl_idname = "uw_stereo.measure_count"
+    bl_label = "Count"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    number: bpy.props.IntProperty(name="Number", default=1, min=1, description="Individuals counted at the point")
+    species: bpy.props.StringProperty(name="Species", description="Species or class of what is counted")
+
+    @reports_errors
+    def execute(self, context):
+        from ..uw_stereo_addon.reconstruction.triangulation import triangulate
+
+        rig, q, warnings = self._inputs(context)
+        if len(q) != 1:
+            raise UWStereoError(f"a count is one point clicked in both images, got {len(q)}")
+        for w in warnings:
+            self.report({'WARNING'}, w)
+        tri = triangulate(rig, q[:, :2], q[:, 2:])
+        if not tri.valid.all():
+            raise UWStereoError("the two clicks do not meet in front of both cameras: not the same point?")
+        s = context.scene.uw_stereo
+        left = self.left_image
+        record = Record(label=self.label or f"Count {len(s.measurements) + 1}", kind="count", value_mm=np.nan,
+                        points_m=tri.points, pixels=q, gap_mm=float(tri.gap[0]) * 1e3,
+                        reprojection_px=float(np.max(tri.reprojection_px)), left_image=left,
+                        right_image=self.right_image, pair=Path(left).name, number=self.number, species=self.species,
+                        source=f"{Path(left).name} / {Path(self.right_image).name}" if left else "clicks",
+                        warnings="; ".join(warnings))
+        item = store_record(context.scene, record)
+        failed = failures(context.scene, item)
+        if failed:
+            self.report({'WARNING'}, f"{item.label} fails the quality rules: " + "; ".join(failed))
+        self.report({'INFO'}, f"{item.label}: {item.number} at {item.range_m:.2f} m")
+        return {'FINISHED'}
+
+
 class UWSTEREO_OT_remove_measurement(bpy.types.Operator):
     """Remove the active measurement from the list (and its 3-D polyline)"""
 
@@ -238,5 +276,6 @@ class UWSTEREO_OT_export_measurements(bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (UWSTEREO_OT_measure_length, UWSTEREO_OT_measure_height, UWSTEREO_OT_remove_measurement,
+classes = (UWSTEREO_OT_measure_length, UWSTEREO_OT_measure_height, UWSTEREO_OT_measure_count,
+           UWSTEREO_OT_remove_measurement,
            UWSTEREO_OT_export_measurements)

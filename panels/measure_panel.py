@@ -85,6 +85,7 @@ class UWSTEREO_PT_measure(SidebarPanel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("uw_stereo.measure_length", icon='DRIVER_DISTANCE')
         row.operator("uw_stereo.measure_height", icon='EMPTY_SINGLE_ARROW')
+        row.operator("uw_stereo.measure_count", icon='DOT')
         layout.label(text="On the model (selected vertices):")
         row = layout.row(align=True)
         row.operator("uw_stereo.model_length")

@@ -102,3 +102,21 @@ def test_bad_detections_are_reported(sample_rig, tmp_path):
     with pytest.raises(RuntimeError, match="is in none of the sets"):
         bpy.ops.uw_stereo.import_detections(filepath=str(bad), stereo_set=str(SAMPLE / "bar"))
     assert len(bpy.context.scene.uw_stereo.measurements) == 0
+
+
+def test_count_at_a_clicked_point(sample_rig, tmp_path):
+    s = bpy.context.scene.uw_stereo
+    with pytest.raises(RuntimeError, match="one point clicked in both images, got 2"):
+        bpy.ops.uw_stereo.measure_count(points="277.37 368.38 237.02 364.20; 407.18 429.96 372.08 425.28")
+    assert bpy.ops.uw_stereo.measure_count(points="277.37 368.38 237.02 364.20", number=4,
+                                           species="Pagrus auratus") == {'FINISHED'}
+    item = s.measurements[0]
+    expected = core("reconstruction.triangulation").triangulate(sample_rig, np.array([[277.37, 368.38]]),
+                                                                np.array([[237.02, 364.20]]))
+    assert item.kind == 'COUNT' and item.number == 4
+    assert item.range_m == pytest.approx(float(np.linalg.norm(expected.points[0])), rel=1e-6)
+    fish = tmp_path / "fish.csv"
+    assert bpy.ops.uw_stereo.export_measurements(filepath=str(fish), table='FISH') == {'FINISHED'}
+    row = dict(zip(dataset.FISH_COLUMNS, fish.read_text().splitlines()[1].split(",")))
+    assert row["Length (mm)"] == "" and row["Number"] == "4" and row["Species"] == "auratus"
+    assert float(row["Range (mm)"]) == pytest.approx(item.range_m * 1e3, rel=1e-6)
