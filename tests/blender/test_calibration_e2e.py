@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 
+import cv2
 import pytest
 from conftest import REPO, bpy, core, extension
 
@@ -84,11 +85,12 @@ def test_calibrate_rendered_sets(addon, tmp_path):
     assert bpy.ops.uw_stereo.correct() == {'FINISHED'}
     assert sorted(p.name for p in (tmp_path / "rectified_op" / "left").iterdir()) == sorted(
         p.name for p in (water / "left").iterdir())
-    assert bpy.data.images[names.PREVIEW_IMAGE].size[0] == 2 * rig.left.image_size[0]
+    preview = cv2.imread(str(tmp_path / "rectified_op" / "preview.png"))  # the figure of both images, with axes
+    assert tuple(bpy.data.images[names.PREVIEW_IMAGE].size) == (preview.shape[1], preview.shape[0])
     stored = json.loads(bpy.data.texts[names.RECTIFICATION_TEXT].as_string())
     out = cli("correct", "--rig", tmp_path / "cal" / "rig.json", "--set", water, "--range", 0.5, 4,
               "--out", tmp_path / "rectified_cli")
     assert out.returncode == 0, out.stderr
     assert json.loads((tmp_path / "rectified_cli" / "rectification.json").read_text()) == stored
-    with pytest.raises(RuntimeError, match="exist already"):
+    with pytest.raises(RuntimeError, match="already exists"):
         bpy.ops.uw_stereo.correct()

@@ -61,7 +61,7 @@ def test_the_blend_reopens_and_measuring_goes_on(addon, job):
     table = rows(out)
     assert len(s.measurements) == len(table)
     for item, r in zip(s.measurements, table):
-        assert item.label == r["measurement"]
+        assert item.label == r["label"]
         assert item.value_mm == pytest.approx(float(r["value_mm"]), abs=1e-4)
     for name in (names.POINTS, names.LEFT_FRAME, SURFACE):
         assert name in bpy.data.objects

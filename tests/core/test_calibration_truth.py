@@ -57,7 +57,7 @@ def bar_errors_pct(rig_file, tmp_path) -> list[float]:
     out = tmp_path / f"bars_{rig_file.parent.name}.csv"
     cli("measure", "--rig", rig_file, "--clicks", clicks, "--sets", f"bar={SAMPLE / 'bar'}", "--out", out)
     truth = TRUTH["measurements"]
-    return [abs(float(r["value_mm"]) / truth[r["measurement"]]["value_mm"] - 1) * 100
+    return [abs(float(r["value_mm"]) / truth[r["label"]]["value_mm"] - 1) * 100
             for r in csv.DictReader(out.open())]
 
 

@@ -143,10 +143,16 @@ def test_run_refuses_to_replace_an_earlier_run(tmp_path):
     out = tmp_path / "run"
     out.mkdir()
     (out / "rig.json").write_text("{}")
-    r = subprocess.run([sys.executable, "-m", "uw_stereo_addon", "run", str(SAMPLE), "--out", str(out)], cwd=REPO,
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and "exists and is not empty" in r.stderr and "Traceback" not in r.stderr
+    cmd = [sys.executable, "-m", "uw_stereo_addon", "run", str(SAMPLE), "--out", str(out)]
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 2 and "already exists with earlier outputs" not in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run(cmd + ["--overwrite"], cwd=REPO, capture_output=True, text=True)  # not a finished output:
+    assert r.returncode == 2 and "nothing in it is replaced" in r.stderr  # even --overwrite leaves it alone
     assert (out / "rig.json").read_text() == "{}"
+    (out / ".uw-stereo-output.json").write_text("{}")  # an earlier run's folder
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 2 and "already exists with earlier outputs" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # nothing beside it
 
 
 def test_run_reports_a_missing_set(tmp_path):
@@ -259,11 +265,12 @@ def test_refine_modes_plane_and_top_fit_the_sample_heights():
 
 
 def test_truth_and_output_folder_errors(tmp_path):
-    from uw_stereo_addon.project.config import check_output, read_truth
+    from uw_stereo_addon.io.files import check_output_folder
+    from uw_stereo_addon.project.config import read_truth
 
     (tmp_path / "truth.json").write_text('{"measurements": {"bar": {"kind": "length"}}}')
     with pytest.raises(ProjectError, match="cannot read it"):
         read_truth(tmp_path / "truth.json")
     (tmp_path / "file").write_text("x")
-    with pytest.raises(ProjectError, match="is a file, not an output folder"):
-        check_output(tmp_path / "file", overwrite=True)
+    with pytest.raises(UWStereoError, match="is a file, not a folder"):
+        check_output_folder(tmp_path / "file", overwrite=True)

@@ -15,7 +15,7 @@ def cmd_calibrate(args) -> int:
     from ..geometry.ports import water_index
     from ..imaging.imagesets import open_stereo_set
     from ..imaging.targets import parse_target
-    from ..io.files import prepare_output_folder
+    from ..io.files import check_output_folder, folder_transaction
 
     if args.n_water is not None:
         n_water = args.n_water
@@ -32,12 +32,13 @@ def cmd_calibrate(args) -> int:
     if (args.scene is None) != (args.baseline_mm is None):
         raise UWStereoError("baseline (c) needs both --scene (a stereo set of a textured scene) and --baseline-mm")
     scene_set = open_stereo_set(args.scene, args.pattern) if args.scene else None
-    prepare_output_folder(args.out)  # a file or an unwritable folder refused now, not after the calibration
+    check_output_folder(args.out, args.overwrite)  # a file, an unwritable or used folder refused now, not after
     outcome = calibrate_sets(air_set, water_set, target, facts, air_target=air_target, estimate_water=args.estimate_water,
                              free_extrinsics=args.free_extrinsics, joint=not args.two_step,
                              processes=args.processes, scene_set=scene_set,
                              baseline_m=args.baseline_mm * 1e-3 if args.baseline_mm else None)
-    write_outcome(outcome, args.out, facts, overwrite=args.overwrite)
+    with folder_transaction(args.out, overwrite=args.overwrite, job="calibrate") as out:  # all files, or none
+        write_outcome(outcome, out, facts)
     _print_outcome(outcome)
     print(f"wrote {Path(args.out) / 'rig.json'} and the report {Path(args.out) / 'report.md'} "
           f"({Path(args.out) / 'report.html'} with its pictures)")

@@ -10,6 +10,7 @@ from . import options
 def cmd_correct(args) -> int:
     from ..geometry.rig import StereoRig
     from ..imaging.imagesets import open_stereo_set, single_pair
+    from ..io.files import folder_transaction
     from ..rectification.images import correct_set
 
     rig = StereoRig.load_json(args.rig)
@@ -22,9 +23,9 @@ def cmd_correct(args) -> int:
     near, far = args.range
     print(f"{len(stereo_set)} pair(s), {stereo_set.image_size[0]}x{stereo_set.image_size[1]} px, distance range "
           f"{near:g}-{far:g} m, virtual centre {args.centre}", flush=True)
-    summary = correct_set(rig, stereo_set, args.out, depth_range_m=args.range, centre=args.centre, alpha=args.alpha,
-                          overwrite=args.overwrite,
-                          progress=lambda k, n, name: print(f"pair {k}/{n}: {name}", flush=True))
+    with folder_transaction(args.out, overwrite=args.overwrite, job="correct") as out:  # all pairs, or none
+        summary = correct_set(rig, stereo_set, out, depth_range_m=args.range, centre=args.centre, alpha=args.alpha,
+                              progress=lambda k, n, name: print(f"pair {k}/{n}: {name}", flush=True))
     print(f"maps built in {summary['maps_seconds']:.2f} s; exact at {summary['reference_depth_m']:.3f} m")
     for side, r in summary["residual_px"].items():
         print(f"  {side}: residual over {near:g}-{far:g} m: max {r['max_px']:.3f} px, 95% {r['p95_px']:.3f} px")

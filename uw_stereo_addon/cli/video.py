@@ -10,11 +10,12 @@ from . import options
 
 def cmd_video_frames(args) -> int:
     from ..imaging.video import extract_pairs, flash_offset
+    from ..io.files import folder_transaction
 
     offset = flash_offset(args.left, args.right) if args.flash else args.offset
     print(f"frame offset {offset:+d}" + (" (found from the flash)" if args.flash else ""), flush=True)
-    names = extract_pairs(args.left, args.right, args.out, offset=offset, step=args.step, max_pairs=args.max_pairs,
-                          overwrite=args.overwrite)
+    with folder_transaction(args.out, overwrite=args.overwrite, job="video-frames") as out:  # all pairs, or none
+        names = extract_pairs(args.left, args.right, out, offset=offset, step=args.step, max_pairs=args.max_pairs)
     print(f"wrote {len(names)} frame pairs to {Path(args.out) / 'left'} and {Path(args.out) / 'right'}")
     return 0
 

@@ -1,5 +1,6 @@
-"""Atomic file output: write to a temporary file beside the target, then rename over it; and the
-output folders those files go into, made and checked before any work (:func:`prepare_output_folder`).
+"""Atomic file output: write to a temporary file beside the target, then rename over it; the
+output folders those files go into, made and checked before any work (:func:`prepare_output_folder`);
+and whole output folders written as one step (:func:`folder_transaction`).
 
 Nothing the user owns is replaced silently: an existing target is an error unless the caller
 passes ``overwrite=True`` (which the UI and CLI only do when the user asked for it).
@@ -8,7 +9,9 @@ passes ``overwrite=True`` (which the UI and CLI only do when the user asked for 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -96,3 +99,97 @@ def atomic_write_text(path, text: str, *, overwrite: bool = False) -> Path:
             f.flush()
             os.fsync(f.fileno())
     return Path(path)
+
+
+MANIFEST = ".uw-stereo-output.json"  # marks a folder as a finished output of a uw-stereo job
+
+
+@contextlib.contextmanager
+def folder_transaction(out, *, overwrite: bool = False, job: str = ""):
+    """Write the output folder ``out`` as one step. Yields a new temporary sibling folder
+    (``.<name>.partial-<pid>``) to write everything into; when the block ends normally it becomes
+    ``out`` (holding MANIFEST, which names ``job``), on an error or an interrupt it is removed and
+    ``out`` is as it was. An earlier ``out`` is replaced only with ``overwrite``, only when it is a
+    finished uw-stereo output (it holds MANIFEST: a folder of other files is never replaced) and
+    only once the new one is complete: a kill at any moment leaves the old outputs or the new ones,
+    never a mix. What a killed job left beside ``out`` is cleaned up (or put back) first.
+
+    Checked at once, before the caller's work: ``out`` not a file, its parent writable, no earlier
+    outputs unless ``overwrite``."""
+    out = Path(out)
+    parent, name = check_output_folder(out, overwrite)
+    tmp = parent / f".{name}.partial-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        tmp.mkdir()
+    except OSError as e:
+        raise OutputFolderError(f"{parent}: cannot write the output folder there ({e.strerror or e})") from None
+    try:
+        yield tmp
+        atomic_write_text(tmp / MANIFEST, json.dumps({"kind": "uw_stereo.output", "job": job}) + "\n")
+        if out.is_dir():  # set the old outputs aside, put the new ones in place, then drop the old
+            old = parent / f".{name}.old-{os.getpid()}"
+            os.replace(out, old)
+            os.replace(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise OutputFolderError(f"{out}: cannot put the outputs in place ({e.strerror or e}); the earlier outputs, "
+                                f"if any, are kept") from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def check_output_folder(out, overwrite: bool) -> tuple[Path, str]:
+    """Before a job writes the folder ``out`` (:func:`folder_transaction`): its parent writable,
+    ``out`` not a file, and empty or new, or (with ``overwrite``) a finished uw-stereo output.
+    What killed jobs left beside it is cleaned up first. Returns (parent, name)."""
+    out = Path(out)
+    name, parent = out.resolve().name, out.resolve().parent
+    if not name:
+        raise OutputFolderError(f"{out}: cannot be an output folder (a file-system root)")
+    if out.exists() and not out.is_dir():
+        raise OutputFolderError(f"{out}: is a file, not a folder; choose another output folder")
+    parent = prepare_output_folder(parent)
+    _recover(parent, name)
+    if out.is_dir() and any(out.iterdir()):
+        if not (out / MANIFEST).is_file():
+            raise OutputExistsError(f"{out}: already exists and holds files that are not a finished uw-stereo "
+                                    f"output ({MANIFEST} missing); nothing in it is replaced: choose a new or empty "
+                                    f"folder, or delete it")
+        if not overwrite:
+            raise OutputExistsError(f"{out}: already exists with earlier outputs; choose another folder or allow "
+                                    f"overwriting")
+    return parent, name
+
+
+def _recover(parent: Path, name: str) -> None:
+    """What killed jobs left beside ``parent/name``: partial folders of jobs no longer running are
+    removed; an earlier output set aside during a replace is put back when the new one never took
+    its place, else removed."""
+    for leftover in parent.glob(f".{name}.partial-*"):
+        if not _running(leftover.name.rsplit("-", 1)[-1]):
+            shutil.rmtree(leftover, ignore_errors=True)
+    for old in parent.glob(f".{name}.old-*"):
+        if _running(old.name.rsplit("-", 1)[-1]):
+            continue
+        if (parent / name).exists():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(old, parent / name)
+
+
+def _running(pid: str) -> bool:
+    """Whether the process ``pid`` (text) is alive (another job writing beside the same folder)."""
+    if not pid.isdigit() or int(pid) == os.getpid():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -92,6 +92,8 @@ def load_project(folder) -> Project:
         d = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as e:  # UnicodeDecodeError, JSONDecodeError, an integer of thousands of digits
         raise ProjectError(f"{path}: cannot read it ({e})") from None
+    except RecursionError:
+        raise ProjectError(f"{path}: cannot read it (lists or objects nested too deeply)") from None
     where = str(path)
     if not isinstance(d, dict):
         raise ProjectError(f"{where}: expected an object with the project's settings")
@@ -186,6 +188,8 @@ def read_truth(path: Path | None) -> dict | None:
             raise ValueError("expected {\"measurements\": {name: {\"value_mm\": ...}}}")
     except (OSError, UnicodeDecodeError, ValueError, AttributeError) as e:
         raise ProjectError(f"{path}: cannot read it ({e})") from None
+    except RecursionError:
+        raise ProjectError(f"{path}: cannot read it (lists or objects nested too deeply)") from None
     truth.setdefault("measurements", {})
     for name, m in truth["measurements"].items():  # now, not when the results are tabulated after the work
         value = m["value_mm"]
@@ -193,12 +197,3 @@ def read_truth(path: Path | None) -> dict | None:
             raise ProjectError(f"{path}: measurements: {name}: value_mm: expected a number (mm), got {value!r}")
         m["value_mm"] = _number(value, f"{path}: measurements: {name}: value_mm")
     return truth
-
-
-def check_output(out: Path, overwrite: bool) -> None:
-    """The output folder may exist only empty, unless overwriting was asked for."""
-    if out.exists() and not out.is_dir():
-        raise ProjectError(f"{out}: is a file, not an output folder")
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        raise ProjectError(f"{out}: exists and is not empty; choose another output folder or allow overwriting")
-

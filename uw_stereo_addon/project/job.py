@@ -17,10 +17,10 @@ import numpy as np
 from ..errors import UWStereoError
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import load_grey, output_stems, read_stereo_set
-from ..io.files import atomic_write_text, prepare_output_folder
+from ..io.files import atomic_write_text, check_output_folder, folder_transaction, prepare_output_folder
 from ..io.tables import write_table
 from .clicks import check_clicked, read_clicks
-from .config import Project, ProjectError, check_output, read_truth
+from .config import Project, ProjectError, read_truth
 from .results import _calibration_lines, measure_clicks, results_columns, results_table, write_run_html
 
 
@@ -28,13 +28,11 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     """The main job: writes ``out``/calibration/ (rig.json, report), ``out``/rectified/<set>/,
     ``out``/measurements.csv, ``out``/surfaces/<set>/<pair>.ply, ``out``/summary.md and
     ``out``/report.html (the summary, warnings and calibration pictures in one file); returns
-    {"outcome", "results", "table", "correction", "surfaces"}. ``progress(str)`` hears each step."""
-    from ..calibration.pipeline import calibrate_sets, write_outcome
-    from ..imaging.targets import parse_target
-    from ..rectification.images import correct_set
-
+    {"outcome", "results", "table", "correction", "surfaces"}. ``progress(str)`` hears each step.
+    The folder is written as one step (io.files.folder_transaction): an error, an interrupt or a
+    kill leaves the earlier outputs (replaced only with ``overwrite``) or none, never a mix."""
     out = Path(out)
-    check_output(out, overwrite)
+    check_output_folder(out, overwrite)
     clicked = read_clicks(project.clicks, project.scenes) if project.clicks else []
     check_clicked(clicked, project.scenes)  # before the minutes of calibration
     for folder in project.scenes.values():  # and outputs that could not all be written
@@ -42,17 +40,29 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     truth = read_truth(project.truth)
     truth_rig = StereoRig.from_dict(truth["rig"]) if truth and "rig" in truth else None
     air_set, water_set = read_stereo_set(project.air), read_stereo_set(project.water)
-    prepare_output_folder(out)  # a file or an unwritable folder refused before the calibration, not after it
+    with folder_transaction(out, overwrite=overwrite, job="run") as work:  # all of it, or the earlier outputs
+        result = _run(project, work, air_set, water_set, clicked, truth, truth_rig, processes, progress)
+    for s in result["surfaces"]:  # where they are now
+        s["path"] = str(out / Path(s["path"]).relative_to(work))
+    return result
+
+
+def _run(project: Project, out: Path, air_set, water_set, clicked, truth, truth_rig, processes, progress) -> dict:
+    """run_project's work, into the new folder ``out``."""
+    from ..calibration.pipeline import calibrate_sets, write_outcome
+    from ..imaging.targets import parse_target
+    from ..rectification.images import correct_set
+
     progress(f"calibrating: {len(air_set)} pairs in air, {len(water_set)} underwater, target {project.target}")
     outcome = calibrate_sets(air_set, water_set, parse_target(project.target), project.facts, processes=processes)
-    write_outcome(outcome, out / "calibration", project.facts, overwrite=overwrite)
+    write_outcome(outcome, out / "calibration", project.facts)
     rig = outcome.refractive.rig
     lines = _calibration_lines(outcome, truth_rig)
     correction = {}
     for name, folder in project.scenes.items():
         progress(f"correcting {name}: rectified images for {project.range_m[0]:g}-{project.range_m[1]:g} m")
         correction[name] = correct_set(rig, read_stereo_set(folder), out / "rectified" / name,
-                                       depth_range_m=project.range_m, overwrite=overwrite)
+                                       depth_range_m=project.range_m)
         res = correction[name]["residual_px"]
         lines.append(f"correction {name}: {len(correction[name]['pairs_written'])} pairs rectified, residual max "
                      f"{res['left']['max_px']:.2f} / {res['right']['max_px']:.2f} px (left / right)")
@@ -60,18 +70,17 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     results = measure_clicks(rig, clicked, project.scenes, pixel_sigma=project.pixel_sigma_px,
                              truth=truth["measurements"] if truth else None,
                              pinhole_rig=outcome.baseline.rig if outcome.baseline else None)
-    write_table(out / "measurements.csv", results_columns(results, project.quality), overwrite=overwrite)  # (header only: none)
+    write_table(out / "measurements.csv", results_columns(results, project.quality))  # (header only: none)
     surfaces = []
     for name, depth_range in project.surfaces.items():
         progress(f"reconstructing {name}: dense surfaces at {depth_range[0]:g}-{depth_range[1]:g} m")
         surfaces += reconstruct_set(rig, name, read_stereo_set(project.scenes[name]), out / "surfaces" / name,
-                                    depth_range, overwrite=overwrite)
+                                    depth_range)
     lines += [f"surface {s['set']}/{s['pair']}: {s['points']} points, {s['triangles']} triangles at "
               f"{s['near_m']:.2f}-{s['far_m']:.2f} m, ray gap median {s['gap_median_mm']:.2f} mm" for s in surfaces]
     table = "\n".join(lines) + "\n\n" + results_table(results, project.quality)
-    atomic_write_text(out / "summary.md", f"# {project.name}\n\n{table}\n", overwrite=overwrite)
-    write_run_html(out / "report.html", project.name, lines, results, out / "calibration", rules=project.quality,
-                   overwrite=overwrite)
+    atomic_write_text(out / "summary.md", f"# {project.name}\n\n{table}\n")
+    write_run_html(out / "report.html", project.name, lines, results, out / "calibration", rules=project.quality)
     return {"outcome": outcome, "results": results, "table": table, "correction": correction, "surfaces": surfaces}
 
 
