@@ -26,6 +26,7 @@ class UWSTEREO_OT_import_measurements(bpy.types.Operator):
     filepath: bpy.props.StringProperty(name="File", subtype='FILE_PATH')
     filter_glob: bpy.props.StringProperty(default="*.csv", options={'HIDDEN'})
 
+    @reports_errors
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
@@ -67,6 +68,7 @@ class UWSTEREO_OT_import_detections(bpy.types.Operator):
     def poll(cls, context):
         return context.scene.uw_stereo.rig_text in bpy.data.texts
 
+    @reports_errors
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}

@@ -227,6 +227,7 @@ class UWSTEREO_OT_remove_measurement(bpy.types.Operator):
         s = context.scene.uw_stereo
         return 0 <= s.active_measurement < len(s.measurements)
 
+    @reports_errors
     def execute(self, context):
         s = context.scene.uw_stereo
         uid = s.measurements[s.active_measurement].uid
@@ -257,6 +258,7 @@ class UWSTEREO_OT_export_measurements(bpy.types.Operator):
     def poll(cls, context):
         return len(context.scene.uw_stereo.measurements) > 0
 
+    @reports_errors
     def invoke(self, context, event):
         self.filepath = self.filepath or "measurements.csv"
         context.window_manager.fileselect_add(self)

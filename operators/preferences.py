@@ -5,6 +5,7 @@ files keep their own settings; "Apply Defaults" copies the defaults into the cur
 import bpy
 from bpy.app.handlers import persistent
 
+from .errors import reports_errors
 from .properties import UWSTEREO_PG_settings
 
 #: scene settings that have a default in the preferences (same names, same definitions)
@@ -54,6 +55,7 @@ class UWSTEREO_OT_apply_defaults(bpy.types.Operator):
     bl_label = "Apply Defaults"
     bl_options = {'REGISTER', 'UNDO'}
 
+    @reports_errors
     def execute(self, context):
         if preferences() is None:
             self.report({'ERROR'}, "The extension's preferences are not available")

@@ -33,6 +33,7 @@ class UWSTEREO_OT_load_rig(bpy.types.Operator):
     replace_existing: bpy.props.BoolProperty(
         name="Replace Existing", description="Replace the rig already stored in this scene", default=False)
 
+    @reports_errors
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}
@@ -68,6 +69,7 @@ class UWSTEREO_OT_export_rig(bpy.types.Operator):
     def poll(cls, context):
         return stored_rig_text(context.scene) is not None
 
+    @reports_errors
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
         return {'RUNNING_MODAL'}

@@ -2,6 +2,8 @@
 undo steps (and the tooltips of those that are not), one Text datablock per kind."""
 
 import importlib
+import re
+from pathlib import Path
 
 import pytest
 from conftest import ADDON, REPO, bpy, extension
@@ -111,3 +113,38 @@ def test_no_operator_creates_a_text_itself():
     offenders = [str(p.relative_to(REPO)) for p in sorted([*REPO.glob("operators/*.py"), *REPO.glob("scripts/*.py")])
                  if "texts.new(" in p.read_text() and p.name != "texts.py"]
     assert not offenders, offenders
+
+
+# the operator methods that need no error path: the modal loops handle their own ends (Esc, the job's exit)
+UNGUARDED = {("UWSTEREO_OT_click_points", "modal"), ("CliJobOperator", "modal")}
+
+
+def test_every_operator_method_reports_errors(addon):
+    """Each execute / invoke of the extension's operators goes through reports_errors: bad input
+    and bugs alike end as an ERROR report and a cancelled operator, never a traceback."""
+    unguarded = []
+    for cls in extension_classes():
+        if not issubclass(cls, bpy.types.Operator):
+            continue
+        for name in ("execute", "invoke", "modal"):
+            owner = next((k for k in cls.__mro__ if name in vars(k)), None)
+            if owner is None or owner is bpy.types.Operator or (owner.__name__, name) in UNGUARDED:
+                continue
+            if not hasattr(getattr(owner, name), "__wrapped__"):
+                unguarded.append(f"{owner.__name__}.{name}")
+    assert not unguarded, unguarded
+
+
+def test_a_bug_is_an_internal_error_report_with_a_log(addon, monkeypatch):
+    measure_ops = extension("measure_ops")
+    bpy.ops.uw_stereo.load_rig(filepath=str(SAMPLE_RIG))
+
+    def broken(text):
+        return 1 / 0
+
+    monkeypatch.setattr(measure_ops, "parse_points", broken)
+    with pytest.raises(RuntimeError, match=r"internal error: ZeroDivisionError: .* \(the traceback is in (\S+);") as e:
+        bpy.ops.uw_stereo.measure_length(points="1 2 3 4; 5 6 7 8")
+    log = re.search(r"the traceback is in (\S+);", str(e.value)).group(1)
+    assert "Traceback" in Path(log).read_text() and "ZeroDivisionError" in Path(log).read_text()
+    assert len(bpy.context.scene.uw_stereo.measurements) == 0
