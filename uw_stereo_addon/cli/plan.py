@@ -47,7 +47,7 @@ def _auto_xy(rigs, z_far: float) -> tuple[tuple[float, float], tuple[float, floa
 
 
 def cmd_plan(args) -> int:
-    from ..io.files import atomic_write_text, prepare_output_folder
+    from ..io.files import atomic_write_text, check_output_folder, folder_transaction
     from ..planning.pinhole import pinhole_absorbed_rig
     from ..planning.precision import Grid, check_settings, predict_volume
     from ..planning.report import comparison_markdown, comparison_rows, write_prediction
@@ -57,27 +57,29 @@ def cmd_plan(args) -> int:
     auto_x, auto_y = _auto_xy(rigs.values(), max(z))
     grid = Grid(x_m=tuple(args.x or auto_x), y_m=tuple(args.y or auto_y), z_m=z, shape=tuple(args.points))
     check_settings(args.pixel_sigma, args.length_mm * 1e-3, args.orientations)
-    out = prepare_output_folder(args.out)
-    preds = {}
-    for name, rig in rigs.items():
-        pinhole = None if args.no_pinhole else pinhole_absorbed_rig(rig, depth_range_m=tuple(args.pinhole_range))
-        pred = predict_volume(rig, grid, pixel_sigma=args.pixel_sigma, length_m=args.length_mm * 1e-3,
-                              orientations=args.orientations, calibration=not args.no_calibration_share,
-                              pinhole_rig=pinhole)
-        folder = out if len(rigs) == 1 else out / name
-        for path in write_prediction(pred, folder, rig_name=name, ranges_m=args.ranges, plots=not args.no_plots,
-                                     overwrite=args.overwrite):
-            print(f"wrote {path}")
-        preds[name] = pred
-    rows = comparison_rows(preds, args.ranges)
-    table = comparison_markdown(rows)
-    if len(rigs) > 1:
-        print(f"wrote {atomic_write_text(out / 'comparison.md', table, overwrite=args.overwrite)}")
-        print(f"wrote {atomic_write_text(out / 'comparison.json', json.dumps(rows, indent=1), overwrite=args.overwrite)}")
-        if not args.no_plots:
-            from ..planning.plots import plot_range
+    check_output_folder(args.out, args.overwrite)
+    preds, written = {}, []
+    with folder_transaction(args.out, overwrite=args.overwrite, job="plan") as out:  # every file, or none
+        for name, rig in rigs.items():
+            pinhole = None if args.no_pinhole else pinhole_absorbed_rig(rig, depth_range_m=tuple(args.pinhole_range))
+            pred = predict_volume(rig, grid, pixel_sigma=args.pixel_sigma, length_m=args.length_mm * 1e-3,
+                                  orientations=args.orientations, calibration=not args.no_calibration_share,
+                                  pinhole_rig=pinhole)
+            written += write_prediction(pred, out if len(rigs) == 1 else out / name, rig_name=name,
+                                        ranges_m=args.ranges, plots=not args.no_plots)
+            preds[name] = pred
+        rows = comparison_rows(preds, args.ranges)
+        table = comparison_markdown(rows)
+        if len(rigs) > 1:
+            written += [atomic_write_text(out / "comparison.md", table),
+                        atomic_write_text(out / "comparison.json", json.dumps(rows, indent=1))]
+            if not args.no_plots:
+                from ..planning.plots import plot_range
 
-            print(f"wrote {plot_range(preds, out / 'comparison.png', overwrite=args.overwrite)}")
+                written.append(plot_range(preds, out / "comparison.png"))
+        written = [Path(args.out) / Path(p).relative_to(out) for p in written]  # where they will be
+    for path in written:
+        print(f"wrote {path}")
     g = grid
     print(f"grid x {g.x_m[0]:.2f}..{g.x_m[1]:.2f}, y {g.y_m[0]:.2f}..{g.y_m[1]:.2f}, z {g.z_m[0]:.2f}..{g.z_m[1]:.2f} m, "
           f"{'x'.join(map(str, g.shape))} points; {args.pixel_sigma:g} px per image point, "

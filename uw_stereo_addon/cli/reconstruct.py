@@ -31,14 +31,19 @@ def cmd_sfm(args) -> int:
 
     from ..geometry.rig import StereoRig
     from ..imaging.imagesets import open_stereo_set
+    from ..io.files import check_output_folder, folder_transaction
     from ..reconstruction.sfm import prepare_model_folder, reconstruct_set, write_model
 
     rig = StereoRig.load_json(args.rig)
     stereo_set = open_stereo_set(args.set, args.pattern)
-    work_dir = prepare_model_folder(args.out, keep_colmap=args.keep_colmap, overwrite=args.overwrite)
+    check_output_folder(args.out, args.overwrite)  # now, not after the minutes of matching
     print(f"{len(stereo_set)} pairs, distance range {args.range[0]:g}-{args.range[1]:g} m", flush=True)
-    model = reconstruct_set(rig, stereo_set, args.range, work_dir=work_dir, progress=lambda msg: print(msg, flush=True))
-    points, poses = write_model(model, Path(args.out), overwrite=args.overwrite)
+    with folder_transaction(args.out, overwrite=args.overwrite, job="sfm") as out:  # all of the model, or none
+        work_dir = prepare_model_folder(out, keep_colmap=args.keep_colmap)
+        model = reconstruct_set(rig, stereo_set, args.range, work_dir=work_dir,
+                                progress=lambda msg: print(msg, flush=True))
+        write_model(model, out)
+    points, poses = Path(args.out) / "points.ply", Path(args.out) / "poses.json"
     print(f"{len(model.left_from_reference)} of {len(stereo_set)} pairs registered, {len(model.points)} points "
           f"(COLMAP RMS {model.colmap_rms_px:.3f} px; ray gap median {np.median(model.gap_m) * 1e3:.2f} mm), "
           f"reference pair {model.reference}; wrote {points} and {poses}")
