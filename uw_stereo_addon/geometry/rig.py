@@ -144,6 +144,8 @@ class StereoRig:
             raise RigFileError(f"{path}: not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})") from None
         except ValueError as e:  # an integer of thousands of digits (Python's int_max_str_digits)
             raise RigFileError(f"{path}: not a rig file ({e})") from None
+        except RecursionError:
+            raise RigFileError(f"{path}: not a rig file (lists or objects nested too deeply)") from None
         try:
             return cls.from_dict(data)
         except UWStereoError as e:

@@ -159,6 +159,9 @@ def _decode(path, flags) -> np.ndarray:
         data = np.fromfile(path, dtype=np.uint8)  # not cv2.imread: it fails on non-ASCII paths on Windows
     except OSError as e:
         raise ImageSetError(f"{path}: cannot read it ({e.strerror})") from None
+    damage = _png_damage(data)
+    if damage:  # before OpenCV, which allocates what a chunk claims (gigabytes, seconds) before it fails
+        raise ImageSetError(f"{path}: not a readable image ({damage}); replace or remove it")
     previous = cv2.setLogLevel(2)  # errors only: a damaged file is the ImageSetError below, not OpenCV's warnings
     try:
         image = cv2.imdecode(data, flags) if data.size else None
@@ -173,6 +176,24 @@ def _decode(path, flags) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- helpers
+def _png_damage(data: np.ndarray) -> str | None:
+    """What is wrong with the chunks of a PNG (one claims more bytes than the file has left, or the
+    file ends before IEND), None when they fit or the file is not a PNG."""
+    if data[:8].tobytes() != b"\x89PNG\r\n\x1a\n":
+        return None
+    k, size = 8, len(data)
+    while k + 8 <= size:
+        length = int.from_bytes(data[k:k + 4].tobytes(), "big")
+        kind = data[k + 4:k + 8].tobytes()
+        if length > size - k - 12:
+            return (f"its {kind.decode('latin-1')!r} chunk at byte {k} claims {length} bytes, the file has "
+                    f"{max(size - k - 12, 0)} left: truncated or damaged")
+        if kind == b"IEND":
+            return None
+        k += 12 + length
+    return f"cut short at byte {k} of {size}, before its IEND chunk: truncated or damaged"
+
+
 def _existing_folder(folder) -> Path:
     folder = Path(folder)
     if not folder.is_dir():

@@ -55,7 +55,7 @@ def read_ply(path) -> tuple[np.ndarray, np.ndarray]:
         counts = {}
     properties = [line for line in header if line.startswith("property")]
     if (set(counts) != {"vertex", "face"} or "format binary_little_endian 1.0" not in header
-            or properties != PLY_PROPERTIES):
+            or properties != PLY_PROPERTIES or min(counts.values()) < 0):
         raise PlyError(f"{path}: not a uw-stereo PLY (binary x y z float, red green blue uchar, triangles)")
     body = data[end + len(b"end_header\n"):]
     if len(body) != 15 * counts["vertex"] + 13 * counts["face"]:
@@ -65,5 +65,8 @@ def read_ply(path) -> tuple[np.ndarray, np.ndarray]:
     face = np.frombuffer(body, dtype=[("n", "u1"), ("v", "<i4", 3)], count=counts["face"], offset=vertex.nbytes)
     if np.any(face["n"] != 3) or np.any((face["v"] < 0) | (face["v"] >= counts["vertex"])):
         raise PlyError(f"{path}: a face is not a triangle of the file's {counts['vertex']} vertices")
+    if not np.all(np.isfinite(vertex["xyz"])):
+        bad = int(np.flatnonzero(~np.all(np.isfinite(vertex["xyz"]), axis=1))[0])
+        raise PlyError(f"{path}: vertex {bad} holds NaN or infinite coordinates")
     return vertex["xyz"].astype(float), face["v"].astype(np.int64)
 

@@ -211,8 +211,10 @@ def read_dataset(path) -> list[Record]:
             kw["points_m"] = np.array(json.loads(values["points_m"]), dtype=float)
             kw["pixels"] = np.array(json.loads(values["pixels"]) or np.zeros((0, 4)), dtype=float)
             records.append(Record(**kw))
-        except (ValueError, TypeError) as e:  # DatasetError is a ValueError too
-            raise DatasetError(f"{path}: line {line}: {e}") from None
+        except (ValueError, TypeError, OverflowError) as e:  # DatasetError is a ValueError too; OverflowError:
+            raise DatasetError(f"{path}: line {line}: {e}") from None  # a point beyond the floats
+        except RecursionError:
+            raise DatasetError(f"{path}: line {line}: points_m or pixels nested too deeply") from None
     return records
 
 
@@ -221,7 +223,10 @@ def _parse(column: str, text: str):
         return text
     if column in _INT:
         return int(text)
-    return float(text) if text.strip() else NAN
+    value = float(text) if text.strip() else NAN
+    if math.isinf(value):  # NaN (or a blank) is "not known"; an infinity is not a measurement
+        raise DatasetError(f"column {column}: expected a finite number or a blank, got {text[:40]!r}")
+    return value
 
 
 # the fish-measurement tools' length table (EventMeasure-style; docs/measurements.md): column -> value

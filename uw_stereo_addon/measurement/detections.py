@@ -75,8 +75,10 @@ def read_detections(path, *, pixel_origin: str = "centre") -> list[Detection]:
 def _read_coco(path: Path) -> list[Detection]:
     try:
         doc = json.loads(path.read_text(encoding="utf-8-sig"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+    except (OSError, ValueError) as e:  # UnicodeDecodeError, JSONDecodeError, an integer of thousands of digits
         raise DetectionError(f"{path}: cannot read it as JSON ({e})") from None
+    except RecursionError:
+        raise DetectionError(f"{path}: cannot read it as JSON (lists or objects nested too deeply)") from None
     if not isinstance(doc, dict) or not all(isinstance(doc.get(k), list) for k in ("images", "annotations")):
         raise DetectionError(f"{path}: not a COCO file (no 'images' and 'annotations' lists)")
     try:
@@ -85,6 +87,9 @@ def _read_coco(path: Path) -> list[Detection]:
         out = []
         for k, a in enumerate(doc["annotations"]):
             where = f"{path}: annotation {k + 1}"
+            if not isinstance(a, dict):
+                raise DetectionError(f"{where}: expected an object (image_id, category_id, bbox, keypoints), "
+                                     f"got a {type(a).__name__}")
             if a.get("image_id") not in images:
                 raise DetectionError(f"{where}: image_id {a.get('image_id')!r} is not in 'images'")
             cat = categories.get(a.get("category_id"), {})
@@ -97,7 +102,7 @@ def _read_coco(path: Path) -> list[Detection]:
             out.append(Detection(images[a["image_id"]], str(cat.get("name", a.get("category_id", ""))), points,
                                  _box(box, where) if box else None, float(a.get("score", math.nan)),
                                  tuple(cat.get("keypoints", ()))))
-    except (KeyError, TypeError, ValueError) as e:
+    except (KeyError, TypeError, ValueError, OverflowError) as e:  # OverflowError: an integer beyond the floats
         if isinstance(e, DetectionError):
             raise
         raise DetectionError(f"{path}: not a COCO file ({type(e).__name__}: {e})") from None
@@ -124,6 +129,8 @@ def _read_csv(path: Path) -> list[Detection]:
     out = []
     for line, row in enumerate(rows, start=2):
         cell = dict(zip(header, row))
+        if "image" not in cell or "category" not in cell:
+            raise DetectionError(f"{path}: line {line}: {len(row)} cells, too few for the image and category columns")
         try:
             kp = np.array([[_float(cell.get(f"x{i}")), _float(cell.get(f"y{i}"))] for i in range(1, n_kp + 1)])
             box = _box([_float(cell.get(c)) for c in ("box_x", "box_y", "box_w", "box_h")], f"{path}: line {line}") \
@@ -155,3 +162,5 @@ def _check(detections: list[Detection], path: Path) -> None:
     for d in detections:
         if np.any(np.isinf(d.keypoints)):
             raise DetectionError(f"{path}: {d.image}: keypoints must be finite numbers")
+        if math.isinf(d.score):
+            raise DetectionError(f"{path}: {d.image}: score must be a finite number (or left out), got {d.score}")

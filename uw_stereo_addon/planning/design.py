@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UWStereoError
-from ..geometry.camera import PinholeCamera
+from ..geometry.camera import MAX_IMAGE_PIXELS, PinholeCamera
 from ..geometry.ports import FlatPort, normal_from_tilt, water_index
 from ..geometry.refractive import RefractiveCamera
 from ..geometry.rig import StereoRig
@@ -64,9 +64,15 @@ class RigDesign:
         w, h = self.image_size_px
         if not (isinstance(w, int) and isinstance(h, int) and w >= 16 and h >= 16):
             raise DesignError(f"image_size_px: expected two whole numbers of at least 16, got {self.image_size_px}")
+        if w * h > MAX_IMAGE_PIXELS:
+            raise DesignError(f"image_size_px: {w}x{h} px is more than the {MAX_IMAGE_PIXELS // 10**6} megapixels a "
+                              f"camera image may have")
         for name in ("pixel_pitch_um", "focal_length_mm", "baseline_mm"):
             if not getattr(self, name) > 0:
                 raise DesignError(f"{name}: expected a positive number, got {getattr(self, name)}")
+        if not np.isfinite(self.focal_px):
+            raise DesignError(f"focal_length_mm / pixel_pitch_um: a focal length of {self.focal_length_mm} mm over "
+                              f"{self.pixel_pitch_um} um pixels is beyond the floats")
         if not -45.0 < self.toe_in_deg < 45.0:
             raise DesignError(f"toe_in_deg: expected an angle between the optical axes of -45 to 45 deg, got "
                               f"{self.toe_in_deg}")
@@ -161,6 +167,8 @@ class RigDesign:
             data = json.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise DesignError(f"{path}: no such design file") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        except (OSError, ValueError) as e:  # UnicodeDecodeError, JSONDecodeError, an integer of thousands of digits
             raise DesignError(f"{path}: not a readable JSON design file ({e})") from None
+        except RecursionError:
+            raise DesignError(f"{path}: not a readable JSON design file (lists or objects nested too deeply)") from None
         return cls.from_dict(data, str(path))

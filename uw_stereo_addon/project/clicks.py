@@ -47,6 +47,8 @@ def read_clicks(path, scenes: dict) -> list[Clicked]:
         rows = list(csv.DictReader(io.StringIO(path.read_text(encoding="utf-8-sig"))))
     except (OSError, UnicodeDecodeError) as e:
         raise ProjectError(f"{path}: cannot read it ({e})") from None
+    except csv.Error as e:  # e.g. a cell longer than the csv module's field limit
+        raise ProjectError(f"{path}: not a CSV table ({e})") from None
     if not rows:
         raise ProjectError(f"{path}: no clicks in it")
     missing = [c for c in CLICK_COLUMNS if c not in rows[0]]
