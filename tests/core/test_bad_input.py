@@ -283,3 +283,30 @@ def test_an_absurd_image_size_in_a_rig_is_refused_before_allocating(tmp_path, si
     with pytest.raises(CameraModelError, match="megapixels"):
         PinholeCamera(K=np.eye(3), image_size=tuple(size))
     PinholeCamera(K=np.eye(3), image_size=(14204, 10652))  # a 151-megapixel camera is fine
+
+
+# ---------------------------------------------------------------------- messages that name the cause
+def test_a_looping_or_dangling_link_is_named_as_such(data, tmp_path):
+    loop = tmp_path / "loop"
+    loop.symlink_to(loop)
+    out, _ = cli("correct", "--rig", data / "rig800.json", "--set", loop, "--range", "0.5", "3",
+                 "--out", tmp_path / "o")
+    refused(out, loop, "symbolic link that loops")
+    (tmp_path / "photo.png").write_bytes(b"")
+    out, _ = cli("correct", "--rig", data / "rig800.json", "--set", tmp_path / "photo.png", "--range", "0.5", "3",
+                 "--out", tmp_path / "o")
+    refused(out, "is a file, not a folder of images")
+
+
+def test_a_bad_rig_in_truth_json_names_truth_json(tmp_path):
+    project = tmp_path / "p"
+    shutil.copytree(SAMPLE, project, ignore=shutil.ignore_patterns("*.png"))
+    for name in ("air", "water", "bar", "specimens"):  # the images are not needed: it stops before them
+        shutil.rmtree(project / name)
+        (project / name).symlink_to(SAMPLE / name)
+    truth = json.loads((project / "truth.json").read_text())
+    truth["rig"]["left"]["K"] = [[1, 0], [0, 1]]
+    (project / "truth.json").write_text(json.dumps(truth))
+    out, seconds = cli("run", project, "--out", tmp_path / "run")
+    refused(out, project / "truth.json", "rig:")
+    assert seconds < 10 and not (tmp_path / "run").exists()

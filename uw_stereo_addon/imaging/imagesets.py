@@ -196,9 +196,18 @@ def _png_damage(data: np.ndarray) -> str | None:
 
 def _existing_folder(folder) -> Path:
     folder = Path(folder)
-    if not folder.is_dir():
-        raise ImageSetError(f"{folder}: no such folder")
-    return folder
+    if folder.is_dir():
+        return folder
+    if folder.is_symlink():
+        try:
+            target = folder.resolve(strict=True)
+        except (RuntimeError, OSError):  # RuntimeError: Python 3.11's "Symlink loop"
+            raise ImageSetError(f"{folder}: a symbolic link that loops or leads nowhere; point it at the image "
+                                f"folder") from None
+        raise ImageSetError(f"{folder}: a symbolic link to {target}, which is not a folder")
+    if folder.exists():
+        raise ImageSetError(f"{folder}: is a file, not a folder of images")
+    raise ImageSetError(f"{folder}: no such folder")
 
 
 def _images(folder: Path) -> list[Path]:

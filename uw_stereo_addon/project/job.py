@@ -38,7 +38,10 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     for folder in project.scenes.values():  # and outputs that could not all be written
         output_stems(read_stereo_set(folder))
     truth = read_truth(project.truth)
-    truth_rig = StereoRig.from_dict(truth["rig"]) if truth and "rig" in truth else None
+    try:
+        truth_rig = StereoRig.from_dict(truth["rig"]) if truth and "rig" in truth else None
+    except UWStereoError as e:
+        raise ProjectError(f"{project.truth}: rig: {e}") from None
     air_set, water_set = read_stereo_set(project.air), read_stereo_set(project.water)
     with folder_transaction(out, overwrite=overwrite, job="run") as work:  # all of it, or the earlier outputs
         result = _run(project, work, air_set, water_set, clicked, truth, truth_rig, processes, progress)
