@@ -135,7 +135,7 @@ class StereoRig:
         try:
             text = path.read_text(encoding="utf-8")
         except OSError as e:
-            raise RigFileError(f"{path}: cannot read the rig file ({e.strerror})") from None
+            raise RigFileError(f"{path}: cannot read the rig file ({e.strerror or e})") from None
         except UnicodeDecodeError:
             raise RigFileError(f"{path}: not a text (UTF-8 JSON) file; is this a rig file?") from None
         try:

@@ -158,7 +158,7 @@ def _decode(path, flags) -> np.ndarray:
     try:
         data = np.fromfile(path, dtype=np.uint8)  # not cv2.imread: it fails on non-ASCII paths on Windows
     except OSError as e:
-        raise ImageSetError(f"{path}: cannot read it ({e.strerror})") from None
+        raise ImageSetError(f"{path}: cannot read it ({e.strerror or e})") from None
     damage = _png_damage(data)
     if damage:  # before OpenCV, which allocates what a chunk claims (gigabytes, seconds) before it fails
         raise ImageSetError(f"{path}: not a readable image ({damage}); replace or remove it")

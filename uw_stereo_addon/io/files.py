@@ -69,7 +69,7 @@ def atomic_output_path(path, *, overwrite: bool = False):
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     except OSError as e:
-        raise UWStereoError(f"{path.parent}: cannot write there ({e.strerror})") from None
+        raise UWStereoError(f"{path.parent}: cannot write there ({e.strerror or e})") from None
     os.close(fd)
     try:
         yield Path(tmp)
@@ -78,7 +78,7 @@ def atomic_output_path(path, *, overwrite: bool = False):
     except OSError as e:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
-        raise UWStereoError(f"{path}: cannot write it ({e.strerror})") from None
+        raise UWStereoError(f"{path}: cannot write it ({e.strerror or e})") from None
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)

@@ -23,7 +23,7 @@ def read_text_table(path) -> tuple[list[str], list[list[str]]]:
     try:
         text = path.read_text(encoding="utf-8-sig")
     except OSError as e:
-        raise TableError(f"{path}: cannot read it ({e.strerror})") from None
+        raise TableError(f"{path}: cannot read it ({e.strerror or e})") from None
     except UnicodeDecodeError as e:
         why = "it is UTF-16" if e.object[:2] in (b"\xff\xfe", b"\xfe\xff") else f"byte {e.start} is not UTF-8"
         raise TableError(f"{path}: not UTF-8 text ({why}); save it as CSV in UTF-8") from None
