@@ -65,9 +65,8 @@ class Record:
     def __post_init__(self):
         if self.kind not in KINDS:
             raise DatasetError(f"{self.label}: kind must be one of {', '.join(KINDS)}, got '{self.kind}'")
-        # as the CSV keeps them (nanometres, 1e-4 px): what is derived from them reads back the same
-        self.points_m = np.round(np.asarray(self.points_m, dtype=float).reshape(-1, 3), 9)
-        self.pixels = np.round(np.asarray(self.pixels, dtype=float).reshape(-1, 4), 4)
+        self.points_m = np.asarray(self.points_m, dtype=float).reshape(-1, 3)  # kept exact in the CSV (JSON
+        self.pixels = np.asarray(self.pixels, dtype=float).reshape(-1, 4)  # floats), so what is derived reads back
         if len(self.points_m) == 0 or not np.all(np.isfinite(self.points_m)):
             raise DatasetError(f"{self.label}: a measurement needs finite 3-D points (m)")
         if not math.isfinite(self.range_m):
