@@ -17,10 +17,11 @@ from . import (
     reconstruct_ops,
     rig_ops,
     scene_ops,
+    survey_ops,
 )
 
 classes = (properties.classes + import_ops.classes + rig_ops.classes + scene_ops.classes + calibrate_ops.classes + correct_ops.classes
-           + reconstruct_ops.classes + measure_ops.classes + dataset_ops.classes + model_ops.classes + plan_ops.classes + click_tool.classes
+           + reconstruct_ops.classes + measure_ops.classes + dataset_ops.classes + model_ops.classes + plan_ops.classes + survey_ops.classes + click_tool.classes
            + preferences.classes)
 
 

@@ -49,6 +49,7 @@ REFRACTION_TEXT = "UW Stereo Refraction.md"
 RECTIFICATION_TEXT = "UW Stereo Rectification.json"
 PREVIEW_IMAGE = "UW Stereo Rectified Preview"
 SUMMARY_TEXT = "UW Stereo Summary"  # the main job's results (scripts/uw_job.py)
+SURVEY_TEXT = "UW Stereo Survey.md"  # the last survey's summary (survey_ops)
 
 # ---- measurements and reconstructions
 MEASUREMENTS = "UW Measurements"  # the collection of the measurements' polylines

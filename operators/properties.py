@@ -209,6 +209,18 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     base_plane_object: bpy.props.StringProperty(description="The object the base plane was fitted on")
     max_curve_px: bpy.props.FloatProperty(name="Epipolar Warning (px)", default=3.0, min=0.0,
                                           description="Warn when a right click is farther from the epipolar curve")
+    # ---- surveys (survey_ops): every pair of a survey folder on Dask
+    survey_folder: bpy.props.StringProperty(name="Survey", subtype='DIR_PATH',
+                                            description="Survey folder: survey.json, the calibration, the stereo sets")
+    survey_out: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//survey",
+                                         options={'PATH_SUPPORTS_BLEND_RELATIVE'},
+                                         description="Folder for the pairs' surfaces and the tables (a rerun goes "
+                                                     "on where it stopped)")
+    survey_workers: bpy.props.IntProperty(name="Workers", default=0, min=0, max=256,
+                                          description="Worker processes of the local cluster (0: one per core)")
+    survey_scheduler: bpy.props.StringProperty(name="Scheduler",
+                                               description="A running Dask scheduler's address, e.g. "
+                                                           "tcp://10.0.0.5:8786 (empty: a local cluster)")
     # ---- planning: the predicted precision over a grid of the rig frame (x right, y down, z forward)
     plan_x_m: bpy.props.FloatVectorProperty(name="X (m)", size=2, default=(-2.0, 2.0), unit='LENGTH',
                                             description="Low and high x of the grid (rig frame: right), metres")

@@ -13,12 +13,13 @@ from . import (
     reconstruct_panel,
     render_panel,
     rig_panel,
+    survey_panel,
 )
 
 # parents first (a sub-panel's bl_parent_id must be registered), then each parent's sub-panels in order
 classes = (groups.classes
            + import_panel.classes + rig_panel.classes + calibrate_panel.classes
-           + correct_panel.classes + reconstruct_panel.classes + measure_panel.classes
+           + correct_panel.classes + reconstruct_panel.classes + measure_panel.classes + survey_panel.classes
            + render_panel.classes + plan_panel.classes)
 
 

@@ -120,3 +120,22 @@ def test_count_at_a_clicked_point(sample_rig, tmp_path):
     row = dict(zip(dataset.FISH_COLUMNS, fish.read_text().splitlines()[1].split(",")))
     assert row["Length (mm)"] == "" and row["Number"] == "4" and row["Species"] == "auratus"
     assert float(row["Range (mm)"]) == pytest.approx(item.range_m * 1e3, rel=1e-6)
+
+
+def test_the_survey_operator_runs_the_survey(addon, tmp_path):
+    """Headless, the Survey panel's operator runs `survey` on a one-worker local cluster and keeps
+    its summary; a folder that is no survey is one error line."""
+    folder = tmp_path / "survey"
+    folder.mkdir()
+    (folder / "bar").symlink_to(SAMPLE / "bar")
+    StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"]).save_json(folder / "rig.json")
+    (folder / "survey.json").write_text(json.dumps({"kind": "uw_stereo.survey", "rig": "rig.json", "sets": ["bar"],
+                                                    "range_m": [1.5, 3.5], "step_px": 8}))
+    s = bpy.context.scene.uw_stereo
+    s.survey_folder, s.survey_out, s.survey_workers = str(tmp_path / "nothing"), str(tmp_path / "out"), 1
+    with pytest.raises(RuntimeError, match="not a uw-stereo survey"):
+        bpy.ops.uw_stereo.survey()
+    s.survey_folder = str(folder)
+    assert bpy.ops.uw_stereo.survey() == {'FINISHED'}
+    text = bpy.data.texts[extension("names").SURVEY_TEXT].as_string()
+    assert "6 pairs in 1 set(s), 0 failed" in text and len(list((tmp_path / "out" / "pairs" / "bar").glob("*.ply"))) == 6

@@ -16,7 +16,7 @@ names = extension("names")
 NO_UNDO = {"uw_stereo.export_rig", "uw_stereo.export_measurements", "uw_stereo.open_report"}
 #: undo steps whose files on disk stay: the tooltip says so
 WRITES_FILES = {"uw_stereo.calibrate", "uw_stereo.correct", "uw_stereo.reconstruct", "uw_stereo.reconstruct_set",
-                "uw_stereo.render_set"}
+                "uw_stereo.render_set", "uw_stereo.survey"}
 PARENTS = {"UWSTEREO_PT_images_and_rig", "UWSTEREO_PT_reconstruct_and_measure", "UWSTEREO_PT_simulate_and_plan"}
 
 
@@ -49,7 +49,7 @@ def test_sidebar_has_three_top_level_panels_and_sub_panels(addon):
     assert by_parent["UWSTEREO_PT_images_and_rig"] == ["UWSTEREO_PT_import", "UWSTEREO_PT_rig",
                                                        "UWSTEREO_PT_calibrate"]
     assert by_parent["UWSTEREO_PT_reconstruct_and_measure"] == ["UWSTEREO_PT_correct", "UWSTEREO_PT_reconstruct",
-                                                                "UWSTEREO_PT_measure"]
+                                                                "UWSTEREO_PT_measure", "UWSTEREO_PT_survey"]
     assert by_parent["UWSTEREO_PT_simulate_and_plan"] == ["UWSTEREO_PT_render", "UWSTEREO_PT_plan"]
     assert bpy.types.UWSTEREO_PT_click.bl_space_type == 'IMAGE_EDITOR'  # the Image Editor's panel stays alone
 

@@ -9,7 +9,7 @@ CORE = REPO / "uw_stereo_addon"
 #: bottom to top; ``errors`` (the error base classes) is below everything
 LAYERS = ["errors", "io", "geometry", "imaging", "rectification", "reconstruction", "calibration", "measurement",
           "planning",
-          "project", "cli"]
+          "project", "survey", "cli"]
 #: the package's own entry points, above every layer
 TOP = {"__init__", "__main__"}
 

@@ -15,6 +15,8 @@ Commands (one module per group; the options they share are declared once, in opt
   quality (CSV); pairs of points clicked in both images (CSV) -> lengths with sigma (CSV);
 - ``reconstruct``, ``sfm`` (reconstruct.py): the dense surface of one pair as a PLY mesh; several
   pairs of a set into one model (COLMAP on the rectified images, exact points);
+- ``survey`` (survey.py): every pair of a survey folder on a Dask cluster (local by default):
+  dense surfaces, the measurements of a detector's seeds, resumable; the survey's tables;
 - ``video-frames`` (video.py): frame pairs of two videos (offset given or found from a flash) ->
   a stereo set;
 - ``plan`` (plan.py): the predicted precision of calibrated or planned rigs over a working volume,
@@ -37,12 +39,12 @@ import threading
 import traceback
 
 from ..errors import UWStereoError
-from . import calibrate, correct, measure, plan, plan_calibration, project, reconstruct, rig, video
+from . import calibrate, correct, measure, plan, plan_calibration, project, reconstruct, rig, survey, video
 
 #: the subcommands in the order ``--help`` lists them
 COMMANDS = (project.add_run, rig.add_refraction_table, rig.add_export_yaml, calibrate.add_calibrate,
             correct.add_correct, measure.add_triangulate, measure.add_measure, reconstruct.add_reconstruct,
-            reconstruct.add_sfm, video.add_video_frames, plan.add_plan,
+            reconstruct.add_sfm, survey.add_survey, video.add_video_frames, plan.add_plan,
             plan_calibration.add_plan_calibration, rig.add_water_index)
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry.rig import StereoRig
-from ..imaging.imagesets import load_grey, read_stereo_set
+from ..imaging.imagesets import StereoSet, load_grey, read_stereo_set
 from ..io.html import Text, Warnings, markdown_blocks, write_html
 from ..measurement.clicks import check_clicks
 from ..measurement.dataset import QualityRules, Record, dataset_columns
@@ -66,13 +66,14 @@ def measure_clicks(rig: StereoRig, clicked: list[Clicked], scenes: dict, *, pixe
                    truth: dict | None = None, pinhole_rig: StereoRig | None = None) -> list[Result]:
     """Refine, check and measure every clicked measurement on the ORIGINAL images of its set
     (``clicked`` passed :func:`check_clicked`); ``pixel_sigma`` {refine mode: px} gives each
-    point's noise."""
+    point's noise. ``scenes`` {set name: its folder, or the StereoSet itself}."""
     results, cache, sets = [], {}, {}
     for m in clicked:
         key = (m.set, m.pair)
         if key not in cache:
             if m.set not in sets:
-                sets[m.set] = read_stereo_set(scenes[m.set])
+                given = scenes[m.set]
+                sets[m.set] = given if isinstance(given, StereoSet) else read_stereo_set(given)
             stereo_set = sets[m.set]
             k = stereo_set.names.index(m.pair)  # the caller ran check_clicked
             cache = {key: (load_grey(stereo_set.left_paths[k]), load_grey(stereo_set.right_paths[k]))}

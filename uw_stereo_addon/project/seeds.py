@@ -66,28 +66,36 @@ def clicked_from_detections(rig: StereoRig, detections: list[Detection], scenes:
     detection's points, else along the whole curve). Each point then asks ``refine`` of
     project.clicks.refine_clicks: 'corner' (both onto the corners), 'match' (the curve match kept)
     or 'none'."""
-    if refine not in SEED_REFINE:
-        raise DetectionError(f"refine: expected one of {', '.join(SEED_REFINE)}, got '{refine}'")
     out = []
     for (set_name, pair), sides in locate(detections, scenes).items():
         s = read_stereo_set(scenes[set_name])
         k = s.names.index(pair)
-        left_image, right_image = load_grey(s.left_paths[k]), load_grey(s.right_paths[k])
-        counts: dict = {}
-        for det, right_guess in _paired(rig, sides["left"], sides["right"]):
-            left = det.seed_points
-            if refine == "corner":  # the left points onto their corners first: the curves then run through them
-                try:
-                    left = np.array([nearest_saddle(left_image, q, radius=SNAP_RADIUS_PX) for q in left])
-                except MeasurementError as e:
-                    raise DetectionError(f"{det.category} in {set_name}/left/{pair}: {e}") from None
-            right = np.full_like(left, np.nan) if right_guess is None else right_guess
-            right, _ = match_along_curves(rig, left_image, right_image, left, right, range(len(left)))
-            counts[det.category] = counts.get(det.category, 0) + 1
-            names = list(det.keypoint_names[:len(left)]) if len(det.keypoint_names) >= len(left) else \
-                [f"p{i + 1}" for i in range(len(left))]
-            out.append(Clicked(set_name, pair, f"{det.category} {counts[det.category]} ({pair})", "length", names,
-                               [refine] * len(left), left.tolist(), right.tolist(), source="detections"))
+        out += clicked_in_pair(rig, set_name, pair, load_grey(s.left_paths[k]), load_grey(s.right_paths[k]),
+                               sides["left"], sides["right"], refine=refine)
+    return out
+
+
+def clicked_in_pair(rig: StereoRig, set_name: str, pair: str, left_image: np.ndarray, right_image: np.ndarray,
+                    lefts: list[Detection], rights: list[Detection], *, refine: str = "match") -> list[Clicked]:
+    """:func:`clicked_from_detections` for one pair: its left- and right-image detections, its
+    images (grey) in hand."""
+    if refine not in SEED_REFINE:
+        raise DetectionError(f"refine: expected one of {', '.join(SEED_REFINE)}, got '{refine}'")
+    out, counts = [], {}
+    for det, right_guess in _paired(rig, lefts, rights):
+        left = det.seed_points
+        if refine == "corner":  # the left points onto their corners first: the curves then run through them
+            try:
+                left = np.array([nearest_saddle(left_image, q, radius=SNAP_RADIUS_PX) for q in left])
+            except MeasurementError as e:
+                raise DetectionError(f"{det.category} in {set_name}/left/{pair}: {e}") from None
+        right = np.full_like(left, np.nan) if right_guess is None else right_guess
+        right, _ = match_along_curves(rig, left_image, right_image, left, right, range(len(left)))
+        counts[det.category] = counts.get(det.category, 0) + 1
+        names = list(det.keypoint_names[:len(left)]) if len(det.keypoint_names) >= len(left) else \
+            [f"p{i + 1}" for i in range(len(left))]
+        out.append(Clicked(set_name, pair, f"{det.category} {counts[det.category]} ({pair})", "length", names,
+                           [refine] * len(left), left.tolist(), right.tolist(), source="detections"))
     return out
 
 

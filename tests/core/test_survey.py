@@ -1,0 +1,126 @@
+"""Surveys on Dask: the sample's two rendered sets (10 pairs) as a survey; the same outputs bit for
+bit with 1 worker, 2 workers and a scheduler reached by its address; killed twice and rerun, the
+same outputs as an uninterrupted run; the detections measured as `measure --detections` measures
+them; bad survey folders refused before any work."""
+
+import json
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import REPO
+
+from uw_stereo_addon.errors import UWStereoError
+from uw_stereo_addon.geometry.rig import StereoRig
+from uw_stereo_addon.io.files import OutputExistsError
+from uw_stereo_addon.measurement.dataset import read_dataset
+from uw_stereo_addon.survey.folder import load_survey
+from uw_stereo_addon.survey.job import run_survey
+
+SAMPLE = REPO / "sample_projects" / "flat_port_pair"
+PAIRS = 10
+
+
+@pytest.fixture(scope="module")
+def survey_dir(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("survey")
+    for name in ("bar", "specimens"):
+        (folder / name).symlink_to(SAMPLE / name)
+    StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"]).save_json(folder / "rig.json")
+    shutil.copy(SAMPLE / "detections.json", folder / "detections.json")
+    (folder / "survey.json").write_text(json.dumps({
+        "kind": "uw_stereo.survey", "schema_version": 1, "name": "sample", "rig": "rig.json",
+        "sets": ["bar", "specimens"], "range_m": [0.5, 3.5], "step_px": 4,
+        "detections": {"file": "detections.json", "refine": "corner"}}))
+    return folder
+
+
+def outputs(out) -> dict:
+    """{relative path: bytes} of every file a survey wrote."""
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def reference(survey_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "out"
+    result = run_survey(load_survey(survey_dir), out, workers=1, progress=lambda msg: None)
+    assert result["pairs"] == PAIRS and result["failed"] == 0 and result["measurements"] == 6
+    return outputs(out)
+
+
+def test_two_workers_and_a_scheduler_address_give_the_same_bits(survey_dir, reference, tmp_path):
+    from distributed import LocalCluster
+
+    run_survey(load_survey(survey_dir), tmp_path / "two", workers=2, progress=lambda msg: None)
+    assert outputs(tmp_path / "two") == reference
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=40) as cluster:
+        run_survey(load_survey(survey_dir), tmp_path / "remote", scheduler=cluster.scheduler_address,
+                   progress=lambda msg: None)
+    assert outputs(tmp_path / "remote") == reference
+
+
+def test_killed_twice_and_rerun_gives_the_same_outputs(survey_dir, reference, tmp_path):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "uw_stereo_addon", "survey", str(survey_dir), "--out", str(out), "--workers", "2"]
+    for finished, how in ((2, signal.SIGKILL), (5, signal.SIGINT)):
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while len(list(out.glob("pairs/*/*.json"))) < finished and time.monotonic() < deadline:
+            time.sleep(0.05)
+        proc.send_signal(how)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode != 0 and "Traceback" not in err, err
+        assert len(list(out.glob("pairs/*/*.json"))) < PAIRS  # it was stopped mid-way
+    again = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=False)
+    assert again.returncode == 0, again.stderr
+    before = int(re.search(r"(\d+) finished before", again.stdout).group(1))
+    assert 5 <= before < PAIRS and outputs(out) == reference  # the finished pairs were kept, not redone
+
+
+def test_detections_are_measured_as_the_measure_command_does(survey_dir, reference, tmp_path):
+    (tmp_path / "m.csv").write_bytes(reference["measurements.csv"])
+    survey = {r.pair: r.value_mm for r in read_dataset(tmp_path / "m.csv")}
+    cmd = [sys.executable, "-m", "uw_stereo_addon", "measure", "--rig", str(survey_dir / "rig.json"), "--detections",
+           str(survey_dir / "detections.json"), "--sets", f"bar={survey_dir / 'bar'}", "--refine", "corner",
+           "--out", str(tmp_path / "cli.csv")]
+    assert subprocess.run(cmd, cwd=REPO, capture_output=True, check=False).returncode == 0
+    cli = {r.pair: r.value_mm for r in read_dataset(tmp_path / "cli.csv")}
+    assert survey.keys() == cli.keys() and len(cli) == 6
+    assert all(abs(survey[k] - cli[k]) < 1e-9 for k in cli)
+
+
+def test_an_output_folder_of_another_survey_is_refused(survey_dir, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(OutputExistsError, match="not a survey's output folder"):
+        run_survey(load_survey(survey_dir), out, progress=lambda msg: None)
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"sets": []}, "'sets' must be a list"),
+    ({"sets": ["bar", "bar"]}, "names a folder twice"),
+    ({"range_m": [3.0, 0.5]}, "0 < near < far"),
+    ({"step_px": 0}, "step_px must be a whole number"),
+    ({"rig": "nowhere.json"}, "nowhere.json"),
+    ({"detections": {"file": "nowhere.json"}}, "does not exist"),
+    ({"quality": {"max_speed": 1}}, "quality must be"),
+    ({"sets": ["bar", "missing"]}, "missing"),
+    ({"kind": "uw_stereo.project"}, "not a uw-stereo survey"),
+    ({"colour": "red"}, "unknown setting"),
+])
+def test_bad_survey_folders_are_refused_before_any_work(survey_dir, tmp_path, change, message):
+    folder = tmp_path / "s"
+    shutil.copytree(survey_dir, folder, symlinks=True)
+    d = json.loads((folder / "survey.json").read_text())
+    d.update(change)
+    (folder / "survey.json").write_text(json.dumps(d))
+    with pytest.raises(UWStereoError, match=message):
+        run_survey(load_survey(folder), tmp_path / "out", progress=lambda msg: None)
+    assert not (tmp_path / "out").exists()

@@ -1,0 +1,155 @@
+"""A survey folder: ``survey.json`` (docs/surveys.md) naming one calibration, the stereo sets (one
+per deployment, transect or video's frame pairs: folders with left/ and right/), the distance range,
+the dense-surface settings, optionally a detector's detections and the quality rules; read and
+checked before any work. Every pair becomes a :class:`PairTask`, a plain value a worker process
+can run without the folder.
+
+Units: metres and pixels; the file's ``*_mm`` and ``*_px`` fields say theirs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from ..errors import UWStereoError
+from ..geometry.rig import StereoRig
+from ..imaging.imagesets import output_stems, read_stereo_set
+from ..io.arrays import finite_number
+from ..measurement.dataset import QualityRules
+
+SURVEY_FILE = "survey.json"
+SURVEY_KIND, SURVEY_SCHEMA = "uw_stereo.survey", 1
+
+
+class SurveyError(UWStereoError, ValueError):
+    """A survey folder, or its survey.json, that cannot be used as it is."""
+
+
+@dataclass(frozen=True)
+class PairTask:
+    """One pair's work: its images, where its outputs go (``out``/pairs/<set>/<stem>.*), the rig (as
+    its JSON text, so the task travels to any worker) and the settings."""
+
+    set: str
+    pair: str
+    stem: str
+    left: str
+    right: str
+    rig_json: str
+    range_m: tuple
+    step_px: int
+    detections: tuple = ()  # the pair's detections, as measurement.detections.Detection values
+    refine: str = "match"
+    detector_sigma_px: float = 1.0
+
+
+@dataclass(frozen=True)
+class Survey:
+    """What survey.json says, paths resolved against the survey folder."""
+
+    folder: Path
+    name: str
+    rig: StereoRig
+    sets: dict  # name -> folder
+    range_m: tuple
+    step_px: int = 4
+    detections: Path | None = None
+    refine: str = "match"
+    detector_sigma_px: float = 1.0
+    quality: QualityRules = field(default_factory=QualityRules)
+
+    def tasks(self) -> list[PairTask]:
+        """Every pair of every set, in set then pair order (the order of the outputs' tables)."""
+        from ..measurement.detections import read_detections
+        from ..project.seeds import locate
+
+        by_pair = {}
+        if self.detections is not None:
+            located = locate(read_detections(self.detections), self.sets)
+            by_pair = {key: tuple(sides["left"] + sides["right"]) for key, sides in located.items()}
+        rig_json = json.dumps(self.rig.to_dict(), sort_keys=True)
+        out = []
+        for name, folder in self.sets.items():
+            s = read_stereo_set(folder)
+            if tuple(s.image_size) != tuple(self.rig.left.image_size):
+                raise SurveyError(f"set {name}: the images are {s.image_size[0]}x{s.image_size[1]} px, the "
+                                  f"calibration is for {self.rig.left.image_size[0]}x{self.rig.left.image_size[1]} px")
+            for pair, stem, left, right in zip(s.names, output_stems(s), s.left_paths, s.right_paths):
+                out.append(PairTask(name, pair, stem, str(left), str(right), rig_json, self.range_m, self.step_px,
+                                    by_pair.get((name, pair), ()), self.refine, self.detector_sigma_px))
+        return out
+
+    def fingerprint(self) -> str:
+        """A digest of everything the outputs depend on (a rerun continues only the same survey)."""
+        settings = {"rig": self.rig.to_dict(), "sets": {k: str(v.resolve()) for k, v in self.sets.items()},
+                    "range_m": list(self.range_m), "step_px": self.step_px, "refine": self.refine,
+                    "detector_sigma_px": self.detector_sigma_px,
+                    "detections": hashlib.sha1(self.detections.read_bytes()).hexdigest() if self.detections else None}
+        return hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()
+
+
+def load_survey(folder) -> Survey:
+    """Read and check ``folder``/survey.json; a SurveyError says what is missing or wrong."""
+    folder = Path(folder)
+    path = folder / SURVEY_FILE
+    if not path.is_file():
+        raise SurveyError(f"{folder}: not a uw-stereo survey (no {SURVEY_FILE} in it)")
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError) as e:
+        raise SurveyError(f"{path}: cannot read it ({e})") from None
+    if not isinstance(d, dict):
+        raise SurveyError(f"{path}: expected an object with the survey's settings")
+    if d.get("kind", SURVEY_KIND) != SURVEY_KIND or d.get("schema_version", SURVEY_SCHEMA) != SURVEY_SCHEMA:
+        raise SurveyError(f"{path}: a {d.get('kind')!r} file of schema {d.get('schema_version')!r}, not a uw-stereo "
+                          f"survey ({SURVEY_KIND!r}, schema {SURVEY_SCHEMA})")
+    known = {"kind", "schema_version", "name", "rig", "sets", "range_m", "step_px", "detections", "quality"}
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise SurveyError(f"{path}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+    rig_name, sets = d.get("rig"), d.get("sets")
+    if not isinstance(rig_name, str) or not rig_name:
+        raise SurveyError(f"{path}: 'rig' must name the calibration's rig JSON file, got {rig_name!r}")
+    if not isinstance(sets, list) or not sets or not all(isinstance(s, str) and s for s in sets):
+        raise SurveyError(f"{path}: 'sets' must be a list of stereo-set folder names, got {sets!r}")
+    if len(set(sets)) != len(sets):
+        raise SurveyError(f"{path}: 'sets' names a folder twice")
+    rig = StereoRig.load_json(folder / rig_name)
+    where = f"{path}: range_m"
+    rng = d.get("range_m")
+    if not isinstance(rng, list) or len(rng) != 2:
+        raise SurveyError(f"{where}: expected [near, far] in metres, got {rng!r}")
+    near, far = (finite_number(v, where, SurveyError) for v in rng)
+    if not 0 < near < far:
+        raise SurveyError(f"{where}: expected 0 < near < far (m), got {near:g}, {far:g}")
+    step = d.get("step_px", 4)
+    if isinstance(step, bool) or not isinstance(step, int) or not 1 <= step <= 64:
+        raise SurveyError(f"{path}: step_px must be a whole number of pixels from 1 to 64, got {step!r}")
+    det = d.get("detections")
+    det_file, refine, sigma = None, "match", 1.0
+    if det is not None:
+        if not isinstance(det, dict) or not isinstance(det.get("file"), str):
+            raise SurveyError(f"{path}: detections must be {{\"file\": ..., \"refine\": match|corner|none, "
+                              f"\"detector_sigma_px\": ...}}, got {det!r}")
+        det_file, refine = folder / det["file"], det.get("refine", "match")
+        sigma = finite_number(det.get("detector_sigma_px", 1.0), f"{path}: detections: detector_sigma_px", SurveyError)
+        if refine not in ("match", "corner", "none") or not sigma > 0:
+            raise SurveyError(f"{path}: detections: refine must be match, corner or none and detector_sigma_px > 0, "
+                              f"got {refine!r}, {sigma!r}")
+        if not det_file.is_file():
+            raise SurveyError(f"{path}: detections: {det_file} does not exist")
+    quality = d.get("quality", {})
+    names = [f.name for f in fields(QualityRules)]
+    if not isinstance(quality, dict) or any(k not in names for k in quality):
+        raise SurveyError(f"{path}: quality must be {{rule: threshold}} with rules from {', '.join(names)}")
+    try:
+        rules = QualityRules(**quality)
+    except UWStereoError as e:
+        raise SurveyError(f"{path}: {e}") from None
+    survey = Survey(folder=folder, name=str(d.get("name") or folder.name), rig=rig,
+                    sets={name: folder / name for name in sets}, range_m=(near, far), step_px=step,
+                    detections=det_file, refine=refine, detector_sigma_px=sigma, quality=rules)
+    return survey

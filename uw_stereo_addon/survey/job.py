@@ -1,0 +1,139 @@
+"""The survey job: every pair's work (survey.pairs.process_pair) as a task on a Dask cluster, then
+the survey's tables. A local cluster of one single-threaded worker process per core by default;
+``scheduler`` sends the same tasks to a running Dask scheduler (a cluster on SLURM or PBS through
+dask-jobqueue, docs/surveys.md), whose workers must see the survey folder and ``out`` at the same
+paths (shared storage).
+
+Resumable: ``out``/survey_manifest.json names the survey (its fingerprint: calibration, sets,
+settings); a pair whose summary JSON exists is finished and skipped on a rerun, so a job killed at
+any moment loses nothing it finished. ``out`` then holds measurements.csv (every measurement, in
+set and pair order: the field dataset), pairs.csv (a line per pair) and summary.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..io.files import OutputExistsError, atomic_write_text, prepare_output_folder
+from ..io.tables import write_table
+from ..measurement.dataset import Record, write_dataset
+from .folder import Survey, SurveyError
+from .pairs import is_done, pair_outputs, process_pair
+
+MANIFEST = "survey_manifest.json"
+WORKER_MEMORY = "2GiB"  # per worker: one pair's images, maps and surface (800x600: ~0.3 GB; 4000x3000: ~1.5 GB)
+
+
+def run_survey(survey: Survey, out, *, scheduler: str | None = None, workers: int | None = None,
+               overwrite: bool = False, progress=print) -> dict:
+    """Run every unfinished pair of ``survey`` into ``out`` and write its tables; returns
+    {"pairs", "done_before", "failed", "seconds", "measurements"}. ``progress(str)`` hears each
+    finished pair with the count, the rate and the time left."""
+    out = Path(out)
+    tasks = survey.tasks()  # every input checked before any work (sets, sizes, detections)
+    if not tasks:
+        raise SurveyError(f"{survey.folder}: the survey's sets hold no pairs")
+    _claim(out, survey, overwrite)
+    todo = [t for t in tasks if not is_done(out, t)]
+    progress(f"survey {survey.name}: {len(tasks)} pairs, {len(tasks) - len(todo)} finished before, "
+             f"{len(todo)} to do")
+    t0 = time.perf_counter()
+    if todo:
+        _run_tasks(todo, out, scheduler, workers, progress, t0)
+    summaries = [json.loads(pair_outputs(out, t)[1].read_text(encoding="utf-8")) for t in tasks]
+    result = _tables(survey, out, summaries)
+    result.update(pairs=len(tasks), done_before=len(tasks) - len(todo), seconds=time.perf_counter() - t0)
+    return result
+
+
+def _claim(out: Path, survey: Survey, overwrite: bool) -> None:
+    """``out`` for this survey: new or empty, or this survey's earlier (maybe unfinished) output,
+    or with ``overwrite`` another survey's output, cleared."""
+    import shutil
+
+    manifest = {"kind": "uw_stereo.survey_output", "survey": survey.fingerprint()}
+    if out.is_dir() and any(out.iterdir()):
+        try:
+            earlier = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            raise OutputExistsError(f"{out}: already exists and is not a survey's output folder; choose a new or "
+                                    f"empty folder (nothing in it is replaced)") from None
+        if earlier.get("survey") == manifest["survey"]:
+            return  # the same survey: go on where it stopped
+        if not overwrite:
+            raise OutputExistsError(f"{out}: already exists with the outputs of another survey (or of other "
+                                    f"settings); choose another folder or allow overwriting")
+        shutil.rmtree(out)
+    prepare_output_folder(out)
+    atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=1) + "\n", overwrite=True)
+
+
+def _run_tasks(todo, out: Path, scheduler, workers, progress, t0: float) -> None:
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit=WORKER_MEMORY,
+                               dashboard_address=None, silence_logs=40)
+    elif workers is not None:
+        raise SurveyError("--workers is for the local cluster; a scheduler's cluster has its own workers")
+    try:
+        client = Client(cluster if cluster is not None else scheduler, timeout="30s")
+    except OSError as e:
+        if cluster is not None:
+            cluster.close()
+        raise SurveyError(f"cannot reach the Dask scheduler {scheduler} ({e})") from None
+    futures = []
+    try:
+        futures = client.map(process_pair, todo, out=str(out), pure=False, key=[f"pair-{t.set}-{t.stem}" for t in todo])
+        for done, future in enumerate(as_completed(futures), start=1):
+            summary = future.result()
+            rate = done / max(time.perf_counter() - t0, 1e-9)
+            left = (len(todo) - done) / rate
+            note = f": {summary['error']}" if "error" in summary else ""
+            progress(f"pair {done}/{len(todo)} {summary['set']}/{summary['pair']}{note}; {rate:.2f} pairs/s, "
+                     f"{_duration(left)} left")
+    except BaseException:
+        client.cancel(futures)  # Ctrl-C, SIGTERM, a lost scheduler: the finished pairs stay finished
+        raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    m, s = divmod(round(seconds), 60)
+    return f"{m // 60} h {m % 60:02d} min" if m >= 60 else f"{m} min {s:02d} s"
+
+
+def _tables(survey: Survey, out: Path, summaries: list[dict]) -> dict:
+    """measurements.csv, pairs.csv and summary.md of the finished pairs."""
+    measured = [Record(**{k: (np.nan if v is None else v) for k, v in m.items()})
+                for s in summaries for m in s.get("measurements", [])]
+    write_dataset(out / "measurements.csv", measured, survey.quality, overwrite=True)
+    failed = [s for s in summaries if "error" in s]
+    columns = {"set": [s["set"] for s in summaries], "pair": [s["pair"] for s in summaries],
+               "points": [s.get("points", 0) for s in summaries], "triangles": [s.get("triangles", 0) for s in summaries],
+               "near_m": [s.get("near_m", np.nan) for s in summaries], "far_m": [s.get("far_m", np.nan) for s in summaries],
+               "gap_median_mm": [s.get("gap_median_mm", np.nan) for s in summaries],
+               "measurements": [len(s.get("measurements", [])) for s in summaries],
+               "error": [s.get("error", "") for s in summaries]}
+    write_table(out / "pairs.csv", {k: np.array(v, dtype=object) for k, v in columns.items()}, overwrite=True)
+    lines = [f"# survey {survey.name}", "",
+             f"{len(summaries)} pairs in {len(survey.sets)} set(s), {len(failed)} failed; "
+             f"{sum(s.get('points', 0) for s in summaries)} surface points; {len(measured)} measurements "
+             f"({sum(bool(survey.quality.failures(r)) for r in measured)} fail the quality rules)"]
+    lines += [f"- failed: {s['set']}/{s['pair']}: {s['error']}" for s in failed]
+    atomic_write_text(out / "summary.md", "\n".join(lines) + "\n", overwrite=True)
+    return {"failed": len(failed), "measurements": len(measured)}
+
