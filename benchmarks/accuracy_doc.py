@@ -46,6 +46,13 @@ SECTIONS = {
          "reprojection error, per-point covariance), against OpenCV's linear pinhole triangulation "
          "(`cv2.triangulatePoints`, wrong underwater) of the same pairs in the same run; then the "
          "standardised error of the refined points on pixels with noise.")),
+    "survey_throughput": (
+        "Surveys on Dask: throughput",
+        ("A survey of the sample's 10 rendered 800x600 pairs linked under new names (the same work per pair "
+         "as a real survey: this measures throughput, not accuracy), run by `run_survey` on a local "
+         "dask.distributed cluster of 1 and of 2 single-threaded worker processes, in the same run; the peak "
+         "memory of a worker process; and one pair's survey work against a bare cv2 SGBM of the same rectified "
+         "pair.")),
     "render_oracle": (
         "Render-and-detect oracle",
         ("A 9x6 chessboard (40 mm squares) rendered by Cycles through each example housing at 1-2.5 m, "
