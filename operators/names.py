@@ -54,6 +54,7 @@ SURVEY_TEXT = "UW Stereo Survey.md"  # the last survey's summary (survey_ops)
 # ---- measurements and reconstructions
 MEASUREMENTS = "UW Measurements"  # the collection of the measurements' polylines
 RECONSTRUCTION = "UW Reconstruction"  # the collection of the surfaces and models
+SURVEY = "UW Survey"  # the collection of a loaded survey's surfaces, one child collection per pair
 POINTS = "UW Points"  # the main job's clicked points, one mesh (scripts/uw_job.py)
 
 
@@ -81,6 +82,11 @@ def plan_label(index: int) -> str:
 def surface(set_label: str, pair_name: str) -> str:
     """The mesh object of a pair's dense surface (the operator and the main job give the same name)."""
     return f"UW Surface {set_label} {Path(pair_name).stem}"
+
+
+def survey_surface(set_label: str, pair_name: str) -> str:
+    """The mesh object of a loaded survey pair's surface."""
+    return f"UW Survey {set_label} {Path(pair_name).stem}"
 
 
 def model(label: str) -> str:

@@ -39,6 +39,13 @@ class UWSTEREO_PG_measurement(bpy.types.PropertyGroup):
     warnings: bpy.props.StringProperty(description="What the refinement warned of when it was made")
 
 
+def _show_survey_pair(settings, context):
+    """Choosing a loaded survey pair shows its surface alone."""
+    from .survey_ops import show_survey_pair
+
+    show_survey_pair(settings, context)
+
+
 def _show_active_pair(settings, context):
     """Choosing a pair shows its dense surface, where it has one, and hides the others'."""
     from .reconstruct_ops import show_active_pair
@@ -218,6 +225,11 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
                                                      "on where it stopped)")
     survey_workers: bpy.props.IntProperty(name="Workers", default=0, min=0, max=256,
                                           description="Worker processes of the local cluster (0: one per core)")
+    survey_preview_points: bpy.props.IntProperty(name="Preview Vertices", default=20000, min=100, max=10_000_000,
+                                                 description="Each loaded pair's surface decimated to at most this "
+                                                             "many vertices (Full Resolution loads one whole)")
+    survey_pairs: bpy.props.CollectionProperty(type=UWSTEREO_PG_pair)  # name: its object; left: its PLY file
+    survey_active: bpy.props.IntProperty(default=0, min=0, update=_show_survey_pair)
     survey_scheduler: bpy.props.StringProperty(name="Scheduler",
                                                description="A running Dask scheduler's address, e.g. "
                                                            "tcp://10.0.0.5:8786 (empty: a local cluster)")

@@ -30,10 +30,11 @@ def _output(s, relative: Path) -> Path:
     return (Path(bpy.path.abspath(s.reconstruct_dir)) / relative).resolve()
 
 
-def add_surface(scene, name: str, path: Path, vertices, faces):
+def add_surface(scene, name: str, path: Path, vertices, faces, *, parent_name: str = RECONSTRUCTION):
     """The surface as the mesh object ``name`` in the left camera's frame, in a collection of its
-    own (also ``name``) inside RECONSTRUCTION, and the only surface shown (:func:`show_surface`). An
-    object of that name, the same pair's older surface, is replaced."""
+    own (also ``name``) inside ``parent_name`` (RECONSTRUCTION; a survey's: SURVEY), and the only
+    surface of that parent shown (:func:`show_surface`). An object of that name, the same pair's
+    older surface, is replaced."""
     old = bpy.data.objects.get(name)
     if old is not None:
         old_mesh = old.data
@@ -43,9 +44,9 @@ def add_surface(scene, name: str, path: Path, vertices, faces):
     mesh = new_mesh(name, vertices, faces)
     mesh.validate()
     obj = bpy.data.objects.new(name, mesh)
-    parent = bpy.data.collections.get(RECONSTRUCTION)
+    parent = bpy.data.collections.get(parent_name)
     if parent is None:
-        parent = bpy.data.collections.new(RECONSTRUCTION)
+        parent = bpy.data.collections.new(parent_name)
         scene.collection.children.link(parent)
     coll = parent.children.get(name)
     if coll is None:
@@ -57,7 +58,7 @@ def add_surface(scene, name: str, path: Path, vertices, faces):
         obj.parent = frame
         obj.matrix_parent_inverse = Matrix.Identity(4)
     obj["uw_stereo_surface"] = str(path)
-    show_surface(scene, name)
+    show_surface(scene, name, parent_name=parent_name)
     return obj
 
 
@@ -72,11 +73,11 @@ def _layer_collection(layer, name: str):
     return None
 
 
-def show_surface(scene, name: str) -> bool:
-    """Show the surface collection ``name`` and hide the other surfaces' (each pair's surface lies in
-    its own left camera frame: shown together they would sit on top of each other). False when
-    there is no surface of that name (nothing changes)."""
-    parent = bpy.data.collections.get(RECONSTRUCTION)
+def show_surface(scene, name: str, *, parent_name: str = RECONSTRUCTION) -> bool:
+    """Show the surface collection ``name`` and hide the other surfaces' of its parent (each pair's
+    surface lies in its own left camera frame: shown together they would sit on top of each other).
+    False when there is no surface of that name (nothing changes)."""
+    parent = bpy.data.collections.get(parent_name)
     if parent is None or parent.children.get(name) is None:
         return False
     for view_layer in scene.view_layers:

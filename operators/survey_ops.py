@@ -1,16 +1,42 @@
-"""The survey operator: every pair of a survey folder (survey.json) through
+"""The survey operators: every pair of a survey folder (survey.json) through
 ``python -m uw_stereo_addon survey`` on a Dask cluster (:class:`cli_job.CliJobOperator`: the pairs
-done, the rate and the time left in the header, Esc cancels; a rerun goes on where it stopped).
-On success the survey's summary is kept in the text "UW Stereo Survey.md"."""
+done, the rate and the time left in the header, Esc cancels; a rerun goes on where it stopped; the
+summary kept in the text "UW Stereo Survey.md"); loading a survey's surfaces without freezing
+Blender (a pair per timer tick, each decimated for viewing, one collection "UW Survey" with a child
+per pair, only the chosen pair shown); and the chosen pair's surface at full resolution."""
 
+import csv
 from pathlib import Path
 
 import bpy
 
+from ..uw_stereo_addon import UWStereoError
+from ..uw_stereo_addon.io.ply import read_ply
+from ..uw_stereo_addon.reconstruction.decimation import decimate
 from .cli_job import CliJobOperator, redo_note
 from .errors import reports_errors
-from .names import SURVEY_TEXT
+from .names import SURVEY, SURVEY_TEXT, survey_surface
+from .reconstruct_ops import add_surface, show_surface
 from .texts import write_text
+
+
+def survey_pairs(out: Path) -> list[dict]:
+    """The rows of a survey output's pairs.csv (set, pair, points, ...), in order."""
+    path = out / "pairs.csv"
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise UWStereoError(f"{out}: not a finished survey output (no readable pairs.csv: {e})") from None
+    if not rows or not {"set", "pair", "points"} <= set(rows[0]):
+        raise UWStereoError(f"{path}: not a survey's pairs table (set, pair, points)")
+    return rows
+
+
+def show_survey_pair(settings, context) -> None:
+    """The survey list's update: show the chosen pair's surface alone."""
+    if 0 <= settings.survey_active < len(settings.survey_pairs):
+        show_surface(context.scene, settings.survey_pairs[settings.survey_active].name, parent_name=SURVEY)
 
 
 class UWSTEREO_OT_survey(CliJobOperator, bpy.types.Operator):
@@ -49,4 +75,106 @@ class UWSTEREO_OT_survey(CliJobOperator, bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (UWSTEREO_OT_survey,)
+class UWSTEREO_OT_load_survey(bpy.types.Operator):
+    """Load a survey output's surfaces, each decimated for viewing (one pair per moment: Blender stays responsive; Esc stops, keeping what is loaded)"""
+
+    bl_idname = "uw_stereo.load_survey"
+    bl_label = "Load Survey"
+    bl_options = {'REGISTER', 'UNDO'}  # noqa: RUF012 (Blender's own class attribute, read at registration)
+
+    _timer = None
+    _todo = None
+
+    @classmethod
+    def poll(cls, context):
+        return bool(context.scene.uw_stereo.survey_out)
+
+    @reports_errors
+    def execute(self, context):
+        s = context.scene.uw_stereo
+        out = Path(bpy.path.abspath(s.survey_out))
+        self._todo = [r for r in survey_pairs(out) if int(r["points"] or 0) > 0]
+        self._out, self._loaded = out, 0
+        s.survey_pairs.clear()
+        if bpy.app.background:  # headless: all at once
+            while self._todo:
+                self._load_next(context)
+            return self._finish(context)
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.01, window=context.window)
+        wm.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    @reports_errors
+    def modal(self, context, event):
+        if event.type == 'ESC':
+            self._stop(context)
+            self.report({'WARNING'}, f"Stopped: {self._loaded} pair(s) loaded")
+            return self._finish(context)
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        try:
+            self._load_next(context)
+        except BaseException:  # reported by reports_errors; the timer and the header go first
+            self._stop(context)
+            raise
+        if context.area:
+            context.area.header_text_set(f"UW Stereo: loading the survey, {self._loaded} pair(s), "
+                                         f"{len(self._todo)} to go (Esc stops)")
+        if self._todo:
+            return {'RUNNING_MODAL'}
+        self._stop(context)
+        return self._finish(context)
+
+    def _load_next(self, context):
+        s = context.scene.uw_stereo
+        row = self._todo.pop(0)
+        path = self._out / "pairs" / row["set"] / (Path(row["pair"]).stem + ".ply")
+        vertices, faces = read_ply(path)
+        light = decimate(vertices, faces, s.survey_preview_points)
+        name = survey_surface(row["set"], row["pair"])
+        obj = add_surface(context.scene, name, path, light.points, light.faces, parent_name=SURVEY)
+        obj["uw_stereo_decimation_error_mm"] = light.max_error_m * 1e3
+        item = s.survey_pairs.add()
+        item.name, item.left = name, str(path)
+        self._loaded += 1
+
+    def _stop(self, context):
+        context.window_manager.event_timer_remove(self._timer)
+        if context.area:
+            context.area.header_text_set(None)
+
+    def _finish(self, context):
+        s = context.scene.uw_stereo
+        if len(s.survey_pairs):
+            s.survey_active = 0
+            show_survey_pair(s, context)
+        self.report({'INFO'}, f"Loaded {self._loaded} pair surface(s), each at most {s.survey_preview_points} "
+                              f"vertices; Full Resolution loads the chosen one whole")
+        return {'FINISHED'}
+
+
+class UWSTEREO_OT_survey_full_surface(bpy.types.Operator):
+    """Replace the chosen survey pair's decimated surface by the whole one from its PLY file"""
+
+    bl_idname = "uw_stereo.survey_full_surface"
+    bl_label = "Full Resolution"
+    bl_options = {'REGISTER', 'UNDO'}  # noqa: RUF012 (Blender's own class attribute, read at registration)
+
+    @classmethod
+    def poll(cls, context):
+        s = context.scene.uw_stereo
+        return 0 <= s.survey_active < len(s.survey_pairs)
+
+    @reports_errors
+    def execute(self, context):
+        s = context.scene.uw_stereo
+        item = s.survey_pairs[s.survey_active]
+        vertices, faces = read_ply(item.left)
+        obj = add_surface(context.scene, item.name, Path(item.left), vertices, faces, parent_name=SURVEY)
+        obj["uw_stereo_decimation_error_mm"] = 0.0
+        self.report({'INFO'}, f"{item.name}: {len(vertices)} vertices, {len(faces)} triangles")
+        return {'FINISHED'}
+
+
+classes = (UWSTEREO_OT_survey, UWSTEREO_OT_load_survey, UWSTEREO_OT_survey_full_surface)

@@ -29,6 +29,12 @@ class UWSTEREO_PT_survey(SidebarPanel, bpy.types.Panel):
             layout.label(text="Choose a survey folder (survey.json)", icon='INFO')
         if SURVEY_TEXT in bpy.data.texts:
             layout.label(text=f"Last summary: text '{SURVEY_TEXT}'", icon='TEXT')
+        row = layout.row(align=True)
+        row.prop(s, "survey_preview_points")
+        row.operator("uw_stereo.load_survey", icon='IMPORT')
+        if len(s.survey_pairs):
+            layout.template_list("UI_UL_list", "uw_survey_pairs", s, "survey_pairs", s, "survey_active", rows=4)
+            layout.operator("uw_stereo.survey_full_surface", icon='MESH_DATA')
 
 
 classes = (UWSTEREO_PT_survey,)

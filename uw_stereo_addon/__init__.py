@@ -17,6 +17,7 @@
 - planning: :class:`RigDesign` (a planned rig), :class:`Grid`, :func:`predict_volume` (precision over
   the working volume), :func:`length_sigma`, :func:`pinhole_absorbed_rig`, :func:`write_prediction`;
 - projects: :func:`load_project`, :func:`read_clicks`, :func:`refine_clicks`, :func:`run_project`;
+- surveys: :func:`load_survey`, :func:`run_survey` (every pair on a Dask cluster, resumable);
 - every error class, all derived from :class:`UWStereoError`.
 
 Units and frames (docs/conventions.md): metres and radians in the whole core API (millimetres and
@@ -53,6 +54,8 @@ from .project.clicks import read_clicks, refine_clicks
 from .project.config import ProjectError, load_project
 from .project.job import run_project
 from .project.seeds import clicked_from_detections
+from .survey.folder import SurveyError, load_survey
+from .survey.job import run_survey
 from .reconstruction.dense import ReconstructionError, reconstruct_pair
 from .reconstruction.sfm import SfmError
 from .reconstruction.triangulation import triangulate
@@ -73,12 +76,13 @@ __all__ = [
     "QualityRules", "Record", "read_dataset", "write_dataset", "write_fish_table", "read_detections",
     "clicked_from_detections",
     "load_project", "read_clicks", "refine_clicks", "run_project",
+    "load_survey", "run_survey",
     # planning
     "Grid", "RigDesign", "length_sigma", "pinhole_absorbed_rig", "predict_volume", "write_prediction",
     # errors
     "CalibrationError", "CameraModelError", "CorrectionError", "DatasetError", "DesignError", "DetectionError",
     "HousingGeometryError", "ImageSetError",
     "MeasurementError", "OutputExistsError", "OutputFolderError", "PlyError", "ProjectError", "ReconstructionError",
-    "RigFileError", "SfmError", "ShapeError", "TableError", "TargetSpecError", "UWStereoError", "ValueRangeError",
+    "RigFileError", "SfmError", "ShapeError", "SurveyError", "TableError", "TargetSpecError", "UWStereoError", "ValueRangeError",
     "VideoError",
 ]

@@ -130,7 +130,7 @@ def test_the_survey_operator_runs_the_survey(addon, tmp_path):
     (folder / "bar").symlink_to(SAMPLE / "bar")
     StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"]).save_json(folder / "rig.json")
     (folder / "survey.json").write_text(json.dumps({"kind": "uw_stereo.survey", "rig": "rig.json", "sets": ["bar"],
-                                                    "range_m": [1.5, 3.5], "step_px": 8}))
+                                                    "range_m": [1.5, 3.5], "step_px": 4}))
     s = bpy.context.scene.uw_stereo
     s.survey_folder, s.survey_out, s.survey_workers = str(tmp_path / "nothing"), str(tmp_path / "out"), 1
     with pytest.raises(RuntimeError, match="not a uw-stereo survey"):
@@ -139,3 +139,17 @@ def test_the_survey_operator_runs_the_survey(addon, tmp_path):
     assert bpy.ops.uw_stereo.survey() == {'FINISHED'}
     text = bpy.data.texts[extension("names").SURVEY_TEXT].as_string()
     assert "6 pairs in 1 set(s), 0 failed" in text and len(list((tmp_path / "out" / "pairs" / "bar").glob("*.ply"))) == 6
+    # its surfaces load decimated, one shown, the chosen one whole on demand
+    s.survey_preview_points = 100
+    assert bpy.ops.uw_stereo.load_survey() == {'FINISHED'}
+    assert len(s.survey_pairs) == 6
+    names_ = extension("names")
+    shown = [c.name for c in bpy.data.collections[names_.SURVEY].children if not c.hide_render]
+    assert shown == [s.survey_pairs[0].name]
+    for item in s.survey_pairs:
+        assert 3 <= len(bpy.data.objects[item.name].data.vertices) <= 100
+    s.survey_active = 2
+    assert [c.name for c in bpy.data.collections[names_.SURVEY].children if not c.hide_render] == [s.survey_pairs[2].name]
+    assert bpy.ops.uw_stereo.survey_full_surface() == {'FINISHED'}
+    full = core("io.ply").read_ply(s.survey_pairs[2].left)[0]
+    assert len(bpy.data.objects[s.survey_pairs[2].name].data.vertices) == len(full) > 100
