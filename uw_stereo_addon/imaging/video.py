@@ -1,10 +1,11 @@
 """Stereo video: frame pairs from two video files, with a frame offset for synchronisation.
 
 :func:`flash_offset` finds the offset automatically from a flash (or any sudden brightening) that
-both cameras saw: the frame with the largest rise of mean brightness in each video.
-:func:`extract_pairs` writes every ``step``-th left frame k and right frame k + offset as PNGs into
-``out/left`` and ``out/right`` (names ``frame_000123.png`` after the LEFT frame number), which is a
-stereo set for imagesets.read_stereo_set.
+both cameras saw: the frame with the largest rise of mean brightness in each video; imaging.audio
+finds it from the two sound tracks instead, with the clocks' drift (:func:`audio_frame_map`).
+:func:`extract_pairs` writes every ``step``-th left frame k and right frame k + offset (or
+``frame_map(k)``: drift-corrected) as PNGs into ``out/left`` and ``out/right`` (names
+``frame_000123.png`` after the LEFT frame number), which is a stereo set for imagesets.read_stereo_set.
 """
 
 from __future__ import annotations
@@ -38,6 +39,52 @@ def frame_count(path) -> int:
         return int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
     finally:
         cap.release()
+
+
+def frame_rate(path) -> float:
+    """Frames per second of a video, as its container states it."""
+    import cv2
+
+    cap = _open(path)
+    try:
+        fps = float(cap.get(cv2.CAP_PROP_FPS))
+    finally:
+        cap.release()
+    if not fps > 0:
+        raise VideoError(f"{path}: the video states no frame rate")
+    return fps
+
+
+def audio_frame_map(left_video, right_video, offset_s: float, drift_ppm: float = 0.0):
+    """The frame map for :func:`extract_pairs` from a sound offset (s) and drift (ppm) of the right
+    recording relative to the left one (imaging.audio.audio_drift): right frame of left frame k
+    = round((k / fps_left * (1 + drift) + offset) * fps_right)."""
+    from .audio import right_frames
+
+    fps_left, fps_right = frame_rate(left_video), frame_rate(right_video)
+    return lambda k: int(right_frames([k], fps_left, fps_right, offset_s, drift_ppm)[0])
+
+
+class _Reader:
+    """Frames of a video by increasing number, decoded in order (grab to skip), the last one kept
+    (a drift-corrected map may pair two left frames with one right frame)."""
+
+    def __init__(self, cap):
+        self.cap, self.next, self.last = cap, 0, None
+
+    def frame(self, j):
+        if self.last is not None and j == self.next - 1:
+            return self.last
+        if j < self.next:
+            raise VideoError(f"frame {j}: the frame map goes backwards (frame {self.next - 1} read already)")
+        while self.next < j:
+            if not self.cap.grab():
+                return None
+            self.next += 1
+        ok, image = self.cap.read()
+        self.next += 1
+        self.last = image if ok else None
+        return self.last
 
 
 def brightness(path, max_frames: int = 3000) -> np.ndarray:
@@ -76,9 +123,12 @@ def flash_offset(left_video, right_video, *, max_frames: int = 3000) -> int:
 
 
 def extract_pairs(left_video, right_video, out, *, offset: int = 0, step: int = 1, start: int = 0,
-                  max_pairs: int | None = None, overwrite: bool = False, progress=None) -> list[str]:
+                  max_pairs: int | None = None, overwrite: bool = False, progress=None,
+                  frame_map=None) -> list[str]:
     """Write frame pairs (left k, right k + ``offset``) for k = start, start + step, ... as PNGs
-    into ``out``/left and ``out``/right; returns the names written."""
+    into ``out``/left and ``out``/right; returns the names written. ``frame_map`` (a function of k
+    giving the right frame number, non-decreasing: :func:`audio_frame_map`) replaces the constant
+    offset, e.g. to follow the drift of the cameras' clocks."""
     import cv2
 
     if step < 1:
@@ -86,43 +136,40 @@ def extract_pairs(left_video, right_video, out, *, offset: int = 0, step: int = 
     if max_pairs is not None and max_pairs < 1:
         raise VideoError(f"max_pairs: expected 1 or more pairs (or none: every pair), got {max_pairs}")
     n_left, n_right = frame_count(left_video), frame_count(right_video)
-    first = max(start, -offset)
-    last = min(n_left, n_right - offset)
-    if last <= first:
-        raise VideoError(f"offset {offset:+d}: no frame pairs (left {n_left} frames, right {n_right} frames)")
+    if frame_map is None:
+        def frame_map(k):
+            return k + offset
+    # every step-th frame from the first left frame that has a partner
+    first = next((k for k in range(max(start, 0), n_left) if 0 <= frame_map(k) < n_right), n_left)
+    wanted = [k for k in range(first, n_left, step) if 0 <= frame_map(k) < n_right]
+    if not wanted:
+        what = f"offset {offset:+d}" if offset else "the frame map"
+        raise VideoError(f"{what}: no frame pairs (left {n_left} frames, right {n_right} frames)")
+    if max_pairs is not None:
+        wanted = wanted[:max_pairs]
     out = Path(out)
     for side in ("left", "right"):
         prepare_output_folder(out / side)
     caps = [_open(left_video), _open(right_video)]
+    # frames skipped by decoding (grab), not by seeking: seeking is only approximate with many codecs
+    # and variable frame rates, and a pair must be the same moment
+    readers = [_Reader(cap) for cap in caps]
     names = []
     try:
-        # skipped by decoding (grab), not by seeking: seeking is only approximate with many codecs
-        # and variable frame rates, and a pair must be the same moment
-        for cap, k0 in zip(caps, (first, first + offset)):
-            for _ in range(k0):
-                if not cap.grab():
+        for k in wanted:
+            frames = [readers[0].frame(k), readers[1].frame(frame_map(k))]
+            if any(f is None for f in frames):
+                if not names:
                     raise VideoError("a video ended before the first frame pair")
-        k = first
-        wanted = range(first, last, step)
-        total = len(wanted) if max_pairs is None else min(len(wanted), max_pairs)
-        while k < last and len(names) < total:
-            if (k - first) % step != 0:
-                if not all(cap.grab() for cap in caps):
-                    break
-                k += 1
-                continue
-            frames = [cap.read() for cap in caps]
-            if not all(ok for ok, _ in frames):
-                break
+                break  # a video ended before its stated frame count
             name = f"frame_{k:06d}.png"
-            for side, (_, frame) in zip(("left", "right"), frames):
-                ok, data = cv2.imencode(".png", frame)
+            for side, frame in zip(("left", "right"), frames):
+                _, data = cv2.imencode(".png", frame)
                 with atomic_output_path(out / side / name, overwrite=overwrite) as tmp:
                     data.tofile(str(tmp))
             names.append(name)
             if progress is not None:
-                progress(len(names), total, name)
-            k += 1
+                progress(len(names), len(wanted), name)
     finally:
         for cap in caps:
             cap.release()
