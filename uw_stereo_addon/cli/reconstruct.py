@@ -27,8 +27,6 @@ def cmd_reconstruct(args) -> int:
 
 
 def cmd_sfm(args) -> int:
-    import numpy as np
-
     from ..geometry.rig import StereoRig
     from ..imaging.imagesets import open_stereo_set
     from ..io.files import check_output_folder, folder_transaction
@@ -45,7 +43,8 @@ def cmd_sfm(args) -> int:
         write_model(model, out)
     points, poses = Path(args.out) / "points.ply", Path(args.out) / "poses.json"
     print(f"{len(model.left_from_reference)} of {len(stereo_set)} pairs registered, {len(model.points)} points "
-          f"(COLMAP RMS {model.colmap_rms_px:.3f} px; ray gap median {np.median(model.gap_m) * 1e3:.2f} mm), "
+          f"(COLMAP RMS {model.colmap_rms_px:.3f} px in the rectified views; exact adjustment RMS "
+          f"{model.adjusted_rms_px:.3f} px in the original images), "
           f"reference pair {model.reference}; wrote {points} and {poses}")
     return 0
 

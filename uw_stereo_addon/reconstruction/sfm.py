@@ -29,6 +29,7 @@ from ..rectification.images import StereoMaps, write_image
 from .triangulation import triangulate
 
 MIN_PAIRS = 2
+MAX_ERROR_PX = 2.0  # a model point is kept when every observation of it reprojects this close (exact model)
 
 
 class SfmError(UWStereoError, ValueError):
@@ -40,15 +41,17 @@ class SfmModel:
     """``points`` (N, 3) m in the reference pair's left camera frame, ``grey`` (N,) uint8,
     ``left_from_reference`` {pair name: 4x4} for every registered pair (its left camera frame from
     the reference frame; the reference pair's is the identity), ``reference`` pair name,
-    ``colmap_rms_px`` COLMAP's reprojection RMS in the rectified images, ``gap_m`` (N,) the exact
-    rays' closest approach of each point."""
+    ``colmap_rms_px`` COLMAP's reprojection RMS in the rectified images, ``error_px`` (N,) each
+    point's largest reprojection error in the ORIGINAL images through the exact housings, and
+    ``adjusted_rms_px`` the exact adjustment's RMS (NaN without it)."""
 
     points: np.ndarray
     grey: np.ndarray
     left_from_reference: dict
     reference: str
     colmap_rms_px: float
-    gap_m: np.ndarray
+    error_px: np.ndarray
+    adjusted_rms_px: float = float("nan")
 
 
 def _rig_config(rectification, pycolmap):
@@ -66,10 +69,11 @@ def _rig_config(rectification, pycolmap):
 
 
 def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, work_dir=None,
-                    progress=None) -> SfmModel:
+                    progress=None, adjust_poses: bool = True) -> SfmModel:
     """The multi-pair model of ``stereo_set`` (ORIGINAL images of the calibrated cameras) for scenes
     within ``depth_range_m`` (the rectification's range). ``work_dir``: where the rectified images
-    and COLMAP's database go (default: a temporary folder, removed afterwards)."""
+    and COLMAP's database go (default: a temporary folder, removed afterwards). ``adjust_poses``:
+    refine COLMAP's poses and points exactly (the default; False: COLMAP's poses as they are)."""
     import pycolmap
 
     if len(stereo_set) < MIN_PAIRS:
@@ -112,7 +116,9 @@ def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, wor
         if not models:
             raise SfmError("COLMAP found no model: the pairs need texture and overlap with each other")
         rec = max(models.values(), key=lambda r: r.num_reg_images())
-        return _exact_model(rec, rectification, rectified)
+        if progress:
+            progress(f"COLMAP registered {rec.num_reg_images()} images; the exact adjustment")
+        return _exact_model(rec, rectification, rectified, adjust_poses)
     finally:
         pycolmap.logging.minloglevel = log_level
         if work_dir is None:
@@ -126,9 +132,11 @@ def _rect_from_world(image) -> np.ndarray:
     return M
 
 
-def _exact_model(rec, rectification, rectified: dict) -> SfmModel:
-    """Points seen in both images of a registered pair, triangulated exactly in that pair's left
-    camera frame and moved into the reference pair's."""
+def _exact_model(rec, rectification, rectified: dict, adjust_poses: bool = True) -> SfmModel:
+    """The model in the reference pair's left camera frame from COLMAP's registration: with
+    ``adjust_poses`` (the default) the poses of all pairs and the points refined together against
+    their ORIGINAL pixels through the exact housings (adjustment.adjust), else (COLMAP's poses) the
+    points seen in both images of a pair triangulated exactly in that pair and moved by its pose."""
     by_name = {im.name: im for im in rec.images.values() if im.has_pose}
     pairs = sorted(Path(n).stem for n in by_name if n.startswith("left/") and f"right/{Path(n).name}" in by_name)
     if len(pairs) < MIN_PAIRS:
@@ -140,42 +148,93 @@ def _exact_model(rec, rectification, rectified: dict) -> SfmModel:
     cam_from_rect[:3, :3], cam_from_rect[:3, 3] = vl.R.T, vl.centre_m
     rect_from_world = {stem: _rect_from_world(by_name[f"left/{stem}.png"]) for stem in pairs}
     reference = pairs[0]
-    world_from_ref = np.linalg.inv(cam_from_rect @ rect_from_world[reference])
+    ref_from_world = cam_from_rect @ rect_from_world[reference]
+    world_from_ref = np.linalg.inv(ref_from_world)
     left_from_reference = {stem: cam_from_rect @ rect_from_world[stem] @ world_from_ref for stem in pairs}
     ids = {stem: (by_name[f"left/{stem}.png"].image_id, by_name[f"right/{stem}.png"].image_id) for stem in pairs}
     side_of = {i: (stem, s) for stem, (li, ri) in ids.items() for s, i in (("left", li), ("right", ri))}
-    left_px, right_px, owner, grey = [], [], [], []
+    tracks = []  # per point: {(stem, side): rectified px}
     for p in rec.points3D.values():
         seen = {}
         for el in p.track.elements:
             if el.image_id in side_of:
-                stem, side = side_of[el.image_id]
-                seen.setdefault(stem, {})[side] = np.array(rec.images[el.image_id].points2D[el.point2D_idx].xy) - 0.5
-        both = [stem for stem, s in seen.items() if len(s) == 2]
+                seen[side_of[el.image_id]] = np.array(rec.images[el.image_id].points2D[el.point2D_idx].xy) - 0.5
+        if len(seen) >= 2:
+            tracks.append((seen, np.array(p.xyz)))
+    if not tracks:
+        raise SfmError("no scene point was seen in two of the registered images")
+    errors = [p.error for p in rec.points3D.values()]
+    colmap_rms = float(np.sqrt(np.mean(np.square(errors))))
+    if adjust_poses:
+        return _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_from_world, tracks,
+                               colmap_rms)
+    return _triangulated_model(rectification, rectified, pairs, left_from_reference, tracks, colmap_rms)
+
+
+def _grey_at(rectified: dict, side: str, stem: str, px) -> int:
+    image = rectified[(side, stem)]
+    x, y = np.clip(np.round(px).astype(int), 0, np.array(image.shape[::-1]) - 1)
+    return int(image[y, x])
+
+
+def _triangulated_model(rectification, rectified, pairs, left_from_reference, tracks, colmap_rms) -> SfmModel:
+    """COLMAP's poses; each point seen in both images of a pair triangulated exactly there."""
+    left_px, right_px, owner, grey = [], [], [], []
+    for seen, _ in tracks:
+        both = [stem for stem in pairs if (stem, "left") in seen and (stem, "right") in seen]
         if not both:
             continue
         stem = both[0]
-        left_px.append(seen[stem]["left"])
-        right_px.append(seen[stem]["right"])
+        left_px.append(seen[(stem, "left")])
+        right_px.append(seen[(stem, "right")])
         owner.append(stem)
-        x, y = np.clip(np.round(seen[stem]["left"]).astype(int), 0, np.array(rectified[("left", stem)].shape[::-1]) - 1)
-        grey.append(rectified[("left", stem)][y, x])
+        grey.append(_grey_at(rectified, "left", stem, seen[(stem, "left")]))
     if not owner:
         raise SfmError("no scene point was seen in both images of a pair")
-    ql = rectification.left.to_original(np.array(left_px))
-    qr = rectification.right.to_original(np.array(right_px))
-    tri = triangulate(rectification.rig, ql, qr)
-    owner = np.array(owner)
-    keep = tri.valid
+    tri = triangulate(rectification.rig, rectification.left.to_original(np.array(left_px)),
+                      rectification.right.to_original(np.array(right_px)))
+    owner, keep = np.array(owner), tri.valid
     X = np.full((len(owner), 3), np.nan)
     for stem in pairs:
         m = keep & (owner == stem)
         ref_from_left = np.linalg.inv(left_from_reference[stem])
         X[m] = tri.points[m] @ ref_from_left[:3, :3].T + ref_from_left[:3, 3]
-    errors = [p.error for p in rec.points3D.values()]
     return SfmModel(points=X[keep], grey=np.array(grey, np.uint8)[keep], left_from_reference=left_from_reference,
-                    reference=reference, colmap_rms_px=float(np.sqrt(np.mean(np.square(errors)))),
-                    gap_m=tri.gap[keep])
+                    reference=pairs[0], colmap_rms_px=colmap_rms, error_px=tri.reprojection_px[keep])
+
+
+def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_from_world, tracks,
+                    colmap_rms) -> SfmModel:
+    """All poses and points refined against their ORIGINAL pixels through the exact housings; the
+    points whose every observation reprojects within MAX_ERROR_PX are kept."""
+    from .adjustment import Observations, adjust
+
+    index = {stem: k for k, stem in enumerate(pairs)}
+    pair, right, point, rect_px, grey = [], [], [], [], []
+    for j, (seen, _) in enumerate(tracks):
+        for (stem, side), px in seen.items():
+            pair.append(index[stem])
+            right.append(side == "right")
+            point.append(j)
+            rect_px.append(px)
+        stem, side = next((k for k in seen if k[1] == "left"), next(iter(seen)))
+        grey.append(_grey_at(rectified, side, stem, seen[(stem, side)]))
+    right, rect_px = np.array(right), np.array(rect_px)
+    pixels = np.empty_like(rect_px)
+    pixels[~right] = rectification.left.to_original(rect_px[~right])
+    pixels[right] = rectification.right.to_original(rect_px[right])
+    points0 = np.array([xyz for _, xyz in tracks]) @ ref_from_world[:3, :3].T + ref_from_world[:3, 3]
+    obs = Observations(np.array(pair), right, np.array(point), pixels)
+    fit = adjust(rectification.rig, obs, np.array([left_from_reference[s] for s in pairs]), points0)
+    worst = np.zeros(len(tracks))
+    np.maximum.at(worst, obs.point, np.nan_to_num(fit.errors_px, nan=np.inf))
+    keep = worst < MAX_ERROR_PX
+    if not keep.any():
+        raise SfmError("the exact adjustment left no point within "
+                       f"{MAX_ERROR_PX:g} px of its pixels: the calibration does not fit these images")
+    return SfmModel(points=fit.points[keep], grey=np.array(grey, np.uint8)[keep],
+                    left_from_reference={s: fit.poses[k] for k, s in enumerate(pairs)}, reference=pairs[0],
+                    colmap_rms_px=colmap_rms, error_px=worst[keep], adjusted_rms_px=fit.rms_px)
 
 
 def prepare_model_folder(out, *, keep_colmap: bool = False, overwrite: bool = False) -> Path | None:
@@ -196,7 +255,8 @@ def prepare_model_folder(out, *, keep_colmap: bool = False, overwrite: bool = Fa
 def write_model(model: SfmModel, out, *, overwrite: bool = False) -> tuple[Path, Path]:
     """``out``/points.ply (the points, metres, the reference pair's left camera frame, with their grey)
     and ``out``/poses.json (schema 1, kind ``uw_stereo.sfm_poses``: the reference pair, each registered
-    pair's 4x4 ``left_from_reference``, the point count and COLMAP's RMS in px); returns both paths."""
+    pair's 4x4 ``left_from_reference``, the point count, COLMAP's RMS and the exact adjustment's RMS in
+    px); returns both paths."""
     import json
 
     from ..io.files import atomic_write_text
@@ -207,6 +267,7 @@ def write_model(model: SfmModel, out, *, overwrite: bool = False) -> tuple[Path,
     poses = {"schema_version": 1, "kind": "uw_stereo.sfm_poses", "reference_pair": model.reference,
              "frame": "metres, the reference pair's left camera frame",
              "left_from_reference": {k: v.tolist() for k, v in model.left_from_reference.items()},
-             "points": len(model.points), "colmap_rms_px": model.colmap_rms_px}
+             "points": len(model.points), "colmap_rms_px": model.colmap_rms_px,
+             "adjusted_rms_px": None if np.isnan(model.adjusted_rms_px) else model.adjusted_rms_px}
     atomic_write_text(out / "poses.json", json.dumps(poses, indent=1) + "\n", overwrite=overwrite)
     return out / "points.ply", out / "poses.json"

@@ -1,0 +1,166 @@
+"""The exact adjustment of a multi-pair model: the poses of all pairs and all scene points refined
+together against their ORIGINAL pixels through the exact refractive projection of both housings,
+the calibrated rig held fixed: a bundle adjustment (Levenberg-Marquardt on the points' Schur
+complement, the pairs' poses solved first; a Huber loss by reweighting).
+
+COLMAP registers the pairs on the rectified virtual pinhole views; those views are exact at one
+distance only for cameras behind flat ports (not single-viewpoint cameras), so its poses carry the
+rectification's residual. Here nothing but the exact model of the housings is used.
+
+Frames and units: metres; every pose is ``left_from_reference`` (4x4: a pair's left camera frame
+from the reference pair's left camera frame, which stays the identity); points in the reference
+frame; pixels in the ORIGINAL images (OpenCV convention).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..geometry.rig import StereoRig
+from .triangulation import inverse_3x3
+
+STEP_M = 1e-6  # the finite-difference step of the projection's derivative (the projection is smooth)
+
+
+@dataclass(frozen=True)
+class Observations:
+    """``pair`` (M,) index of the pair each observation belongs to, ``right`` (M,) bool: seen by
+    its right camera (else its left), ``point`` (M,) index of the scene point, ``pixels`` (M, 2)
+    ORIGINAL pixels."""
+
+    pair: np.ndarray
+    right: np.ndarray
+    point: np.ndarray
+    pixels: np.ndarray
+
+
+@dataclass(frozen=True)
+class Adjusted:
+    """The adjusted ``poses`` (P, 4, 4) left_from_reference, ``points`` (N, 3) m in the reference
+    frame, each observation's final reprojection error (M,) px (NaN: not imaged), the RMS over the
+    inliers (px) and the iterations taken."""
+
+    poses: np.ndarray
+    points: np.ndarray
+    errors_px: np.ndarray
+    rms_px: float
+    iterations: int
+
+
+def _project(rig: StereoRig, X_left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Pixels of points ``X_left`` (M, 3), in their pair's left camera frame, in the left or (where
+    ``right``) the right image; NaN where a camera cannot image the point."""
+    px = np.full((len(X_left), 2), np.nan)
+    if (~right).any():
+        p = rig.left.project(X_left[~right])
+        px[~right] = np.where(p.valid[:, None], p.pixels, np.nan)
+    if right.any():
+        p = rig.right.project(rig.right_from_left(X_left[right]))
+        px[right] = np.where(p.valid[:, None], p.pixels, np.nan)
+    return px
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """[v]x of each v (M, 3): (M, 3, 3) with [v]x w = v x w."""
+    z = np.zeros(len(v))
+    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
+                     np.stack([-v[:, 1], v[:, 0], z], -1)], axis=-2)
+
+
+def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndarray, *,
+           reference: int = 0, loss_scale_px: float = 1.0, iterations: int = 50) -> Adjusted:
+    """Refine ``poses`` (P, 4, 4) and ``points`` (N, 3) (first guesses, e.g. COLMAP's) against
+    ``obs``; pose ``reference`` is held at the identity (the model's frame), the rig's baseline
+    gives the scale. A Huber loss of ``loss_scale_px`` keeps mismatches from pulling."""
+    P, N, M = len(poses), len(points), len(obs.pair)
+    R, t = np.array([p[:3, :3] for p in poses]), np.array([p[:3, 3] for p in poses])
+    X = np.array(points, dtype=float)
+    free = np.array([p != reference for p in range(P)])
+    index = np.cumsum(free) - 1  # each free pair's block in the reduced system
+    # each (pair, point) combination once: the blocks that couple a pair's pose with a point
+    combo, combo_of = np.unique(np.column_stack([obs.pair, obs.point]), axis=0, return_inverse=True)
+    combo_of = combo_of.ravel()
+    cp, cj = combo[:, 0], combo[:, 1]
+    order = np.argsort(cj, kind="stable")
+    starts = np.searchsorted(cj[order], np.arange(N))
+    counts = np.bincount(cj, minlength=N)
+    a = np.repeat(order, counts[cj[order]])  # every two combinations of the same point (a, b)
+    b = order[np.concatenate([np.arange(starts[j], starts[j] + counts[j]) for j in cj[order]])] if len(order) else a
+
+    def residuals(R, t, X):
+        X_left = np.einsum("mij,mj->mi", R[obs.pair], X[obs.point]) + t[obs.pair]
+        return X_left, _project(rig, X_left, obs.right) - obs.pixels
+
+    def cost(r):
+        e = np.linalg.norm(r, axis=1)
+        ok = np.isfinite(e)
+        k = loss_scale_px
+        return float(np.sum(np.where(e[ok] <= k, 0.5 * e[ok] ** 2, k * e[ok] - 0.5 * k * k))) + 1e6 * np.sum(~ok)
+
+    X_left, r = residuals(R, t, X)
+    current, lam, done = cost(r), 1e-3, 0
+    for done in range(1, iterations + 1):
+        ok = np.all(np.isfinite(r), axis=1)
+        e = np.linalg.norm(np.where(ok[:, None], r, 0.0), axis=1)
+        w = np.where(ok, np.minimum(1.0, loss_scale_px / np.maximum(e, 1e-12)), 0.0)  # Huber as reweighting
+        D = np.zeros((M, 2, 3))  # d pixels / d X_left
+        for c in range(3):
+            step = np.zeros(3)
+            step[c] = STEP_M
+            D[:, :, c] = (_project(rig, X_left + step, obs.right) - (r + obs.pixels)) / STEP_M
+        D = np.where(ok[:, None, None] & np.all(np.isfinite(D), axis=(1, 2))[:, None, None], D, 0.0)
+        rw = np.where(ok[:, None], r, 0.0)
+        A = D @ R[obs.pair]  # d pixels / d point
+        B = np.concatenate([-D @ _skew(X_left - t[obs.pair]), D], axis=2)  # d pixels / d (rotation, translation)
+        B[~free[obs.pair]] = 0.0
+        Hxx = np.zeros((N, 3, 3))
+        np.add.at(Hxx, obs.point, w[:, None, None] * np.einsum("mki,mkj->mij", A, A))
+        gx = np.zeros((N, 3))
+        np.add.at(gx, obs.point, w[:, None] * np.einsum("mki,mk->mi", A, rw))
+        Hpp = np.zeros((P, 6, 6))
+        np.add.at(Hpp, obs.pair, w[:, None, None] * np.einsum("mki,mkj->mij", B, B))
+        gp = np.zeros((P, 6))
+        np.add.at(gp, obs.pair, w[:, None] * np.einsum("mki,mk->mi", B, rw))
+        E = np.zeros((len(combo), 6, 3))
+        np.add.at(E, combo_of, w[:, None, None] * np.einsum("mki,mkj->mij", B, A))
+        while True:  # Levenberg-Marquardt: damp until the step lowers the cost
+            Hinv = inverse_3x3(Hxx + lam * (np.eye(3) * (Hxx.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)))
+            F = np.einsum("cij,cjk->cik", E, Hinv[cj])  # E_c Hxx^-1
+            S = np.zeros((P, P, 6, 6))
+            np.add.at(S, (cp[a], cp[b]), -np.einsum("aij,akj->aik", F[a], E[b]))
+            S[np.arange(P), np.arange(P)] += Hpp + lam * np.eye(6) * (Hpp.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)
+            g = gp.copy()
+            np.add.at(g, cp, -np.einsum("cij,cj->ci", F, gx[cj]))
+            keep = np.flatnonzero(free)
+            Sr = S[np.ix_(keep, keep)].transpose(0, 2, 1, 3).reshape(6 * len(keep), 6 * len(keep))
+            dp = np.zeros((P, 6))
+            if len(keep):
+                dp[keep] = np.linalg.solve(Sr, -g[keep].ravel()).reshape(-1, 6)
+            rhs = gx.copy()
+            np.add.at(rhs, cj, np.einsum("cij,ci->cj", E, dp[cp]))
+            dx = -np.einsum("nij,nj->ni", Hinv, rhs)
+            R_new = Rotation.from_rotvec(dp[:, :3]).as_matrix() @ R
+            t_new = t + dp[:, 3:]
+            X_new = X + dx
+            X_left_new, r_new = residuals(R_new, t_new, X_new)
+            new = cost(r_new)
+            if new < current:
+                improvement = (current - new) / max(current, 1e-300)
+                R, t, X, X_left, r, current = R_new, t_new, X_new, X_left_new, r_new, new
+                lam = max(lam / 3, 1e-9)
+                break
+            lam *= 5
+            if lam > 1e8:
+                improvement = 0.0
+                break
+        if improvement < 1e-10:
+            break
+    adjusted = np.tile(np.eye(4), (P, 1, 1))
+    adjusted[:, :3, :3], adjusted[:, :3, 3] = R, t
+    errors = np.linalg.norm(r, axis=1)
+    inliers = np.isfinite(errors) & (errors < 3 * loss_scale_px)
+    rms = float(np.sqrt(np.mean(errors[inliers] ** 2))) if inliers.any() else float("nan")
+    return Adjusted(adjusted, X, errors, rms, done)
