@@ -79,7 +79,6 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
     R, t = np.array([p[:3, :3] for p in poses]), np.array([p[:3, 3] for p in poses])
     X = np.array(points, dtype=float)
     free = np.array([p != reference for p in range(P)])
-    index = np.cumsum(free) - 1  # each free pair's block in the reduced system
     # each (pair, point) combination once: the blocks that couple a pair's pose with a point
     combo, combo_of = np.unique(np.column_stack([obs.pair, obs.point]), axis=0, return_inverse=True)
     combo_of = combo_of.ravel()
