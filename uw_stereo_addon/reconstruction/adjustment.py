@@ -41,13 +41,14 @@ class Observations:
 class Adjusted:
     """The adjusted ``poses`` (P, 4, 4) left_from_reference, ``points`` (N, 3) m in the reference
     frame, each observation's final reprojection error (M,) px (NaN: not imaged), the RMS over the
-    inliers (px) and the iterations taken."""
+    inliers (px), the iterations taken and each pose's 1-sigma (from the residuals' scatter)."""
 
     poses: np.ndarray
     points: np.ndarray
     errors_px: np.ndarray
     rms_px: float
     iterations: int
+    pose_sigma: np.ndarray  # (P, 6): 1-sigma of each pose's rotation (rad, small angles) and translation (m)
 
 
 def _project(rig: StereoRig, X_left: np.ndarray, right: np.ndarray) -> np.ndarray:
@@ -89,6 +90,20 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
     a = np.repeat(order, counts[cj[order]])  # every two combinations of the same point (a, b)
     b = order[np.concatenate([np.arange(starts[j], starts[j] + counts[j]) for j in cj[order]])] if len(order) else a
 
+    keep = np.flatnonzero(free)
+
+    def reduced(Hxx, gx, Hpp, gp, E, lam):
+        """The points eliminated (Schur complement): (Hxx^-1, E Hxx^-1, the free poses' system, its
+        right-hand side), each block damped by ``lam`` times its diagonal."""
+        Hinv = inverse_3x3(Hxx + lam * (np.eye(3) * (Hxx.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)))
+        F = np.einsum("cij,cjk->cik", E, Hinv[cj])
+        S = np.zeros((P, P, 6, 6))
+        np.add.at(S, (cp[a], cp[b]), -np.einsum("aij,akj->aik", F[a], E[b]))
+        S[np.arange(P), np.arange(P)] += Hpp + lam * np.eye(6) * (Hpp.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)
+        g = gp.copy()
+        np.add.at(g, cp, -np.einsum("cij,cj->ci", F, gx[cj]))
+        return Hinv, F, S[np.ix_(keep, keep)].transpose(0, 2, 1, 3).reshape(6 * len(keep), 6 * len(keep)), g
+
     def residuals(R, t, X):
         X_left = np.einsum("mij,mj->mi", R[obs.pair], X[obs.point]) + t[obs.pair]
         return X_left, _project(rig, X_left, obs.right) - obs.pixels
@@ -99,9 +114,8 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
         k = loss_scale_px
         return float(np.sum(np.where(e[ok] <= k, 0.5 * e[ok] ** 2, k * e[ok] - 0.5 * k * k))) + 1e6 * np.sum(~ok)
 
-    X_left, r = residuals(R, t, X)
-    current, lam, done = cost(r), 1e-3, 0
-    for done in range(1, iterations + 1):
+    def normal_equations(R, t, X_left, r):
+        """Weights and the blocks of J^T W J and J^T W r (points, poses, their coupling)."""
         ok = np.all(np.isfinite(r), axis=1)
         e = np.linalg.norm(np.where(ok[:, None], r, 0.0), axis=1)
         w = np.where(ok, np.minimum(1.0, loss_scale_px / np.maximum(e, 1e-12)), 0.0)  # Huber as reweighting
@@ -125,16 +139,14 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
         np.add.at(gp, obs.pair, w[:, None] * np.einsum("mki,mk->mi", B, rw))
         E = np.zeros((len(combo), 6, 3))
         np.add.at(E, combo_of, w[:, None, None] * np.einsum("mki,mkj->mij", B, A))
+        return w, Hxx, gx, Hpp, gp, E
+
+    X_left, r = residuals(R, t, X)
+    current, lam, done = cost(r), 1e-3, 0
+    for done in range(1, iterations + 1):
+        _, Hxx, gx, Hpp, gp, E = normal_equations(R, t, X_left, r)
         while True:  # Levenberg-Marquardt: damp until the step lowers the cost
-            Hinv = inverse_3x3(Hxx + lam * (np.eye(3) * (Hxx.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)))
-            F = np.einsum("cij,cjk->cik", E, Hinv[cj])  # E_c Hxx^-1
-            S = np.zeros((P, P, 6, 6))
-            np.add.at(S, (cp[a], cp[b]), -np.einsum("aij,akj->aik", F[a], E[b]))
-            S[np.arange(P), np.arange(P)] += Hpp + lam * np.eye(6) * (Hpp.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)
-            g = gp.copy()
-            np.add.at(g, cp, -np.einsum("cij,cj->ci", F, gx[cj]))
-            keep = np.flatnonzero(free)
-            Sr = S[np.ix_(keep, keep)].transpose(0, 2, 1, 3).reshape(6 * len(keep), 6 * len(keep))
+            Hinv, _, Sr, g = reduced(Hxx, gx, Hpp, gp, E, lam)
             dp = np.zeros((P, 6))
             if len(keep):
                 dp[keep] = np.linalg.solve(Sr, -g[keep].ravel()).reshape(-1, 6)
@@ -162,4 +174,12 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
     errors = np.linalg.norm(r, axis=1)
     inliers = np.isfinite(errors) & (errors < 3 * loss_scale_px)
     rms = float(np.sqrt(np.mean(errors[inliers] ** 2))) if inliers.any() else float("nan")
-    return Adjusted(adjusted, X, errors, rms, done)
+    # each pose's 1-sigma from the final normal equations and the residuals' own scatter
+    w, Hxx, gx, Hpp, gp, E = normal_equations(R, t, X_left, r)
+    dof = max(2 * int(np.sum(w > 0)) - 6 * len(keep) - 3 * N, 1)
+    scatter = float(np.sum(w * np.where(np.isfinite(errors), errors, 0.0) ** 2)) / dof
+    sigma = np.zeros((P, 6))
+    if len(keep):
+        Sr = reduced(Hxx, gx, Hpp, gp, E, 0.0)[2]
+        sigma[keep] = np.sqrt(np.clip(np.diag(np.linalg.inv(Sr)) * scatter, 0, None)).reshape(-1, 6)
+    return Adjusted(adjusted, X, errors, rms, done, sigma)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +43,8 @@ class SfmModel:
     the reference frame; the reference pair's is the identity), ``reference`` pair name,
     ``colmap_rms_px`` COLMAP's reprojection RMS in the rectified images, ``error_px`` (N,) each
     point's largest reprojection error in the ORIGINAL images through the exact housings, and
-    ``adjusted_rms_px`` the exact adjustment's RMS (NaN without it)."""
+    ``adjusted_rms_px`` the exact adjustment's RMS (NaN without it), ``pose_sigma`` {pair: (6,)} the
+    1-sigma of each pose from it (rotation rad, translation m; empty without it)."""
 
     points: np.ndarray
     grey: np.ndarray
@@ -52,6 +53,7 @@ class SfmModel:
     colmap_rms_px: float
     error_px: np.ndarray
     adjusted_rms_px: float = float("nan")
+    pose_sigma: dict = field(default_factory=dict)
 
 
 def _rig_config(rectification, pycolmap):
@@ -234,7 +236,8 @@ def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_fr
                        f"{MAX_ERROR_PX:g} px of its pixels: the calibration does not fit these images")
     return SfmModel(points=fit.points[keep], grey=np.array(grey, np.uint8)[keep],
                     left_from_reference={s: fit.poses[k] for k, s in enumerate(pairs)}, reference=pairs[0],
-                    colmap_rms_px=colmap_rms, error_px=worst[keep], adjusted_rms_px=fit.rms_px)
+                    colmap_rms_px=colmap_rms, error_px=worst[keep], adjusted_rms_px=fit.rms_px,
+                    pose_sigma={s: fit.pose_sigma[k] for k, s in enumerate(pairs)})
 
 
 def prepare_model_folder(out, *, keep_colmap: bool = False, overwrite: bool = False) -> Path | None:
@@ -268,6 +271,9 @@ def write_model(model: SfmModel, out, *, overwrite: bool = False) -> tuple[Path,
              "frame": "metres, the reference pair's left camera frame",
              "left_from_reference": {k: v.tolist() for k, v in model.left_from_reference.items()},
              "points": len(model.points), "colmap_rms_px": model.colmap_rms_px,
-             "adjusted_rms_px": None if np.isnan(model.adjusted_rms_px) else model.adjusted_rms_px}
+             "adjusted_rms_px": None if np.isnan(model.adjusted_rms_px) else model.adjusted_rms_px,
+             "pose_sigma": {k: {"rotation_deg": float(np.degrees(np.linalg.norm(v[:3]))),
+                                "translation_mm": float(np.linalg.norm(v[3:]) * 1e3)}
+                            for k, v in model.pose_sigma.items()}}
     atomic_write_text(out / "poses.json", json.dumps(poses, indent=1) + "\n", overwrite=overwrite)
     return out / "points.ply", out / "poses.json"
