@@ -46,6 +46,13 @@ SECTIONS = {
          "reprojection error, per-point covariance), against OpenCV's linear pinhole triangulation "
          "(`cv2.triangulatePoints`, wrong underwater) of the same pairs in the same run; then the "
          "standardised error of the refined points on pixels with noise.")),
+    "model_adjustment": (
+        "Multi-pair models: COLMAP's poses and the exact adjustment",
+        ("Each example housing's textured surface rendered by Cycles at 800x600 in 8 poses at 1.2-2.5 m, "
+         "the multi-pair model (`sfm`) made with the renders' true rig: COLMAP on the rectified views, then "
+         "the exact adjustment of all poses and points against the original pixels through the housings. "
+         "Each pair's pose against the renders' truth (relative to the reference pair), its 1-sigma from the "
+         "adjustment, and the points against the known surface.")),
     "survey_throughput": (
         "Surveys on Dask: throughput",
         ("A survey of the sample's 10 rendered 800x600 pairs linked under new names (the same work per pair "

@@ -1,0 +1,94 @@
+"""Multi-pair models against the renders' truth: COLMAP's poses (registered on the rectified views)
+and the exact adjustment (all poses and points against the original pixels through the housings),
+for both example housings. Each housing's textured surface (surface:500) is rendered at 800x600
+through Cycles in 8 poses at 1.2-2.5 m (cached in --work; about 3 min a housing on 2 cores), the
+model made with the TRUE rig of the renders, and each pair's pose compared with the truth; the
+points against the known surface.
+
+    python benchmarks/model_adjustment.py [--work /tmp/uw_model_bench]
+
+Writes benchmarks/results/model_adjustment.md (and .json).
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from accuracy_doc import publish  # noqa: E402
+from reconstruction import surface_error  # noqa: E402
+
+from uw_stereo_addon.geometry.examples import example_rig  # noqa: E402
+from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
+from uw_stereo_addon.imaging.imagesets import read_stereo_set  # noqa: E402
+from uw_stereo_addon.imaging.specimens import Surface  # noqa: E402
+from uw_stereo_addon.reconstruction.sfm import reconstruct_set  # noqa: E402
+
+RENDER = ("--target", "surface:500", "--poses", "8", "--near", "1.2", "--far", "2.5", "--max-tilt", "40",
+          "--seed", "4", "--scale", "0.5", "--samples", "16")
+
+
+def scene(work: Path, housing: str) -> Path:
+    """The housing's rendered surface set, rendered once into ``work``."""
+    folder = work / f"{housing}_surface_800"
+    if not (folder / "ground_truth.json").is_file():
+        rig_file = example_rig(housing).save_json(work / f"{housing}_rig.json")
+        subprocess.run([sys.executable, str(REPO / "scripts" / "render_stereo_set.py"), "--rig", str(rig_file), *RENDER,
+                        "--out", str(folder), "--overwrite"], check=True, cwd=REPO)
+    return folder
+
+
+def evaluate(folder: Path, adjust_poses: bool) -> dict:
+    gt = json.loads((folder / "ground_truth.json").read_text())
+    rig = StereoRig.from_dict(gt["rig"])
+    truth = {Path(i["name"]).stem: (np.array(i["left_from_target"]["R"]), np.array(i["left_from_target"]["t_m"]))
+             for i in gt["images"]}
+    model = reconstruct_set(rig, read_stereo_set(folder), (1.0, 3.0), adjust_poses=adjust_poses)
+    R, t = truth[model.reference]
+    position, angle, sigma = [], [], []
+    for stem, M in sorted(model.left_from_reference.items()):
+        if stem == model.reference:
+            continue
+        Ro, to = truth[stem]
+        R_true, t_true = Ro @ R.T, to - Ro @ R.T @ t
+        position.append(float(np.linalg.norm(M[:3, 3] - t_true) * 1e3))
+        angle.append(float(np.degrees(np.arccos(np.clip((np.trace(M[:3, :3] @ R_true.T) - 1) / 2, -1, 1)))))
+        if model.pose_sigma:
+            sigma.append(float(np.linalg.norm(model.pose_sigma[stem][3:]) * 1e3))
+    e = surface_error(Surface(size_m=0.5), (model.points - t) @ R) * 1e3
+    return {"adjusted": adjust_poses, "registered": len(model.left_from_reference), "points": len(model.points),
+            "position_mm": position, "angle_deg": angle, "sigma_mm": sigma, "surface_median_mm": float(np.median(np.abs(e))),
+            "surface_p95_mm": float(np.percentile(np.abs(e), 95)), "rms_px": model.adjusted_rms_px}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--work", default="/tmp/uw_model_bench")
+    args = ap.parse_args()
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    rows = {h: [evaluate(scene(work, h), a) for a in (False, True)] for h in ("thin_close", "thick_far")}
+    lines = ["| housing | poses | pairs | pair position error, median / max (mm) | angle, max (deg) | "
+             "1-sigma of a position, median (mm) | surface error median / 95 % (mm) |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for housing, results in rows.items():
+        for r in results:
+            sig = f"{np.median(r['sigma_mm']):.2f}" if r["sigma_mm"] else "-"
+            lines.append(f"| {housing} | {'exact adjustment' if r['adjusted'] else 'COLMAP (rectified views)'} | "
+                         f"{r['registered']} | {np.median(r['position_mm']):.2f} / {max(r['position_mm']):.2f} | "
+                         f"{max(r['angle_deg']):.3f} | {sig} | {r['surface_median_mm']:.2f} / {r['surface_p95_mm']:.2f} |")
+    text = "\n".join(lines)
+    md = text + f"\n\nMeasured by `python benchmarks/model_adjustment.py --work {args.work}` (renders cached there).\n"
+    publish("model_adjustment", md, rows)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
