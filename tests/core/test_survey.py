@@ -124,3 +124,36 @@ def test_bad_survey_folders_are_refused_before_any_work(survey_dir, tmp_path, ch
     with pytest.raises(UWStereoError, match=message):
         run_survey(load_survey(folder), tmp_path / "out", progress=lambda msg: None)
     assert not (tmp_path / "out").exists()
+
+
+def test_a_survey_of_videos(tmp_path):
+    """A survey of a video pair: its frames extracted into the output (every frame, offset 0) and
+    reconstructed as the image sets are; a rerun keeps the extracted frames."""
+    import cv2
+
+    folder = tmp_path / "s"
+    folder.mkdir()
+    for side in ("left", "right"):
+        writer = cv2.VideoWriter(str(folder / f"{side}.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 5, (800, 600))
+        for image in sorted((SAMPLE / "bar" / side).glob("*.png")):
+            writer.write(cv2.imread(str(image)))
+        writer.release()
+    StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"]).save_json(folder / "rig.json")
+    (folder / "survey.json").write_text(json.dumps({
+        "kind": "uw_stereo.survey", "rig": "rig.json", "range_m": [1.5, 3.5], "step_px": 8,
+        "videos": [{"name": "drop", "left": "left.avi", "right": "right.avi", "step": 1}]}))
+    said = []
+    result = run_survey(load_survey(folder), tmp_path / "out", workers=1, progress=said.append)
+    assert result["pairs"] == 6 and result["failed"] == 0
+    assert any(line.startswith("video drop: 6 frame pairs") for line in said)
+    assert len(list((tmp_path / "out" / "pairs" / "drop").glob("frame_*.ply"))) == 6
+    said.clear()
+    run_survey(load_survey(folder), tmp_path / "out", workers=1, progress=said.append)
+    assert not any(line.startswith("video ") for line in said) and "6 finished before" in said[0]
+    d = json.loads((folder / "survey.json").read_text())
+    d["videos"][0].update(flash=True)
+    (folder / "survey.json").write_text(json.dumps(d))
+    with pytest.raises(UWStereoError, match="give one of offset, flash and audio"):
+        d["videos"][0]["offset"] = 2
+        (folder / "survey.json").write_text(json.dumps(d))
+        load_survey(folder)

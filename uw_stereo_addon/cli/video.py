@@ -8,30 +8,6 @@ from pathlib import Path
 from . import options
 
 
-def _audio_sync(args):
-    """(frame map, message) from the two sound tracks: offset and, on a long enough recording, drift."""
-    from ..imaging.audio import audio_drift, audio_offset, common_rate, match_confidence, read_audio
-    from ..imaging.video import audio_frame_map, frame_rate
-
-    a, rate_a = read_audio(args.left_audio or args.left)
-    b, rate_b = read_audio(args.right_audio or args.right)
-    a, b, rate = common_rate(a, rate_a, b, rate_b)
-    window = args.audio_window
-    _, confidence = match_confidence(a, b, rate)
-    if min(len(a), len(b)) >= 3 * window * rate:
-        offset_s, drift_ppm, residual_ms = audio_drift(a, b, rate, window_s=window)
-        how = f"drift {drift_ppm:+.1f} ppm (residual {residual_ms:.3f} ms over windows of {window:g} s)"
-    else:
-        offset_s, confidence = audio_offset(a, b, rate)
-        drift_ppm = 0.0
-        how = f"drift not measured (recording shorter than 3 windows of {window:g} s)"
-    fps_right = frame_rate(args.right)
-    frame_map = audio_frame_map(args.left, args.right, offset_s, drift_ppm)
-    msg = (f"audio offset {offset_s * 1e3:+.2f} ms ({offset_s * fps_right:+.2f} frames of the right video), "
-           f"{how}, confidence {confidence:.1f}; frame offset {frame_map(0):+d} at the start")
-    return frame_map, msg
-
-
 def cmd_video_frames(args) -> int:
     from ..imaging.video import VideoError, extract_pairs, flash_offset
     from ..io.files import folder_transaction
@@ -40,7 +16,10 @@ def cmd_video_frames(args) -> int:
         raise VideoError("--flash and --audio: give one of them (two ways to find the same offset)")
     frame_map, offset = None, args.offset
     if args.audio:
-        frame_map, msg = _audio_sync(args)
+        from ..imaging.audio import sound_sync
+
+        frame_map, msg = sound_sync(args.left, args.right, left_audio=args.left_audio, right_audio=args.right_audio,
+                                    window_s=args.audio_window)
         print(msg, flush=True)
     else:
         offset = flash_offset(args.left, args.right) if args.flash else args.offset

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .video import VideoError
+from .video import VideoError, audio_frame_map, frame_rate
 
 ENVELOPE_RATE = 1000.0  # Hz: the envelope used for the coarse search and the confidence
 MIN_CONFIDENCE = 2.0  # the correlation peak must be this many times the highest peak elsewhere
@@ -319,3 +319,24 @@ def right_frames(left_frames, fps_left: float, fps_right: float, offset_s: float
     k = np.asarray(left_frames, np.float64)
     t_right = k / fps_left * (1.0 + drift_ppm * 1e-6) + offset_s
     return np.round(t_right * fps_right).astype(np.int64)
+
+
+def sound_sync(left_video, right_video, *, left_audio=None, right_audio=None, window_s: float = 5.0):
+    """(frame map for video.extract_pairs, one line on what was found) from the two videos' sound
+    (``left_audio`` / ``right_audio``: their WAV tracks, where the videos' own cannot be read): the
+    offset and, on a recording of 3 windows of ``window_s`` or more, the clocks' drift."""
+    a, rate_a = read_audio(left_audio or left_video)
+    b, rate_b = read_audio(right_audio or right_video)
+    a, b, rate = common_rate(a, rate_a, b, rate_b)
+    _, confidence = match_confidence(a, b, rate)
+    if min(len(a), len(b)) >= 3 * window_s * rate:
+        offset_s, drift_ppm, residual_ms = audio_drift(a, b, rate, window_s=window_s)
+        how = f"drift {drift_ppm:+.1f} ppm (residual {residual_ms:.3f} ms over windows of {window_s:g} s)"
+    else:
+        offset_s, confidence = audio_offset(a, b, rate)
+        drift_ppm = 0.0
+        how = f"drift not measured (recording shorter than 3 windows of {window_s:g} s)"
+    fps_right = frame_rate(right_video)
+    frame_map = audio_frame_map(left_video, right_video, offset_s, drift_ppm)
+    return frame_map, (f"audio offset {offset_s * 1e3:+.2f} ms ({offset_s * fps_right:+.2f} frames of the right "
+                       f"video), {how}, confidence {confidence:.1f}; frame offset {frame_map(0):+d} at the start")

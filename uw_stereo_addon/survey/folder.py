@@ -47,6 +47,22 @@ class PairTask:
 
 
 @dataclass(frozen=True)
+class VideoSource:
+    """A pair of videos of the survey, turned into a stereo set (``out``/frames/<name>) before the
+    pairs: every ``step``-th frame, synchronised by a frame ``offset``, a ``flash`` or the ``audio``
+    (the two WAV tracks, or the videos' own sound: imaging.audio.sound_sync)."""
+
+    name: str
+    left: Path
+    right: Path
+    step: int = 25
+    offset: int = 0
+    flash: bool = False
+    audio: tuple | None = None  # (left WAV or None, right WAV or None): the sound decides the pairing
+    max_pairs: int | None = None
+
+
+@dataclass(frozen=True)
 class Survey:
     """What survey.json says, paths resolved against the survey folder."""
 
@@ -60,19 +76,22 @@ class Survey:
     refine: str = "match"
     detector_sigma_px: float = 1.0
     quality: QualityRules = field(default_factory=QualityRules)
+    videos: tuple = ()  # VideoSource values
 
-    def tasks(self) -> list[PairTask]:
-        """Every pair of every set, in set then pair order (the order of the outputs' tables)."""
+    def tasks(self, frames: dict | None = None) -> list[PairTask]:
+        """Every pair of every set, then of every video's frames (``frames`` {video name: its
+        stereo-set folder}), in that order (the order of the outputs' tables)."""
         from ..measurement.detections import read_detections
         from ..project.seeds import locate
 
+        sets = dict(self.sets, **(frames or {}))
         by_pair = {}
         if self.detections is not None:
-            located = locate(read_detections(self.detections), self.sets)
+            located = locate(read_detections(self.detections), sets)
             by_pair = {key: tuple(sides["left"] + sides["right"]) for key, sides in located.items()}
         rig_json = json.dumps(self.rig.to_dict(), sort_keys=True)
         out = []
-        for name, folder in self.sets.items():
+        for name, folder in sets.items():
             s = read_stereo_set(folder)
             if tuple(s.image_size) != tuple(self.rig.left.image_size):
                 raise SurveyError(f"set {name}: the images are {s.image_size[0]}x{s.image_size[1]} px, the "
@@ -87,7 +106,10 @@ class Survey:
         settings = {"rig": self.rig.to_dict(), "sets": {k: str(v.resolve()) for k, v in self.sets.items()},
                     "range_m": list(self.range_m), "step_px": self.step_px, "refine": self.refine,
                     "detector_sigma_px": self.detector_sigma_px,
-                    "detections": hashlib.sha1(self.detections.read_bytes()).hexdigest() if self.detections else None}
+                    "detections": hashlib.sha1(self.detections.read_bytes()).hexdigest() if self.detections else None,
+                    "videos": [[v.name, str(v.left.resolve()), v.left.stat().st_size, str(v.right.resolve()),
+                                v.right.stat().st_size, v.step, v.offset, v.flash, v.audio and [str(a) for a in v.audio],
+                                v.max_pairs] for v in self.videos]}
         return hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()
 
 
@@ -106,17 +128,19 @@ def load_survey(folder) -> Survey:
     if d.get("kind", SURVEY_KIND) != SURVEY_KIND or d.get("schema_version", SURVEY_SCHEMA) != SURVEY_SCHEMA:
         raise SurveyError(f"{path}: a {d.get('kind')!r} file of schema {d.get('schema_version')!r}, not a uw-stereo "
                           f"survey ({SURVEY_KIND!r}, schema {SURVEY_SCHEMA})")
-    known = {"kind", "schema_version", "name", "rig", "sets", "range_m", "step_px", "detections", "quality"}
+    known = {"kind", "schema_version", "name", "rig", "sets", "videos", "range_m", "step_px", "detections", "quality"}
     unknown = sorted(set(d) - known)
     if unknown:
         raise SurveyError(f"{path}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
     rig_name, sets = d.get("rig"), d.get("sets")
     if not isinstance(rig_name, str) or not rig_name:
         raise SurveyError(f"{path}: 'rig' must name the calibration's rig JSON file, got {rig_name!r}")
-    if not isinstance(sets, list) or not sets or not all(isinstance(s, str) and s for s in sets):
-        raise SurveyError(f"{path}: 'sets' must be a list of stereo-set folder names, got {sets!r}")
-    if len(set(sets)) != len(sets):
-        raise SurveyError(f"{path}: 'sets' names a folder twice")
+    videos = _videos(d.get("videos", []), folder, path)
+    sets = [] if sets is None and videos else sets
+    if not isinstance(sets, list) or not all(isinstance(s, str) and s for s in sets) or not (sets or videos):
+        raise SurveyError(f"{path}: 'sets' must be a list of stereo-set folder names (or 'videos' given), got {sets!r}")
+    if len(set(sets) | {v.name for v in videos}) != len(sets) + len(videos):
+        raise SurveyError(f"{path}: 'sets' and 'videos' name a set twice")
     rig = StereoRig.load_json(folder / rig_name)
     where = f"{path}: range_m"
     rng = d.get("range_m")
@@ -151,5 +175,41 @@ def load_survey(folder) -> Survey:
         raise SurveyError(f"{path}: {e}") from None
     survey = Survey(folder=folder, name=str(d.get("name") or folder.name), rig=rig,
                     sets={name: folder / name for name in sets}, range_m=(near, far), step_px=step,
-                    detections=det_file, refine=refine, detector_sigma_px=sigma, quality=rules)
+                    detections=det_file, refine=refine, detector_sigma_px=sigma, quality=rules, videos=videos)
     return survey
+
+
+def _videos(given, folder: Path, path: Path) -> tuple:
+    """The VideoSource of each entry of survey.json's 'videos', checked (files, numbers, one way to sync)."""
+    from ..imaging.video import frame_count
+
+    if not isinstance(given, list):
+        raise SurveyError(f"{path}: 'videos' must be a list of {{name, left, right, step, offset | flash | audio}}")
+    out = []
+    for k, v in enumerate(given, start=1):
+        where = f"{path}: videos: entry {k}"
+        if not isinstance(v, dict) or not all(isinstance(v.get(f), str) and v.get(f) for f in ("name", "left", "right")):
+            raise SurveyError(f"{where}: expected an object with name, left and right (video files), got {v!r}")
+        unknown = sorted(set(v) - {"name", "left", "right", "step", "offset", "flash", "audio", "max_pairs"})
+        if unknown:
+            raise SurveyError(f"{where}: unknown setting(s) {', '.join(unknown)}")
+        step, offset, pairs = v.get("step", 25), v.get("offset", 0), v.get("max_pairs")
+        for name, value, low in (("step", step, 1), ("offset", offset, None), ("max_pairs", pairs, 1)):
+            if value is None and name == "max_pairs":
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or (low is not None and value < low):
+                raise SurveyError(f"{where}: {name} must be a whole number{f' >= {low}' if low else ''}, got {value!r}")
+        audio = v.get("audio")
+        if audio is not None and audio is not True and not (isinstance(audio, list) and len(audio) == 2
+                                                            and all(isinstance(a, str) for a in audio)):
+            raise SurveyError(f"{where}: audio must be true (the videos' own sound) or [left WAV, right WAV]")
+        if bool(v.get("flash")) + (audio is not None) + ("offset" in v) > 1:
+            raise SurveyError(f"{where}: give one of offset, flash and audio (three ways to pair the frames)")
+        left, right = folder / v["left"], folder / v["right"]
+        frame_count(left), frame_count(right)  # both open, now
+        wavs = None if audio is None else ((None, None) if audio is True else tuple(folder / a for a in audio))
+        for wav in wavs or ():
+            if wav is not None and not wav.is_file():
+                raise SurveyError(f"{where}: audio: {wav} does not exist")
+        out.append(VideoSource(v["name"], left, right, step, offset, bool(v.get("flash")), wavs, pairs))
+    return tuple(out)

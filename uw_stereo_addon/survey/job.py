@@ -16,6 +16,7 @@ import json
 import math
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -36,10 +37,13 @@ def run_survey(survey: Survey, out, *, scheduler: str | None = None, workers: in
     {"pairs", "done_before", "failed", "seconds", "measurements"}. ``progress(str)`` hears each
     finished pair with the count, the rate and the time left."""
     out = Path(out)
-    tasks = survey.tasks()  # every input checked before any work (sets, sizes, detections)
+    # every input checked before any work: the sets, their sizes, the detections (those in a video's
+    # frames once the frames exist)
+    (replace(survey, detections=None) if survey.videos else survey).tasks()
+    _claim(out, survey, overwrite)
+    tasks = survey.tasks(_frames(survey, out, progress))
     if not tasks:
         raise SurveyError(f"{survey.folder}: the survey's sets hold no pairs")
-    _claim(out, survey, overwrite)
     todo = [t for t in tasks if not is_done(out, t)]
     progress(f"survey {survey.name}: {len(tasks)} pairs, {len(tasks) - len(todo)} finished before, "
              f"{len(todo)} to do")
@@ -50,6 +54,35 @@ def run_survey(survey: Survey, out, *, scheduler: str | None = None, workers: in
     result = _tables(survey, out, summaries)
     result.update(pairs=len(tasks), done_before=len(tasks) - len(todo), seconds=time.perf_counter() - t0)
     return result
+
+
+def _frames(survey: Survey, out: Path, progress) -> dict:
+    """{video name: its frame pairs' stereo set}: each video pair extracted into ``out``/frames/<name>
+    as one step (kept from an earlier run when complete)."""
+    from ..imaging.video import extract_pairs, flash_offset
+    from ..io.files import MANIFEST as FINISHED
+    from ..io.files import folder_transaction
+
+    frames = {}
+    for v in survey.videos:
+        folder = out / "frames" / v.name
+        frames[v.name] = folder
+        if (folder / FINISHED).is_file():
+            continue
+        frame_map, offset, how = None, v.offset, f"frame offset {v.offset:+d}"
+        if v.audio is not None:
+            from ..imaging.audio import sound_sync
+
+            frame_map, how = sound_sync(v.left, v.right, left_audio=v.audio[0], right_audio=v.audio[1])
+        elif v.flash:
+            offset = flash_offset(v.left, v.right)
+            how = f"frame offset {offset:+d} (from the flash)"
+        prepare_output_folder(folder.parent)
+        with folder_transaction(folder, job="video-frames") as work:
+            names = extract_pairs(v.left, v.right, work, offset=offset, step=v.step, max_pairs=v.max_pairs,
+                                  frame_map=frame_map)
+        progress(f"video {v.name}: {len(names)} frame pairs, every {v.step} frames; {how}")
+    return frames
 
 
 def _claim(out: Path, survey: Survey, overwrite: bool) -> None:
