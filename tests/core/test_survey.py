@@ -105,7 +105,7 @@ def test_an_output_folder_of_another_survey_is_refused(survey_dir, tmp_path):
 
 @pytest.mark.parametrize("change, message", [
     ({"sets": []}, "'sets' must be a list"),
-    ({"sets": ["bar", "bar"]}, "names a folder twice"),
+    ({"sets": ["bar", "bar"]}, "name a set twice"),
     ({"range_m": [3.0, 0.5]}, "0 < near < far"),
     ({"step_px": 0}, "step_px must be a whole number"),
     ({"rig": "nowhere.json"}, "nowhere.json"),
