@@ -289,8 +289,8 @@ def test_csv_keypoints_and_boxes(tmp_path):
 
 
 @pytest.mark.parametrize("name, text, word", [
-    ("a.json", "{ not json", "cannot read it as JSON"),
-    ("a.json", "", "cannot read it as JSON"),
+    ("a.json", "{ not json", "not a COCO file: not valid JSON"),
+    ("a.json", "", "not a COCO file: not valid JSON"),
     ("a.json", json.dumps({"annotations": []}), "no 'images'"),
     ("a.json", json.dumps({"images": [{"id": 1, "file_name": "x.png"}],
                            "annotations": [{"image_id": 2, "bbox": [0, 0, 1, 1]}]}), "image_id 2 is not in 'images'"),

@@ -185,7 +185,7 @@ def test_a_design_missing_a_field_names_it_and_its_file(tmp_path):
     with pytest.raises(DesignError, match=r"d.json: pixel_pitch_um is missing"):
         RigDesign.load_json(tmp_path / "d.json")
     (tmp_path / "e.json").write_text("{not json")
-    with pytest.raises(DesignError, match="not a readable JSON design file"):
+    with pytest.raises(DesignError, match="not a design file: not valid JSON"):
         RigDesign.load_json(tmp_path / "e.json")
 
 

@@ -69,7 +69,7 @@ def test_not_a_project(tmp_path):
     with pytest.raises(ProjectError, match="no project.json"):
         load_project(tmp_path)
     (tmp_path / "project.json").write_text("{ half written")
-    with pytest.raises(ProjectError, match="cannot read it"):
+    with pytest.raises(ProjectError, match="not a project file: not valid JSON"):
         load_project(tmp_path)
 
 

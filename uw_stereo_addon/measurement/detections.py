@@ -10,7 +10,6 @@ pixel). ``pixel_origin="corner"`` reads files whose (0, 0) is the top-left corne
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UWStereoError
+from ..io.jsonfile import read_json
 from ..io.tables import TableError, read_text_table
 
 
@@ -73,12 +73,7 @@ def read_detections(path, *, pixel_origin: str = "centre") -> list[Detection]:
 
 
 def _read_coco(path: Path) -> list[Detection]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8-sig"))
-    except (OSError, ValueError) as e:  # UnicodeDecodeError, JSONDecodeError, an integer of thousands of digits
-        raise DetectionError(f"{path}: cannot read it as JSON ({e})") from None
-    except RecursionError:
-        raise DetectionError(f"{path}: cannot read it as JSON (lists or objects nested too deeply)") from None
+    doc = read_json(path, DetectionError, what="COCO file")
     if not isinstance(doc, dict) or not all(isinstance(doc.get(k), list) for k in ("images", "annotations")):
         raise DetectionError(f"{path}: not a COCO file (no 'images' and 'annotations' lists)")
     try:

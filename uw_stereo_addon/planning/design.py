@@ -22,7 +22,6 @@ right camera sits ``baseline_mm`` along +x and is turned towards the left one by
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -34,6 +33,7 @@ from ..geometry.ports import FlatPort, normal_from_tilt, water_index
 from ..geometry.refractive import RefractiveCamera
 from ..geometry.rig import StereoRig
 from ..io.arrays import finite_number
+from ..io.jsonfile import read_json
 
 KIND = "uw-stereo rig design"
 PORT_TYPES = ("flat", "air")
@@ -163,12 +163,4 @@ class RigDesign:
     @classmethod
     def load_json(cls, path) -> RigDesign:
         path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise DesignError(f"{path}: no such design file") from None
-        except (OSError, ValueError) as e:  # UnicodeDecodeError, JSONDecodeError, an integer of thousands of digits
-            raise DesignError(f"{path}: not a readable JSON design file ({e})") from None
-        except RecursionError:
-            raise DesignError(f"{path}: not a readable JSON design file (lists or objects nested too deeply)") from None
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(read_json(path, DesignError, what="design file"), str(path))

@@ -14,6 +14,7 @@ from ..calibration.refractive import HousingFacts
 from ..errors import UWStereoError
 from ..geometry.ports import water_index
 from ..io.arrays import finite_number
+from ..io.jsonfile import read_json
 from ..measurement.dataset import QualityRules
 
 PROJECT_FILE = "project.json"
@@ -88,12 +89,7 @@ def load_project(folder) -> Project:
     path = folder / PROJECT_FILE
     if not path.is_file():
         raise ProjectError(f"{folder}: not a uw-stereo project (no {PROJECT_FILE} in it)")
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as e:  # UnicodeDecodeError, JSONDecodeError, an integer of thousands of digits
-        raise ProjectError(f"{path}: cannot read it ({e})") from None
-    except RecursionError:
-        raise ProjectError(f"{path}: cannot read it (lists or objects nested too deeply)") from None
+    d = read_json(path, ProjectError, what="project file")
     where = str(path)
     if not isinstance(d, dict):
         raise ProjectError(f"{where}: expected an object with the project's settings")

@@ -18,6 +18,7 @@ from ..errors import UWStereoError
 from ..geometry.rig import StereoRig
 from ..imaging.imagesets import output_stems, read_stereo_set
 from ..io.arrays import finite_number
+from ..io.jsonfile import read_json
 from ..measurement.dataset import QualityRules
 
 SURVEY_FILE = "survey.json"
@@ -119,10 +120,7 @@ def load_survey(folder) -> Survey:
     path = folder / SURVEY_FILE
     if not path.is_file():
         raise SurveyError(f"{folder}: not a uw-stereo survey (no {SURVEY_FILE} in it)")
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError, RecursionError) as e:
-        raise SurveyError(f"{path}: cannot read it ({e})") from None
+    d = read_json(path, SurveyError, what="survey file")
     if not isinstance(d, dict):
         raise SurveyError(f"{path}: expected an object with the survey's settings")
     if d.get("kind", SURVEY_KIND) != SURVEY_KIND or d.get("schema_version", SURVEY_SCHEMA) != SURVEY_SCHEMA:
