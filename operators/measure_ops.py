@@ -118,7 +118,7 @@ class _ClickInputs:
 
     def _store(self, context, kind, value_m, sigma_m, sigma_pixels_m, sigma_cal_m, q, points, gap_m, reproj_px,
                warnings):
-        """The measurement as a list item (and its polyline); the quality rules it fails reported."""
+        """The measurement as a list item (and its polyline)."""
         s = context.scene.uw_stereo
         left, right = self.left_image, self.right_image
         record = Record(label=self.label or f"{kind.title()} {len(s.measurements) + 1}", kind=kind,
@@ -129,6 +129,10 @@ class _ClickInputs:
                         reprojection_px=reproj_px, left_image=left, right_image=right, pair=Path(left).name,
                         source=f"{Path(left).name} / {Path(right).name}" if left else "clicks",
                         warnings="; ".join(warnings))
+        return self._keep(context, record)
+
+    def _keep(self, context, record):
+        """``record`` into the list (and its polyline); the quality rules it fails reported."""
         item = store_record(context.scene, record)
         failed = failures(context.scene, item)
         if failed:
@@ -207,10 +211,7 @@ class UWSTEREO_OT_measure_count(_ClickInputs, bpy.types.Operator):
                         right_image=self.right_image, pair=Path(left).name, number=self.number, species=self.species,
                         source=f"{Path(left).name} / {Path(self.right_image).name}" if left else "clicks",
                         warnings="; ".join(warnings))
-        item = store_record(context.scene, record)
-        failed = failures(context.scene, item)
-        if failed:
-            self.report({'WARNING'}, f"{item.label} fails the quality rules: " + "; ".join(failed))
+        item = self._keep(context, record)
         self.report({'INFO'}, f"{item.label}: {item.number} at {item.range_m:.2f} m")
         return {'FINISHED'}
 
