@@ -108,7 +108,7 @@ def main(argv) -> int:
         project = config.load_project(args.project)
         out = Path(args.out) if args.out else Path("runs") / project.folder.resolve().name
         blend = (out / f"{project.name}.blend").resolve()
-        dev_blender.core("io.files").check_output_folder(out, args.overwrite)
+        dev_blender.core("io.files").check_output_folder(out, args.overwrite, "run")
         print(f"project {project.name} ({project.folder}) -> {out}", flush=True)
         result = run_project(project, out, overwrite=args.overwrite, processes=args.processes,
                              progress=lambda msg: print(msg, flush=True))

@@ -94,8 +94,8 @@ def _state(out, references: dict) -> str:
 
 def test_kills_leave_the_old_outputs_or_the_new_never_a_mix(tmp_path):
     """12 kills (SIGKILL, SIGTERM, SIGINT) at seeded moments of a `correct --overwrite` over a
-    finished earlier output: each leaves it whole (old or new); a SIGTERM or SIGINT exits 130 with
-    nothing left beside it; after the next run nothing is left beside it either."""
+    finished earlier output: each leaves it whole (old or new), never a traceback; a SIGTERM or SIGINT
+    in the work exits 130 with nothing left beside it; after the next run nothing is left beside it."""
     rig_file = StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"]).save_json(
         tmp_path / "rig.json")
     references = {}
@@ -119,9 +119,10 @@ def test_kills_leave_the_old_outputs_or_the_new_never_a_mix(tmp_path):
         _, err = proc.communicate(timeout=60)
         after = _state(out, references)  # whole: old or new
         seen.add((before, after))
-        if proc.returncode != 0 and how != signal.SIGKILL:
-            assert proc.returncode == 130 and "Traceback" not in err, err
+        if proc.returncode == 130:  # interrupted in the work: it cleaned up at once
             assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "rig.json"]
+        # 0: it had finished; -signal: the signal came while the interpreter ended, after the work
+        assert proc.returncode in (0, 130, -how) and "Traceback" not in err, (proc.returncode, err)
     last = subprocess.run(_correct(rig_file, out, 0.6), cwd=REPO, capture_output=True, text=True, check=False)
     assert last.returncode == 0, last.stderr
     assert _state(out, references) == "new" and sorted(p.name for p in tmp_path.iterdir()) == ["out", "rig.json"]

@@ -25,6 +25,7 @@ the left image's. This assumes both cameras are mounted the same way up (roll di
 from __future__ import annotations
 
 import multiprocessing
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -198,6 +199,13 @@ def _single_threaded_cv2() -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
+    if sys.platform.startswith("linux"):  # parent SIGKILLed: die with it, not print BrokenPipeError tracebacks
+        try:
+            import ctypes
+
+            ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
 
 
 def _detect_file(job) -> Detection:

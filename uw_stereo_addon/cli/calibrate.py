@@ -12,7 +12,7 @@ from . import options
 def cmd_calibrate(args) -> int:
     from ..calibration.pipeline import calibrate_sets, write_outcome
     from ..calibration.refractive import HousingFacts
-    from ..geometry.ports import water_index
+    from ..geometry.ports import FlatPort, water_index
     from ..imaging.imagesets import open_stereo_set
     from ..imaging.targets import parse_target
     from ..io.files import check_output_folder, folder_transaction
@@ -24,6 +24,14 @@ def cmd_calibrate(args) -> int:
     guess = [v * 1e-3 for v in args.port_distance_mm]
     facts = tuple(HousingFacts(glass_thickness_m=t * 1e-3, n_glass=n, n_water=n_water, initial_distance_m=g)
                   for t, n, g in zip(args.glass_thickness_mm, args.n_glass, guess))
+    for side, f in zip(("left", "right"), facts):  # before detection: a bad housing fact names its side
+        try:
+            FlatPort(normal=(0.0, 0.0, 1.0), interface_distance_m=f.initial_distance_m,
+                     glass_thickness_m=f.glass_thickness_m, n_glass=f.n_glass, n_water=f.n_water)
+        except UWStereoError as e:
+            raise UWStereoError(f"{side} housing (--glass-thickness-mm, --n-glass, --port-distance-mm, "
+                                f"--n-water): {e}") from None
+    options.refuse_out_over_inputs(args.out, args.air, args.water, args.scene)
     target = parse_target(args.target)
     air_target = parse_target(args.air_target) if args.air_target else target
     air_set, water_set = open_stereo_set(args.air, args.pattern), open_stereo_set(args.water, args.pattern)
@@ -32,7 +40,7 @@ def cmd_calibrate(args) -> int:
     if (args.scene is None) != (args.baseline_mm is None):
         raise UWStereoError("baseline (c) needs both --scene (a stereo set of a textured scene) and --baseline-mm")
     scene_set = open_stereo_set(args.scene, args.pattern) if args.scene else None
-    check_output_folder(args.out, args.overwrite)  # a file, an unwritable or used folder refused now, not after
+    check_output_folder(args.out, args.overwrite, "calibrate")  # a file, an unwritable or used folder refused now, not after
     outcome = calibrate_sets(air_set, water_set, target, facts, air_target=air_target, estimate_water=args.estimate_water,
                              free_extrinsics=args.free_extrinsics, joint=not args.two_step,
                              processes=args.processes, scene_set=scene_set,

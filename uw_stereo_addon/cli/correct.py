@@ -13,6 +13,9 @@ def cmd_correct(args) -> int:
     from ..io.files import folder_transaction
     from ..rectification.images import correct_set
 
+    if args.set and (args.left or args.right):
+        raise UWStereoError("give either --set FOLDER or --left and --right image files, not both")
+    options.refuse_out_over_inputs(args.out, args.rig, args.set, args.left, args.right)
     rig = StereoRig.load_json(args.rig)
     if args.set:
         stereo_set = open_stereo_set(args.set, args.pattern)

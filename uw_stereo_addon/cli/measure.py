@@ -10,6 +10,18 @@ from ..measurement.dataset import QualityRules
 from . import options
 
 PAIR_COLUMNS = ("xl", "yl", "xr", "yr")
+MAX_PIXEL_SIGMA_PX = 100.0  # a pixel noise beyond this is no measurement (a mistyped unit)
+
+
+def check_pixel_sigma(sigma, option: str = "--pixel-sigma") -> None:
+    """Before any work: a pixel noise is a finite number of pixels in (0, MAX_PIXEL_SIGMA_PX]."""
+    import math
+
+    from ..errors import ValueRangeError
+
+    if not (math.isfinite(sigma) and 0 < sigma <= MAX_PIXEL_SIGMA_PX):
+        raise ValueRangeError(f"pixel_sigma: expected positive pixels up to {MAX_PIXEL_SIGMA_PX:g} ({option}), "
+                              f"got {sigma}")
 
 
 def cmd_triangulate(args) -> int:
@@ -19,6 +31,8 @@ def cmd_triangulate(args) -> int:
     from ..io.tables import read_columns, write_table
     from ..reconstruction.triangulation import point_sigma, triangulate
 
+    options.refuse_out_over_inputs(args.out, args.rig, args.pairs)
+    check_pixel_sigma(args.pixel_sigma)
     rig = StereoRig.load_json(args.rig)
     c = read_columns(args.pairs, PAIR_COLUMNS)
     left_px, right_px = np.column_stack([c["xl"], c["yl"]]), np.column_stack([c["xr"], c["yr"]])
@@ -52,6 +66,8 @@ def _measure_points(args) -> int:
     from ..io.tables import read_columns, write_table
     from ..measurement.measures import MeasurementError, measure_segments
 
+    options.refuse_out_over_inputs(args.out, args.rig, args.points)
+    check_pixel_sigma(args.pixel_sigma)
     rig = StereoRig.load_json(args.rig)
     c = read_columns(args.points, tuple(f"{k}{i}" for i in (1, 2) for k in PAIR_COLUMNS))
     ends = {side: np.stack([np.column_stack([c[f"x{side}{i}"], c[f"y{side}{i}"]]) for i in (1, 2)], axis=1)
@@ -88,6 +104,8 @@ def _measure_clicks(args) -> int:
     rules = QualityRules(max_sigma_pct=args.max_sigma_pct, max_range_m=args.max_range_m, max_gap_mm=args.max_gap_mm,
                          max_obliquity_deg=args.max_obliquity_deg, max_reprojection_px=args.max_reprojection_px)
     for path in (args.out, args.fish_table):
+        options.refuse_out_over_inputs(path, args.rig, args.clicks, args.detections,
+                                       *(item.partition("=")[2] or None for item in args.sets or []))
         if path:
             check_output_file(path, args.overwrite)  # before the work, not after it
     rig = StereoRig.load_json(args.rig)
@@ -152,7 +170,7 @@ def add_measure(sub) -> None:
                             "top-left corner")
     quality = options.parser()
     defaults = QualityRules()
-    for name, unit, what in (("max_sigma_pct", "%", "sigma as a share of a length"),
+    for name, unit, what in (("max_sigma_pct", "%%", "sigma as a share of a length"),  # %% : argparse %-formats help
                              ("max_range_m", "m", "range from the left camera"),
                              ("max_gap_mm", "mm", "ray gap of a point"),
                              ("max_obliquity_deg", "deg", "turn from facing the cameras"),

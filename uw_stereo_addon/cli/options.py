@@ -8,6 +8,9 @@ argument. The command's own options go in a parent of their own made by :func:`p
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from ..errors import UWStereoError
 
 RIG_HELP = "the underwater calibration (rig JSON)"
 PATTERN_HELP = "pair files in one folder by globs, e.g. 'left*,right*'"
@@ -110,3 +113,26 @@ def water(temperature_c: float, salinity_psu: float, helps: tuple[str, str, str]
                                    (temperature_c, salinity_psu, 550.0), helps):
         p.add_argument(flag, type=float, default=default, help=text)
     return p
+
+
+def refuse_out_over_inputs(out, *inputs) -> None:
+    """Before any work: the output ``out`` (a file or folder) is none of ``inputs`` (files or folders;
+    None skipped) and not inside an input folder, where it would replace the input or become part of it."""
+    if out is None:
+        return
+    try:
+        target = Path(out).resolve()
+    except (OSError, RuntimeError):  # a looping link: the output checks name it
+        return
+    for given in inputs:
+        if given is None:
+            continue
+        try:
+            source = Path(given).resolve()
+        except (OSError, RuntimeError):
+            continue
+        if target == source:
+            raise UWStereoError(f"{out}: the output is the input {given}; choose another output")
+        if source.is_dir() and source in target.parents:
+            raise UWStereoError(f"{out}: the output folder is inside the input folder {given}; choose a folder "
+                                f"outside the inputs")

@@ -57,7 +57,7 @@ def cmd_plan(args) -> int:
     auto_x, auto_y = _auto_xy(rigs.values(), max(z))
     grid = Grid(x_m=tuple(args.x or auto_x), y_m=tuple(args.y or auto_y), z_m=z, shape=tuple(args.points))
     check_settings(args.pixel_sigma, args.length_mm * 1e-3, args.orientations)
-    check_output_folder(args.out, args.overwrite)
+    check_output_folder(args.out, args.overwrite, "plan")
     preds, written = {}, []
     with folder_transaction(args.out, overwrite=args.overwrite, job="plan") as out:  # every file, or none
         for name, rig in rigs.items():

@@ -34,7 +34,7 @@ def cmd_sfm(args) -> int:
 
     rig = StereoRig.load_json(args.rig)
     stereo_set = open_stereo_set(args.set, args.pattern)
-    check_output_folder(args.out, args.overwrite)  # now, not after the minutes of matching
+    check_output_folder(args.out, args.overwrite, "sfm")  # now, not after the minutes of matching
     print(f"{len(stereo_set)} pairs, distance range {args.range[0]:g}-{args.range[1]:g} m", flush=True)
     with folder_transaction(args.out, overwrite=args.overwrite, job="sfm") as out:  # all of the model, or none
         work_dir = prepare_model_folder(out, keep_colmap=args.keep_colmap)

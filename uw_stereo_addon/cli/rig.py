@@ -9,9 +9,16 @@ DEFAULT_DISTANCES_M = (0.5, 0.8, 1.0, 1.5, 2.0, 3.0, 5.0, 10.0)
 
 
 def cmd_refraction_table(args) -> int:
+    import math
+
+    from ..errors import ValueRangeError
     from ..geometry.refraction_table import rig_table_lines, round_trip_px
     from ..geometry.rig import StereoRig, describe_camera
 
+    for name, values in (("--distances", args.distances), ("--reference", [args.reference])):
+        bad = [v for v in values if not (math.isfinite(v) and v > 0)]
+        if bad:
+            raise ValueRangeError(f"{name}: a distance must be a finite number of metres > 0, got {bad[0]}")
     rig = StereoRig.load_json(args.rig)
     print(f"rig {args.rig}: baseline {rig.baseline_m * 1e3:.1f} mm")
     for name, cam in (("left", rig.left), ("right", rig.right)):
@@ -26,6 +33,7 @@ def cmd_refraction_table(args) -> int:
 def cmd_export_yaml(args) -> int:
     from ..geometry.rig import StereoRig
 
+    options.refuse_out_over_inputs(args.output, args.rig)
     out = StereoRig.load_json(args.rig).export_opencv_yaml(args.output, overwrite=args.overwrite)
     print(f"wrote {out}")
     return 0

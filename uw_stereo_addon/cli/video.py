@@ -12,9 +12,11 @@ def cmd_video_frames(args) -> int:
     from ..imaging.video import VideoError, extract_pairs, flash_offset
     from ..io.files import folder_transaction
 
-    if args.flash and args.audio:
-        raise VideoError("--flash and --audio: give one of them (two ways to find the same offset)")
-    frame_map, offset = None, args.offset
+    given = [name for name, on in (("--offset", args.offset is not None), ("--flash", args.flash),
+                                   ("--audio", args.audio)) if on]
+    if len(given) > 1:
+        raise VideoError(f"{' and '.join(given)}: give one of them (ways to pair the frames of the two videos)")
+    frame_map, offset = None, args.offset or 0
     if args.audio:
         from ..imaging.audio import sound_sync
 
@@ -22,7 +24,7 @@ def cmd_video_frames(args) -> int:
                                     window_s=args.audio_window)
         print(msg, flush=True)
     else:
-        offset = flash_offset(args.left, args.right) if args.flash else args.offset
+        offset = flash_offset(args.left, args.right) if args.flash else offset
         print(f"frame offset {offset:+d}" + (" (found from the flash)" if args.flash else ""), flush=True)
     with folder_transaction(args.out, overwrite=args.overwrite, job="video-frames") as out:  # all pairs, or none
         names = extract_pairs(args.left, args.right, out, offset=offset, step=args.step, max_pairs=args.max_pairs,
@@ -36,7 +38,7 @@ def cmd_video_frames(args) -> int:
 
 def add_video_frames(sub) -> None:
     frames = options.parser()
-    frames.add_argument("--offset", type=int, default=0, help="right frame number minus left frame number (default 0)")
+    frames.add_argument("--offset", type=int, help="right frame number minus left frame number (default 0)")
     frames.add_argument("--flash", action="store_true", help="find the offset from a flash both cameras saw")
     frames.add_argument("--audio", action="store_true",
                         help="find the offset and the clocks' drift from the two sound tracks (see docs/video-sync.md)")

@@ -117,7 +117,7 @@ def folder_transaction(out, *, overwrite: bool = False, job: str = ""):
     Checked at once, before the caller's work: ``out`` not a file, its parent writable, no earlier
     outputs unless ``overwrite``."""
     out = Path(out)
-    parent, name = check_output_folder(out, overwrite)
+    parent, name = check_output_folder(out, overwrite, job)
     tmp = parent / f".{name}.partial-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     try:
@@ -143,10 +143,11 @@ def folder_transaction(out, *, overwrite: bool = False, job: str = ""):
         raise
 
 
-def check_output_folder(out, overwrite: bool) -> tuple[Path, str]:
+def check_output_folder(out, overwrite: bool, job: str = "") -> tuple[Path, str]:
     """Before a job writes the folder ``out`` (:func:`folder_transaction`): its parent writable,
-    ``out`` not a file, and empty or new, or (with ``overwrite``) a finished uw-stereo output.
-    What killed jobs left beside it is cleaned up first. Returns (parent, name)."""
+    ``out`` not a file, and empty or new, or (with ``overwrite``) a finished output of the same
+    ``job`` (a calibration is never replaced by rectified images). What killed jobs left beside it
+    is cleaned up first. Returns (parent, name)."""
     out = Path(out)
     name, parent = out.resolve().name, out.resolve().parent
     if not name:
@@ -160,6 +161,13 @@ def check_output_folder(out, overwrite: bool) -> tuple[Path, str]:
             raise OutputExistsError(f"{out}: already exists and holds files that are not a finished uw-stereo "
                                     f"output ({MANIFEST} missing); nothing in it is replaced: choose a new or empty "
                                     f"folder, or delete it")
+        try:
+            earlier = json.loads((out / MANIFEST).read_text(encoding="utf-8")).get("job", "")
+        except (OSError, ValueError, AttributeError):
+            earlier = ""
+        if job and earlier and earlier != job:
+            raise OutputExistsError(f"{out}: already exists and holds the finished output of '{earlier}', not of '{job}'; "
+                                    f"nothing in it is replaced: choose another folder")
         if not overwrite:
             raise OutputExistsError(f"{out}: already exists with earlier outputs; choose another folder or allow "
                                     f"overwriting")

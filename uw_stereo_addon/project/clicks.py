@@ -80,12 +80,19 @@ def read_clicks(path, scenes: dict) -> list[Clicked]:
 
 def check_clicked(clicked: list[Clicked], scenes: dict) -> None:
     """Before any work: every clicked pair exists in its set and every measurement has enough points."""
-    names = {}
+    names, sizes = {}, {}
     for m in clicked:
         if m.set not in names:
-            names[m.set] = set(read_stereo_set(scenes[m.set]).names)
+            stereo_set = read_stereo_set(scenes[m.set])
+            names[m.set], sizes[m.set] = set(stereo_set.names), stereo_set.image_size
         if m.pair not in names[m.set]:
             raise ProjectError(f"clicks: {m.name}: set {m.set} has no pair {m.pair}")
+        w, h = sizes[m.set]  # the image headers' size: a click outside it is refused now, not after calibrating
+        for side, clicks in (("left", m.left), ("right", m.right)):
+            for k, (x, y) in enumerate(clicks):
+                if not (-0.5 <= x <= w - 0.5 and -0.5 <= y <= h - 0.5):
+                    raise ProjectError(f"clicks: {m.name} ({m.set}/{m.pair}): {side} click {k + 1} at ({x:.1f}, "
+                                       f"{y:.1f}) px is outside the {w}x{h} image")
         need = 2 if m.kind == "length" else 4
         if len(m.left) < need:
             raise ProjectError(f"clicks: {m.name} ({m.set}/{m.pair}): a {m.kind} needs at least {need} points, "

@@ -32,7 +32,7 @@ def run_project(project: Project, out, *, overwrite: bool = False, processes: in
     The folder is written as one step (io.files.folder_transaction): an error, an interrupt or a
     kill leaves the earlier outputs (replaced only with ``overwrite``) or none, never a mix."""
     out = Path(out)
-    check_output_folder(out, overwrite)
+    check_output_folder(out, overwrite, "run")
     clicked = read_clicks(project.clicks, project.scenes) if project.clicks else []
     check_clicked(clicked, project.scenes)  # before the minutes of calibration
     for folder in project.scenes.values():  # and outputs that could not all be written
