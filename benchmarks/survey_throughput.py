@@ -78,6 +78,7 @@ def pair_vs_sgbm(survey) -> dict:
     from uw_stereo_addon.reconstruction.dense import disparity_search
     from uw_stereo_addon.survey.pairs import _maps, process_pair
 
+    cv2.setNumThreads(1)  # as a survey worker runs (process_pair), for all three
     task = survey.tasks()[0]
     rectification, maps = _maps(task, survey.rig)
     left, right = maps.remap("left", load_grey(task.left)), maps.remap("right", load_grey(task.right))
@@ -122,7 +123,8 @@ def main() -> None:
               f"the same rectified pair with the same settings ({fast['sgbm_s'] * 1e3:.0f} ms; it leaves the first "
               f"{fast['min_disparity'] + fast['num_disparities']} of 800 columns unmatched: a "
               f"{fast['num_disparities']} px disparity search for 0.5-3.5 m), {fast['ratio_padded']:.2f}x the same "
-              f"SGBM on the images padded so that every column is matched ({fast['padded_s'] * 1e3:.0f} ms).",
+              f"SGBM on the images padded so that every column is matched ({fast['padded_s'] * 1e3:.0f} ms); "
+              f"one OpenCV thread each, as a survey worker runs.",
               f"Two workers on this machine's cores: {speedup:.2f}x the pairs per second of one."]
     text = "\n".join(lines)
     md = text + f"\n\nMeasured by `python benchmarks/survey_throughput.py --pairs {args.pairs}`.\n"

@@ -47,6 +47,9 @@ def process_pair(task: PairTask, out) -> dict:
     from ..project.seeds import clicked_in_pair
     from ..reconstruction.dense import reconstruct_pair
 
+    import cv2
+
+    cv2.setNumThreads(1)  # one core per worker: the cluster's workers, not OpenCV's threads, use the cores
     ply, summary_path = pair_outputs(out, task)
     prepare_output_folder(ply.parent)
     summary = {"set": task.set, "pair": task.pair, "stem": task.stem, "left": task.left, "right": task.right}
