@@ -29,6 +29,13 @@ The package never imports bpy, mathutils, gpu or bmesh (tests/core/test_no_bpy.p
 layers, each importing only lower ones (tests/core/test_layers.py, docs/architecture.md).
 """
 
+import sys as _sys
+
+if _sys.argv[:1] == ["-m"]:  # `python -m uw_stereo_addon` is starting (cli/signals.py)
+    from .cli.signals import quiet_start
+
+    quiet_start()
+
 from .calibration.pipeline import CalibrationOutcome, calibrate_sets, write_outcome
 from .calibration.refractive import HousingFacts
 from .errors import (CalibrationError, CameraModelError, HousingGeometryError, RigFileError, ShapeError,

@@ -69,6 +69,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminated)
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # (signals.quiet_start's until here)
     try:
         return args.func(args)
     except UWStereoError as e:
