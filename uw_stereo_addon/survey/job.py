@@ -12,9 +12,12 @@ set and pair order: the field dataset), pairs.csv (a line per pair) and summary.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import signal
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -113,8 +116,12 @@ def _run_tasks(todo, out: Path, scheduler, workers, progress, t0: float) -> None
     cluster = None
     if scheduler is None:
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit=WORKER_MEMORY,
-                               dashboard_address=None, silence_logs=40)
+        with _signals_held() as held:  # a cluster half started cannot be closed cleanly: start it whole
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit=WORKER_MEMORY,
+                                   dashboard_address=None, silence_logs=40)
+        if held:
+            cluster.close()
+            raise KeyboardInterrupt
     elif workers is not None:
         raise SurveyError("--workers is for the local cluster; a scheduler's cluster has its own workers")
     try:
@@ -140,6 +147,23 @@ def _run_tasks(todo, out: Path, scheduler, workers, progress, t0: float) -> None
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Ctrl-C and SIGTERM held while the block runs (in the main thread): yields the list of those
+    that came, for the caller to act on once the block is done."""
+    held = []
+    if threading.current_thread() is not threading.main_thread():
+        yield held
+        return
+    previous = {sig: signal.signal(sig, lambda signum, frame: held.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield held
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _duration(seconds: float) -> str:
