@@ -42,7 +42,8 @@ class PairTask:
     rig_json: str
     range_m: tuple
     step_px: int
-    detections: tuple = ()  # the pair's detections, as measurement.detections.Detection values
+    left_detections: tuple = ()  # the pair's detections in its left image (measurement.detections.Detection)
+    right_detections: tuple = ()  # and in its right image (project.seeds.locate told them apart)
     refine: str = "match"
     detector_sigma_px: float = 1.0
 
@@ -89,7 +90,7 @@ class Survey:
         by_pair = {}
         if self.detections is not None:
             located = locate(read_detections(self.detections), sets)
-            by_pair = {key: tuple(sides["left"] + sides["right"]) for key, sides in located.items()}
+            by_pair = {key: (tuple(sides["left"]), tuple(sides["right"])) for key, sides in located.items()}
         rig_json = json.dumps(self.rig.to_dict(), sort_keys=True)
         out = []
         for name, folder in sets.items():
@@ -99,7 +100,7 @@ class Survey:
                                   f"calibration is for {self.rig.left.image_size[0]}x{self.rig.left.image_size[1]} px")
             for pair, stem, left, right in zip(s.names, output_stems(s), s.left_paths, s.right_paths):
                 out.append(PairTask(name, pair, stem, str(left), str(right), rig_json, self.range_m, self.step_px,
-                                    by_pair.get((name, pair), ()), self.refine, self.detector_sigma_px))
+                                    *by_pair.get((name, pair), ((), ())), self.refine, self.detector_sigma_px))
         return out
 
     def fingerprint(self) -> str:

@@ -62,9 +62,8 @@ def process_pair(task: PairTask, out) -> dict:
         z = surface.points[:, 2]
         summary.update(points=len(surface.points), triangles=len(surface.faces), near_m=float(z.min()),
                        far_m=float(z.max()), gap_median_mm=float(np.median(surface.gap_m) * 1e3))
-        lefts = [d for d in task.detections if "/right/" not in f"/{Path(d.image).as_posix()}"]
-        rights = [d for d in task.detections if d not in lefts]
-        clicked = clicked_in_pair(rig, task.set, task.pair, left, right, lefts, rights, refine=task.refine)
+        clicked = clicked_in_pair(rig, task.set, task.pair, left, right, list(task.left_detections),
+                                  list(task.right_detections), refine=task.refine)
         sigmas = dict(DEFAULT_PIXEL_SIGMA_PX, none=task.detector_sigma_px, match=task.detector_sigma_px)
         results = measure_clicks(rig, clicked, {task.set: single_pair(task.left, task.right)},
                                  pixel_sigma=sigmas) if clicked else []
