@@ -64,7 +64,7 @@ def _mutated(mutate):
 
 @pytest.mark.parametrize("mutate, match", [
     (lambda d: d.pop("schema_version"), "schema_version: missing field"),
-    (lambda d: d.update(schema_version=99), "schema_version: .* reads rig files of schema_version 1"),
+    (lambda d: d.update(schema_version=99), "schema_version: .* reads rig files of schema_version 1 or 2"),
     (lambda d: d.update(kind="something.else"), "kind: expected"),
     (lambda d: d.pop("left"), "left: missing field"),
     (lambda d: d["left"].pop("K"), "left.K: missing field"),

@@ -37,17 +37,19 @@ the optical axis at ``initial_distance_m``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..errors import CalibrationError
 from ..geometry.camera import PinholeCamera
+from ..geometry.dome import DomePort
+from ..geometry.interface import FlatInterface
 from ..geometry.ports import FlatPort
 from ..geometry.poses import axis_angle_from_rotation, rotation_from_axis_angle
 from ..geometry.refractive import RefractiveCamera
 from ..geometry.rig import StereoRig
-from ..reconstruction.uncertainty import INTRINSICS, PORT_PARAMETERS
+from ..reconstruction.uncertainty import INTRINSICS
 from .least_squares import covariance, levenberg_marquardt
 
 #: Residual (px) given to a point that the current parameters cannot image at all.
@@ -57,20 +59,42 @@ UNIMAGEABLE_PX = 1000.0
 @dataclass(frozen=True, kw_only=True)
 class HousingFacts:
     """What the user knows of one housing: glass thickness (m) and index, the water index (the start
-    value when it is estimated), and a first guess of the interface distance (m)."""
+    value when it is estimated), and the start of what is estimated: for a flat port (the default)
+    a first guess of the interface distance (m); for a dome (``dome_inner_radius_m`` given, m) the
+    decentring, ``initial_centre_m`` (dome centre in the camera frame, m). For a shared interface
+    the facts of the left camera's housing describe it (``initial_distance_m`` its distance)."""
 
     glass_thickness_m: float
     n_glass: float
     n_water: float
     n_air: float = 1.0
     initial_distance_m: float = 0.03
+    dome_inner_radius_m: float | None = None
+    initial_centre_m: tuple = (0.0, 0.0, 0.0)
+
+    def start_port(self):
+        """The port the adjustment starts from: a flat port perpendicular to the optical axis at
+        ``initial_distance_m``, or the dome at ``initial_centre_m``."""
+        indices = {"n_air": self.n_air, "n_glass": self.n_glass, "n_water": self.n_water}
+        if self.dome_inner_radius_m is not None:
+            return DomePort(centre_m=self.initial_centre_m, inner_radius_m=self.dome_inner_radius_m,
+                            glass_thickness_m=self.glass_thickness_m, **indices)
+        return FlatPort(normal=(0.0, 0.0, 1.0), interface_distance_m=self.initial_distance_m,
+                        glass_thickness_m=self.glass_thickness_m, **indices)
+
+    def start_interface(self) -> FlatInterface:
+        """A shared flat interface perpendicular to the left optical axis at ``initial_distance_m``."""
+        return FlatInterface(normal=(0.0, 0.0, 1.0), distance_m=self.initial_distance_m,
+                             glass_thickness_m=self.glass_thickness_m, n_air=self.n_air, n_glass=self.n_glass,
+                             n_water=self.n_water)
 
 
 @dataclass(frozen=True)
 class RefractiveCalibration:
-    """The result: the rig, RMS of the underwater views and per-view RMS (px; in-air views of a joint
-    adjustment prefixed "in air: "), every estimated parameter with its standard deviation, the
-    correlations of the globals, warnings, and the solver's report."""
+    """The result: the rig (for a single camera, ``rig.left`` is it and ``rig.right`` the same camera
+    again), RMS of the underwater views and per-view RMS (px; in-air views of a joint adjustment
+    prefixed "in air: "), every estimated parameter with its standard deviation, the correlations of
+    the globals, warnings, the solver's report and how the in-air views were modelled."""
 
     rig: StereoRig
     rms_px: float
@@ -81,23 +105,28 @@ class RefractiveCalibration:
     iterations: int = 0
     cost: float = 0.0
     converged: bool = True
+    air_housings: bool = False  # in-air views modelled through the housings (with air outside)
 
 
-def _normal(a: float, b: float) -> np.ndarray:
-    n = np.array([a, b, 1.0])
-    return n / np.linalg.norm(n)
+def _paraxial_ratio(port) -> float:
+    """tan(angle in air) / tan(angle outside) of a ray just off the port's axis: ~n_water for a flat
+    port, ~1 for a centred dome (how far the underwater image is magnified, for the first poses)."""
+    v = np.array([0.001, 0.0, 1.0]) / np.sqrt(1.000001)
+    w = port.trace(v).directions
+    return float(0.001 / (np.hypot(w[0], w[1]) / w[2]))
 
 
-def _initial_poses(pinhole: PinholeCamera, views, n_water: float) -> list[np.ndarray]:
-    """Board poses (6,) per view by solvePnP on the paraxial underwater model of the left camera."""
+def _initial_poses(pinhole: PinholeCamera, views, ratio: float) -> list[np.ndarray]:
+    """Board poses (6,) per view by solvePnP on the paraxial model of the first camera (its in-air
+    ray tangents divided by ``ratio``, see :func:`_paraxial_ratio`)."""
     import cv2
 
     out = []
     for view in views:
-        xy, ok = pinhole.undistort_normalized(pinhole.pixels_to_normalized(view.left))
+        xy, ok = pinhole.undistort_normalized(pinhole.pixels_to_normalized(_observed(view, 0)))
         if not ok.all():
             raise CalibrationError(f"view {view.name}: detected points outside the lens model's field of view")
-        good, rvec, tvec = cv2.solvePnP(view.object_points.astype(np.float64), (xy / n_water).astype(np.float64),
+        good, rvec, tvec = cv2.solvePnP(view.object_points.astype(np.float64), (xy / ratio).astype(np.float64),
                                         np.eye(3), None, flags=cv2.SOLVEPNP_ITERATIVE)
         if not good:
             raise CalibrationError(f"view {view.name}: no initial board pose (solvePnP failed)")
@@ -105,33 +134,54 @@ def _initial_poses(pinhole: PinholeCamera, views, n_water: float) -> list[np.nda
     return out
 
 
+def _observed(view, k: int) -> np.ndarray:
+    """Detected pixels of camera ``k`` (0 left, 1 right) in a stereo view, or of a mono view's camera."""
+    return view.pixels if hasattr(view, "pixels") else (view.left, view.right)[k]
+
+
 class _Problem:
     """Parameter vector <-> model, residuals and the Jacobian's block structure.
 
-    Layout: the globals (named in ``self.names``: ports, [n_water], [extrinsics], [intrinsics]),
-    then 6 pose parameters per view: the underwater views, then the in-air views (if any)."""
+    Layout: the globals (named in ``self.names``: each housing's free parameters, or the shared
+    interface's, [n_water], [extrinsics], [intrinsics]), then 6 pose parameters per view: the
+    underwater views, then the in-air views (if any). ``right=None`` is a single camera (mono
+    views). The port types enter only through their ``FREE`` / ``free_values`` / ``with_free``."""
 
     def __init__(self, left, right, R, T, views, facts, estimate_water, free_extrinsics,
-                 air_views=(), free_intrinsics=False):
-        self.left, self.right, self.facts = left, right, facts
+                 air_views=(), free_intrinsics=False, air_housings=False, shared_interface=False):
+        self.pinholes = [left] if right is None else [left, right]
+        self.sides = ("left", "right")[:len(self.pinholes)]
+        self.facts = facts
         self.views = list(views) + list(air_views)
         self.n_water_views = len(views)
         self.R0, self.T0 = R, T
-        self.names = [f"{side}.{k}" for side in ("left", "right") for k in PORT_PARAMETERS]
+        self.air_housings = air_housings
+        if shared_interface:
+            if right is None:
+                raise CalibrationError("a shared interface needs two cameras")
+            self.interface0 = facts[0].start_interface()
+            self.ports0 = []
+            self.names = [f"interface.{k}" for k in FlatInterface.FREE]
+        else:
+            self.interface0 = None
+            self.ports0 = [f.start_port() for f in facts[:len(self.pinholes)]]
+            self.names = [f"{side}.{k}" for side, port in zip(self.sides, self.ports0) for k in port.FREE]
+        self.n_housing = len(self.names)
         if estimate_water:
             self.names.append("n_water")
-        if free_extrinsics:
+        if free_extrinsics and right is not None:
             self.names += ["rig.rx", "rig.ry", "rig.rz", "rig.tx_m", "rig.ty_m", "rig.tz_m"]
         if free_intrinsics:
-            self.names += [f"{side}.{k}" for side in ("left", "right") for k in INTRINSICS]
+            self.names += [f"{side}.{k}" for side in self.sides for k in INTRINSICS]
         self.index = {name: i for i, name in enumerate(self.names)}
         self.n_global = len(self.names)
         self.counts = [len(v.ids) for v in self.views]
-        self.row_weights = np.ones(4 * sum(self.counts))  # see image_weights
+        self.rows_per_point = 2 * len(self.pinholes)
+        self.row_weights = np.ones(self.rows_per_point * sum(self.counts))  # see image_weights
 
     def image_blocks(self) -> list[slice]:
         """Residual rows of each image: per view, the left image's then the right image's."""
-        starts = np.cumsum([0] + [2 * n for n in self.counts for _ in range(2)])
+        starts = np.cumsum([0] + [2 * n for n in self.counts for _ in self.pinholes])
         return [slice(a, b) for a, b in zip(starts[:-1], starts[1:])]
 
     def image_weights(self, p) -> np.ndarray:
@@ -151,14 +201,14 @@ class _Problem:
         return out
 
     def initial_globals(self) -> list:
-
-        g = [0.0, 0.0, self.facts[0].initial_distance_m, 0.0, 0.0, self.facts[1].initial_distance_m]
+        parts = [self.interface0] if self.interface0 is not None else self.ports0
+        g = [float(v) for part in parts for v in part.free_values()]
         if "n_water" in self.index:
             g.append(self.facts[0].n_water)
         if "rig.rx" in self.index:
             g += list(axis_angle_from_rotation(self.R0)) + list(self.T0)
-        if "left.fx" in self.index:
-            for cam in (self.left, self.right):
+        if f"{self.sides[0]}.fx" in self.index:
+            for cam in self.pinholes:
                 k1, k2, p1, p2, k3 = cam.dist[:5]
                 g += [cam.fx, cam.fy, cam.cx, cam.cy, k1, k2, p1, p2, k3]
         return g
@@ -167,27 +217,36 @@ class _Problem:
         return g[self.index[name]] if name in self.index else default
 
     def cameras(self, p):
-        """(left, right) RefractiveCameras underwater, their pinholes, and R, T, at ``p``."""
+        """(underwater RefractiveCameras (one per camera), R, T) at ``p``."""
         g = p[: self.n_global]
         if "rig.rx" in self.index:
             k = self.index["rig.rx"]
             R, T = rotation_from_axis_angle(g[k:k + 3]), g[k + 3:k + 6]
         else:
             R, T = self.R0, self.T0
+        n_water = self._get(g, "n_water", self.facts[0].n_water)
+        if self.interface0 is not None:
+            interface = replace(self.interface0.with_free(g[:3]), n_water=n_water)
+            ports = [interface.port_for(), interface.port_for(R, T)]
+        else:
+            ends = np.cumsum([len(port.FREE) for port in self.ports0])
+            ports = [replace(port.with_free(g[e - len(port.FREE):e]), n_water=n_water)
+                     for port, e in zip(self.ports0, ends)]
         cams = []
-        for i, (side, pinhole, facts) in enumerate((("left", self.left, self.facts[0]),
-                                                    ("right", self.right, self.facts[1]))):
+        for side, pinhole, port in zip(self.sides, self.pinholes, ports):
             if f"{side}.fx" in self.index:
                 k = self.index[f"{side}.fx"]
                 fx, fy, cx, cy, k1, k2, p1, p2, k3 = g[k:k + 9]
                 # skew and k4-k6 (a rational model) stay as calibrated in air
                 pinhole = PinholeCamera(K=[[fx, pinhole.skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]],
                                         image_size=pinhole.image_size, dist=(k1, k2, p1, p2, k3, *pinhole.dist[5:]))
-            port = FlatPort(normal=_normal(g[3 * i], g[3 * i + 1]), interface_distance_m=max(g[3 * i + 2], 0.0),
-                            glass_thickness_m=facts.glass_thickness_m, n_air=facts.n_air, n_glass=facts.n_glass,
-                            n_water=self._get(g, "n_water", facts.n_water))
             cams.append(RefractiveCamera(pinhole=pinhole, port=port))
-        return cams[0], cams[1], R, T
+        return cams, R, T
+
+    def air_cameras(self, cams):
+        """The cameras of the in-air views: through their housings with air outside, or bare."""
+        return [RefractiveCamera(pinhole=c.pinhole, port=replace(c.port, n_water=1.0) if self.air_housings else None)
+                for c in cams]
 
     def poses(self, p) -> np.ndarray:
         return p[self.n_global:].reshape(-1, 6)
@@ -195,26 +254,25 @@ class _Problem:
     def residuals(self, p, weighted: bool = True):
         """Detected minus projected pixels, per view left then right rows, times ``row_weights``
         unless ``weighted`` is False."""
-        left, right, R, T = self.cameras(p)
-        in_air = (RefractiveCamera(pinhole=left.pinhole), RefractiveCamera(pinhole=right.pinhole))
+        cams, R, T = self.cameras(p)
         X = [v.object_points @ rotation_from_axis_angle(q[:3]).T + q[3:] for v, q in zip(self.views, self.poses(p))]
         out = []
-        for group, (cam_l, cam_r) in ((slice(0, self.n_water_views), (left, right)),
-                                      (slice(self.n_water_views, None), in_air)):
+        for group, group_cams in ((slice(0, self.n_water_views), cams),
+                                  (slice(self.n_water_views, None), self.air_cameras(cams))):
             views, points = self.views[group], X[group]
             if not views:
                 continue
             pts = np.concatenate(points)
             res = []
-            for cam, P, obs in ((cam_l, pts, [v.left for v in views]), (cam_r, pts @ R.T + T, [v.right for v in views])):
-                d = cam.project(P).pixels - np.concatenate(obs)
+            for k, cam in enumerate(group_cams):
+                d = cam.project(pts if k == 0 else pts @ R.T + T).pixels - np.concatenate([_observed(v, k) for v in views])
                 d[~np.isfinite(d)] = UNIMAGEABLE_PX
                 res.append(d)
             # per view, left then right rows: the block structure the Jacobian relies on
             start = 0
             for v in views:
                 n = len(v.ids)
-                out += [res[0][start:start + n].ravel(), res[1][start:start + n].ravel()]
+                out += [r[start:start + n].ravel() for r in res]
                 start += n
         out = np.concatenate(out)
         return out * self.row_weights if weighted else out
@@ -223,8 +281,8 @@ class _Problem:
         """Dense Jacobian by central differences, exploiting the block structure: each global is
         perturbed alone; the k-th pose parameter of every view at once (their rows are disjoint)."""
         n_views = len(self.views)
-        rows_of_view = np.repeat(np.arange(n_views), [4 * n for n in self.counts])
-        J = np.zeros((4 * sum(self.counts), len(p)))
+        rows_of_view = np.repeat(np.arange(n_views), [self.rows_per_point * n for n in self.counts])
+        J = np.zeros((self.rows_per_point * sum(self.counts), len(p)))
         steps = 1e-6 * (1.0 + np.abs(p))
         for j in range(self.n_global):
             e = np.zeros_like(p)
@@ -239,37 +297,52 @@ class _Problem:
         return J
 
 
-def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
-                         facts: tuple[HousingFacts, HousingFacts], *, estimate_water: bool = False,
-                         free_extrinsics: bool = False, air_views=(), f_scale_px: float = 1.0,
+def calibrate_refractive(left: PinholeCamera, right: PinholeCamera | None, R, T, views, facts, *,
+                         estimate_water: bool = False, free_extrinsics: bool = False, air_views=(),
+                         air_housings: bool = False, shared_interface: bool = False, f_scale_px: float = 1.0,
                          max_iterations: int = 100) -> RefractiveCalibration:
-    """Calibrate both housings (and the board poses) from underwater stereo views of a target.
+    """Calibrate the housings (and the board poses) from underwater views of a target.
 
     :param left, right: in-air intrinsics (kept fixed without ``air_views``, the start of the joint
-        adjustment with them).
-    :param R, T: in-air stereo extrinsics X_right = R X_left + T (T in m), kept unless ``free_extrinsics``.
+        adjustment with them). ``right=None`` calibrates ONE camera: ``views`` and ``air_views`` are
+        then mono views (``pixels``), and ``facts`` holds one :class:`HousingFacts`.
+    :param R, T: in-air stereo extrinsics X_right = R X_left + T (T in m), kept unless ``free_extrinsics``
+        (ignored for one camera).
     :param views: underwater stereo views (calibration.observations.StereoView: name, ids,
-        object_points (N, 3) m in the target frame, left (N, 2) and right (N, 2) px).
-    :param facts: the two housings' :class:`HousingFacts` (left, right).
-    :param air_views: in-air stereo views of the same cameras. Given, the adjustment is JOINT: the
+        object_points (N, 3) m in the target frame, left (N, 2) and right (N, 2) px), or mono views.
+    :param facts: the housings' :class:`HousingFacts` (left, right): flat ports, or domes where
+        ``dome_inner_radius_m`` is given; with ``shared_interface`` the left one describes the one
+        flat interface both cameras look through (3 parameters for the rig instead of 3 per camera).
+    :param air_views: in-air views of the same cameras. Given, the adjustment is JOINT: the
         intrinsics (fx, fy, cx, cy, k1, k2, p1, p2, k3) and the extrinsics are estimated from the in-air
         and the underwater images together (starting from ``left``, ``right``, ``R``, ``T``), so
         the housings' standard deviations include the intrinsics' uncertainty.
+    :param air_housings: the in-air views were taken with the housings ON: they are modelled through
+        the same ports with air outside (and so help to fix the housings); otherwise as bare cameras.
     """
+    mono = right is None
+    facts = tuple(facts)
+    if len(facts) < (1 if mono or shared_interface else 2):
+        raise CalibrationError(f"{len(facts)} housing description(s) for {'one camera' if mono else 'two cameras'}")
     three_d = any(np.ptp(v.object_points @ np.linalg.svd(v.object_points - v.object_points.mean(0))[2][2]) > 1e-6
                   for v in views)
+    seen = "seen by the camera" if mono else "seen by both cameras"
     if len(views) < (1 if three_d else 3):
-        raise CalibrationError(f"{len(views)} underwater view(s) with the board seen by both cameras; a flat board "
+        raise CalibrationError(f"{len(views)} underwater view(s) with the board {seen}; a flat board "
                                f"needs at least 3 (better 10+, at several distances and angles) to separate the "
-                               f"port distance from the board distances; one view of a 3-D target can do")
+                               f"housing from the board distances; one view of a 3-D target can do")
     for v in list(views) + list(air_views):
-        if not (np.all(np.isfinite(v.left)) and np.all(np.isfinite(v.right)) and np.all(np.isfinite(v.object_points))):
+        pixels = [_observed(v, k) for k in range(1 if mono else 2)]
+        if not (all(np.all(np.isfinite(q)) for q in pixels) and np.all(np.isfinite(v.object_points))):
             raise CalibrationError(f"view {v.name}: NaN or infinite coordinates in the detections")
     R, T = np.asarray(R, dtype=float), np.asarray(T, dtype=float)
     joint = len(air_views) > 0
     problem = _Problem(left, right, R, T, views, facts, estimate_water, free_extrinsics or joint,
-                       air_views=air_views, free_intrinsics=joint)
-    poses0 = _initial_poses(left, views, facts[0].n_water) + _initial_poses(left, air_views, 1.0)
+                       air_views=air_views, free_intrinsics=joint, air_housings=air_housings,
+                       shared_interface=shared_interface)
+    water_port = problem.cameras(np.asarray(problem.initial_globals()))[0][0].port
+    air_ratio = _paraxial_ratio(replace(water_port, n_water=1.0)) if air_housings else 1.0
+    poses0 = _initial_poses(left, views, _paraxial_ratio(water_port)) + _initial_poses(left, air_views, air_ratio)
     p0 = np.concatenate([problem.initial_globals(), np.concatenate(poses0)])
     sol = levenberg_marquardt(problem.residuals, problem.jacobian, p0, f_scale=f_scale_px,
                               max_iterations=max_iterations)
@@ -287,7 +360,7 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera, R, T, views,
 
 
 def _result(problem: _Problem, sol) -> RefractiveCalibration:
-    left, right, R, T = problem.cameras(sol.x)
+    cams, R, T = problem.cameras(sol.x)
     res = problem.residuals(sol.x)  # weighted: the covariance is that of the weighted problem
     dist = np.linalg.norm(problem.residuals(sol.x, weighted=False).reshape(-1, 2), axis=1)
     weighted_dist = np.linalg.norm(res.reshape(-1, 2), axis=1)
@@ -295,43 +368,35 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
     inliers = weighted_dist < outlier_px  # the robust loss ignored the rest
     J = problem.jacobian(sol.x)
     keep = np.repeat(inliers, 2)
-    view_of_row = np.repeat(np.arange(len(problem.views)), [4 * n for n in problem.counts])[keep]
+    view_of_row = np.repeat(np.arange(len(problem.views)), [problem.rows_per_point * n for n in problem.counts])[keep]
     J, r = J[keep], res[keep]
     cov = covariance(J, r, view_of_row, len(sol.x))
     sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    params, g = {}, sol.x
-    for i, side in enumerate(("left", "right")):
-        a, b, d = g[3 * i: 3 * i + 3]
-        port = (left if side == "left" else right).port
-        params[f"{side}.interface_distance_m"] = (float(d), float(sig[3 * i + 2]))
-        # tilt = atan(r), r = |(a, b)|; first-order sigma from the tangents' covariance, or their
-        # combined sigma where the tilt is too small for a direction to exist
-        r = np.hypot(a, b)
-        C = cov[3 * i:3 * i + 2, 3 * i:3 * i + 2]
-        spread = np.sqrt(max(np.trace(C), 0.0))
-        if r > 3 * spread:
-            grad = np.array([a, b]) / (r * (1 + r * r))
-            dtilt = np.degrees(np.sqrt(max(grad @ C @ grad, 0.0)))
-        else:
-            dtilt = np.degrees(spread)
-        tilt = np.degrees(np.arctan(r))
-        params[f"{side}.tilt_deg"] = (float(tilt), float(dtilt))
-        # sigmas of the normal's tangents a, b (n = (a, b, 1) / |(a, b, 1)|)
-        params[f"{side}.normal"] = (port.normal.tolist(), [float(sig[3 * i]), float(sig[3 * i + 1]), 0.0])
-    for name in problem.names[6:]:  # n_water, extrinsics, intrinsics where estimated
-        params[name] = (float(g[problem.index[name]]), float(sig[problem.index[name]]))
+    g = sol.x
+    params = {name: (float(g[i]), float(sig[i])) for i, name in enumerate(problem.names)}
+    # a flat port's or interface's tilt in degrees, and its normal, beside the tangents
+    parts = ([("interface", problem.interface0.with_free(g[:3]))] if problem.interface0 is not None else
+             [(side, c.port) for side, c in zip(problem.sides, cams)])
+    for name, part in parts:
+        if "tilt_a" in part.FREE:
+            ia, ib = problem.index[f"{name}.tilt_a"], problem.index[f"{name}.tilt_b"]
+            params[f"{name}.tilt_deg"] = (float(np.degrees(np.arctan(np.hypot(g[ia], g[ib])))),
+                                          tilt_sigma_deg(g[ia], g[ib], cov[np.ix_([ia, ib], [ia, ib])]))
+            # sigmas of the normal's tangents a, b (n = (a, b, 1) / |(a, b, 1)|)
+            params[f"{name}.normal"] = (part.normal.tolist(), [float(sig[ia]), float(sig[ib]), 0.0])
     n = problem.n_global
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = np.nan_to_num(cov[:n, :n] / np.outer(sig[:n], sig[:n]))
     correlations = {(a, b): float(corr[i, j]) for i, a in enumerate(problem.names)
                     for j, b in enumerate(problem.names) if i < j}
     per_view, start, water_rows = {}, 0, np.zeros(len(dist), dtype=bool)
+    points_per_row = len(problem.pinholes)
     for k, (view, count) in enumerate(zip(problem.views, problem.counts)):
-        block = slice(start, start + 2 * count)
+        block = slice(start, start + points_per_row * count)
         name = view.name if k < problem.n_water_views else f"in air: {view.name}"
         per_view[name] = float(np.sqrt(np.mean(dist[block] ** 2)))
         water_rows[block] = k < problem.n_water_views
-        start += 2 * count
+        start += points_per_row * count
     warnings = []
     undetermined = [name for name, s_ in zip(problem.names, sig) if s_ == 0.0]
     if undetermined:
@@ -342,19 +407,36 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
     depths = np.array([np.median((v.object_points @ rotation_from_axis_angle(q[:3]).T + q[3:])[:, 2]) for v, q in
                        zip(problem.views[:problem.n_water_views], problem.poses(sol.x))])
     if np.ptp(depths) < 0.3:
-        warnings.append(f"the boards span only {np.ptp(depths) * 100:.0f} cm in distance: the port distance and "
+        warnings.append(f"the boards span only {np.ptp(depths) * 100:.0f} cm in distance: the housing and "
                         f"the board distances can hardly be told apart; add views nearer and farther")
-    for side in ("left", "right"):
-        if params[f"{side}.interface_distance_m"][1] > 0.002:
-            warnings.append(f"{side} port distance is poorly determined (sigma "
-                            f"{params[f'{side}.interface_distance_m'][1] * 1e3:.1f} mm): add boards closer than 1 m "
-                            f"and tilted boards")
+    for name in problem.names[:problem.n_housing]:
+        if name.endswith("_m") and params[name][1] > 0.002:
+            warnings.append(f"{name} is poorly determined (sigma {params[name][1] * 1e3:.1f} mm): add boards closer "
+                            f"than 1 m and tilted boards")
     # the globals' covariance travels with the rig, so measurements can carry the calibration's
     # uncertainty (reconstruction/uncertainty.py)
     metadata = {"calibration": "refractive bundle adjustment",
+                "in_air_views": ("through the housings" if problem.air_housings else "without housings")
+                if problem.n_water_views < len(problem.views) else "none",
                 "parameter_covariance": {"names": list(problem.names), "matrix": cov[:n, :n].tolist()}}
-    rig = StereoRig(left=left, right=right, R=R, T=T, metadata=metadata)
+    interface = problem.interface0.with_free(g[:3]) if problem.interface0 is not None else None
+    if interface is not None:
+        interface = replace(interface, n_water=cams[0].port.n_water)
+    rig = StereoRig(left=cams[0], right=cams[-1], R=R if len(cams) == 2 else np.eye(3),
+                    T=T if len(cams) == 2 else np.zeros(3), metadata=metadata, interface=interface)
     return RefractiveCalibration(rig=rig, rms_px=float(np.sqrt(np.mean(dist[inliers & water_rows] ** 2))),
                                  per_view_rms_px=per_view, parameters=params, correlations=correlations,
                                  warnings=warnings, iterations=sol.iterations, cost=sol.cost,
-                                 converged=sol.converged)
+                                 converged=sol.converged, air_housings=problem.air_housings)
+
+
+def tilt_sigma_deg(a: float, b: float, C: np.ndarray) -> float:
+    """Sigma (deg) of the tilt atan(r), r = |(a, b)|, of the normal (a, b, 1) / |(a, b, 1)|: first
+    order from the tangents' covariance ``C`` (2, 2), or their combined sigma where the tilt is too
+    small for a direction to exist."""
+    r = np.hypot(a, b)
+    spread = np.sqrt(max(np.trace(C), 0.0))
+    if r > 3 * spread:
+        grad = np.array([a, b]) / (r * (1 + r * r))
+        return float(np.degrees(np.sqrt(max(grad @ C @ grad, 0.0))))
+    return float(np.degrees(spread))

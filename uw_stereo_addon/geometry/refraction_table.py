@@ -37,9 +37,10 @@ class RefractionRow:
 
 def points_at_depth(camera: RefractiveCamera, pixels: np.ndarray, depth_m: float) -> np.ndarray:
     """Points in water (..., 3), camera frame, on the rays of ``pixels`` (..., 2) at depth
-    ``depth_m`` along the port normal (the optical axis when there is no port)."""
+    ``depth_m`` along the camera's :attr:`~.refractive.RefractiveCamera.axis` (a flat port's normal,
+    else the optical axis)."""
     rays = camera.backproject(pixels)
-    n = camera.port.normal if camera.port is not None else np.array([0.0, 0.0, 1.0])
+    n = camera.axis
     s = (depth_m - rays.origins @ n) / (rays.directions @ n)
     return rays.origins + s[..., None] * rays.directions
 
@@ -72,7 +73,7 @@ def refraction_table(camera: RefractiveCamera, distances_m, *, reference_m: floa
     """Rows of :class:`RefractionRow` for each distance (see the module docstring)."""
     if camera.port is None:
         raise UWStereoError("this camera has no housing: there is no refraction to tabulate")
-    nearest = camera.port.outer_distance_m
+    nearest = camera.water_depth_m
     for name, value in [("reference distance", reference_m)] + [("distance", d) for d in distances_m]:
         if not float(value) > nearest:
             raise UWStereoError(f"{name} {float(value):g} m is not beyond the port's outer glass surface "
@@ -110,7 +111,7 @@ def round_trip_px(camera: RefractiveCamera, depths_m=(0.2, 1.0, 5.0, 20.0), *, g
     px = camera.pinhole.pixel_grid(grid_step_px).reshape(-1, 2)
     worst = 0.0
     for depth in depths_m:
-        if camera.port is not None and depth <= camera.port.outer_distance_m:
+        if depth <= camera.water_depth_m:
             continue
         back = camera.project(points_at_depth(camera, px, depth)).pixels
         worst = max(worst, float(np.nanmax(np.abs(back - px))))

@@ -1,16 +1,20 @@
 """Stereo rig: two refractive cameras and the pose of the right camera relative to the left.
 
 Convention (cv2.stereoCalibrate's): the left camera frame is the rig frame and a point X_left in it
-has right-camera coordinates ``X_right = R @ X_left + T`` (T in metres). Each camera's housing is in
-that camera's own frame.
+has right-camera coordinates ``X_right = R @ X_left + T`` (T in metres). Each camera's housing port
+(flat or dome) is in that camera's own frame; a flat interface shared by both cameras (a tank wall)
+is given once in the rig frame (``interface``) and each camera's port is derived from it.
 
 Files:
 
-- JSON (``save_json`` / ``load_json``), ``schema_version`` 1, floats written with ``repr`` precision
-  so a save/load round trip is exact; every field is validated on load with an error naming it;
+- JSON (``save_json`` / ``load_json``), ``schema_version`` 2 (``port.type`` flat | dome, a rig-level
+  ``interface``); files of schema_version 1 (flat ports only) still load. Floats are written with
+  ``repr`` precision so a save/load round trip is exact; every field is validated on load with an
+  error naming it;
 - OpenCV FileStorage YAML (``export_opencv_yaml``) of the pinhole parts (K1, D1, K2, D2, R, T,
   image sizes) that ``cv2.FileStorage`` reads back; the housings have no OpenCV counterpart and are
-  written as plain numbers beside them for reference.
+  written beside them as plain numbers and as refractive-COLMAP port strings (``FLATPORT`` /
+  ``DOMEPORT`` and their 8 parameters, :func:`colmap_port`).
 
 See docs/file-formats.md for the JSON layout.
 """
@@ -28,23 +32,31 @@ from ..errors import RigFileError, UWStereoError
 from ..io.arrays import finite_number
 from ..io.files import atomic_output_path, atomic_write_text
 from .camera import PinholeCamera
+from .dome import DomePort
+from .interface import FlatInterface
 from .ports import FlatPort
 from .poses import check_rotation
 from .refractive import RefractiveCamera
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Schema versions this version reads: 1 (flat ports only) and 2.
+READABLE_VERSIONS = (1, 2)
 FILE_KIND = "uw_stereo.rig"
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class StereoRig:
-    """Two refractive cameras and ``X_right = R @ X_left + T`` (T in metres)."""
+    """Two refractive cameras and ``X_right = R @ X_left + T`` (T in metres).
+
+    With ``interface`` (a flat interface shared by both cameras, in the rig frame) each camera's
+    port is derived from it and (R, T): any port the cameras come with is replaced."""
 
     left: RefractiveCamera
     right: RefractiveCamera
     R: np.ndarray = field(default_factory=lambda: np.eye(3))
     T: np.ndarray = field(default_factory=lambda: np.zeros(3))
     metadata: dict = field(default_factory=dict)
+    interface: FlatInterface | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "R", check_rotation(self.R))
@@ -53,6 +65,10 @@ class StereoRig:
             raise RigFileError(f"T: expected 3 finite numbers (metres), got {self.T!r}")
         T.setflags(write=False)
         object.__setattr__(self, "T", T)
+        if self.interface is not None:
+            for side, pose in (("left", (np.eye(3), np.zeros(3))), ("right", (self.R, T))):
+                port = self.interface.port_for(*pose)
+                object.__setattr__(self, side, RefractiveCamera(pinhole=getattr(self, side).pinhole, port=port))
 
     @property
     def baseline_m(self) -> float:
@@ -72,7 +88,7 @@ class StereoRig:
         return StereoRig(
             left=RefractiveCamera(pinhole=self.left.pinhole.scaled(factor), port=self.left.port),
             right=RefractiveCamera(pinhole=self.right.pinhole.scaled(factor), port=self.right.port),
-            R=self.R, T=self.T, metadata=dict(self.metadata))
+            R=self.R, T=self.T, metadata=dict(self.metadata), interface=self.interface)
 
     def equals(self, other: "StereoRig") -> bool:
         """Exact equality of every parameter (metadata included)."""
@@ -83,17 +99,20 @@ class StereoRig:
             and np.array_equal(self.R, other.R)
             and np.array_equal(self.T, other.T)
             and self.metadata == other.metadata
+            and (self.interface.equals(other.interface) if self.interface is not None else other.interface is None)
         )
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
+        shared = self.interface is not None
         return {
             "schema_version": SCHEMA_VERSION,
             "kind": FILE_KIND,
             "units": {"length": "m", "pixels": "OpenCV, (0, 0) = centre of the top-left pixel"},
-            "left": _camera_to_dict(self.left),
-            "right": _camera_to_dict(self.right),
+            "left": _camera_to_dict(self.left, with_port=not shared),
+            "right": _camera_to_dict(self.right, with_port=not shared),
             "right_from_left": {"R": self.R.tolist(), "T_m": self.T.tolist()},
+            "interface": self.interface.to_dict() if shared else None,
             "metadata": self.metadata,
         }
 
@@ -102,10 +121,10 @@ class StereoRig:
         if not isinstance(data, dict):
             raise RigFileError("rig: expected a JSON object at the top level")
         version = _get(data, "schema_version", "")
-        if type(version) is not int or version != SCHEMA_VERSION:
+        if type(version) is not int or version not in READABLE_VERSIONS:
             raise RigFileError(
                 f"schema_version: this version of uw-stereo reads rig files of schema_version "
-                f"{SCHEMA_VERSION}, the file has {version!r}"
+                f"{' or '.join(map(str, READABLE_VERSIONS))}, the file has {version!r}"
             )
         kind = data.get("kind", FILE_KIND)
         if kind != FILE_KIND:
@@ -116,13 +135,14 @@ class StereoRig:
             raise RigFileError("metadata: expected a JSON object")
         R = check_rotation(_matrix(_get(pose, "R", "right_from_left."), "right_from_left.R", (3, 3)),
                             "right_from_left.R")
-        return cls(
-            left=_camera_from_dict(_get(data, "left", ""), "left"),
-            right=_camera_from_dict(_get(data, "right", ""), "right"),
-            R=R,
-            T=_matrix(_get(pose, "T_m", "right_from_left."), "right_from_left.T_m", (3,)),
-            metadata=metadata,
-        )
+        interface = _interface_from_dict(data.get("interface")) if version >= 2 else None
+        left = _camera_from_dict(_get(data, "left", ""), "left", version, shared=interface is not None)
+        right = _camera_from_dict(_get(data, "right", ""), "right", version, shared=interface is not None)
+        T = _matrix(_get(pose, "T_m", "right_from_left."), "right_from_left.T_m", (3,))
+        try:
+            return cls(left=left, right=right, R=R, T=T, metadata=metadata, interface=interface)
+        except UWStereoError as e:
+            raise RigFileError(f"interface: {e}") from None
 
     def save_json(self, path, *, overwrite: bool = False) -> Path:
         """Write the rig as JSON atomically; refuses to replace an existing file unless ``overwrite``."""
@@ -154,7 +174,8 @@ class StereoRig:
     # ------------------------------------------------------------------ OpenCV YAML
     def export_opencv_yaml(self, path, *, overwrite: bool = False) -> Path:
         """Write the pinhole parts as an OpenCV FileStorage YAML (K1, D1, K2, D2, R, T in metres,
-        image sizes), plus the flat-port numbers as ``port1_*`` / ``port2_*`` for reference."""
+        image sizes), plus each housing port's numbers as ``port1_*`` / ``port2_*`` and its
+        refractive-COLMAP string (``port1_colmap``, :func:`colmap_port`) for reference."""
         import cv2
 
         with atomic_output_path(path, overwrite=overwrite) as tmp:
@@ -166,10 +187,9 @@ class StereoRig:
                 fs.write(f"D{i}", cam.pinhole.dist.reshape(1, -1))
                 fs.write(f"image_size{i}", np.array(cam.image_size, dtype=np.int32).reshape(1, 2))
                 if cam.port is not None:
-                    p = cam.port
-                    fs.write(f"port{i}_normal", p.normal.reshape(1, 3))
-                    for name in ("interface_distance_m", "glass_thickness_m", "n_air", "n_glass", "n_water"):
-                        fs.write(f"port{i}_{name}", float(getattr(p, name)))
+                    for name, value in cam.port.to_dict().items():
+                        fs.write(f"port{i}_{name}", np.reshape(value, (1, -1)) if isinstance(value, list) else value)
+                    fs.write(f"port{i}_colmap", colmap_port(cam.port))
             fs.write("R", self.R)
             fs.write("T", self.T.reshape(3, 1))
             fs.release()
@@ -195,12 +215,19 @@ def describe_camera(name: str, cam: RefractiveCamera) -> str:
     p = cam.pinhole
     text = (f"{name}: {p.image_size[0]}x{p.image_size[1]} px, fx={p.fx:.1f} fy={p.fy:.1f} "
             f"cx={p.cx:.1f} cy={p.cy:.1f} px")
-    if cam.port is None:
-        return text + ", in air (no housing)"
-    port = cam.port
-    return (text + f"; flat port d={port.interface_distance_m * 1e3:.1f} mm, "
-            f"t={port.glass_thickness_m * 1e3:.1f} mm, tilt={port.tilt_deg:.2f} deg, "
-            f"n_glass={port.n_glass:.4f}, n_water={port.n_water:.4f}")
+    return text + (", in air (no housing)" if cam.port is None else f"; {cam.port.describe()}")
+
+
+def colmap_port(port) -> str:
+    """A housing port in the refractive-COLMAP convention: the model name and its 8 parameters,
+    ``FLATPORT Nx Ny Nz int_dist int_thick na ng nw`` or ``DOMEPORT Cx Cy Cz int_radius int_thick na
+    ng nw`` (metres, camera frame), numbers at full precision."""
+    if port.kind == "dome":
+        name, values = "DOMEPORT", [*port.centre_m, port.inner_radius_m]
+    else:
+        name, values = "FLATPORT", [*port.normal, port.interface_distance_m]
+    values += [port.glass_thickness_m, port.n_air, port.n_glass, port.n_water]
+    return " ".join([name] + [repr(float(v)) for v in values])
 
 
 # ---------------------------------------------------------------------- (de)serialisation helpers
@@ -234,28 +261,41 @@ def _number(value: Any, name: str) -> float:
     return finite_number(value, name, RigFileError)
 
 
-def _camera_to_dict(cam: RefractiveCamera) -> dict:
-    out = {
+def _camera_to_dict(cam: RefractiveCamera, with_port: bool = True) -> dict:
+    return {
         "image_size_px": list(cam.image_size),
         "K": cam.pinhole.K.tolist(),
         "distortion": {"model": "opencv", "coefficients": cam.pinhole.dist.tolist()},
-        "port": None,
+        "port": cam.port.to_dict() if with_port and cam.port is not None else None,
     }
-    if cam.port is not None:
-        p = cam.port
-        out["port"] = {
-            "type": "flat",
-            "normal": p.normal.tolist(),
-            "interface_distance_m": p.interface_distance_m,
-            "glass_thickness_m": p.glass_thickness_m,
-            "n_air": p.n_air,
-            "n_glass": p.n_glass,
-            "n_water": p.n_water,
-        }
+
+
+#: Per port type: its class, and the fields of its file block that are 3-vectors (the rest are numbers).
+_PORT_TYPES = {"flat": (FlatPort, ("normal",)), "dome": (DomePort, ("centre_m",))}
+
+
+def _fields(block: Any, cls, vectors: tuple, at: str) -> dict:
+    """The constructor arguments of ``cls`` from a file block, each validated with its name."""
+    out = {}
+    for key in cls.__dataclass_fields__:
+        value = _get(block, key, f"{at}.")
+        out[key] = _matrix(value, f"{at}.{key}", (3,)) if key in vectors else _number(value, f"{at}.{key}")
     return out
 
 
-def _camera_from_dict(d: Any, name: str) -> RefractiveCamera:
+def _interface_from_dict(block: Any) -> FlatInterface | None:
+    if block is None:
+        return None
+    kind = _get(block, "type", "interface.")
+    if kind != "flat":
+        raise RigFileError(f"interface.type: only 'flat' shared interfaces are supported, got {kind!r}")
+    try:
+        return FlatInterface(**_fields(block, FlatInterface, ("normal",), "interface"))
+    except UWStereoError as e:
+        raise RigFileError(f"interface.{e}") from None
+
+
+def _camera_from_dict(d: Any, name: str, version: int = SCHEMA_VERSION, shared: bool = False) -> RefractiveCamera:
     size = _get(d, "image_size_px", f"{name}.")
     if not (isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) and not isinstance(v, bool)
                                                                and v > 0 for v in size)):
@@ -274,16 +314,18 @@ def _camera_from_dict(d: Any, name: str) -> RefractiveCamera:
     except UWStereoError as e:
         raise RigFileError(f"{name}.{e}") from None
     port_d = _get(d, "port", f"{name}.")
-    port = None
-    if port_d is not None:
-        ptype = _get(port_d, "type", f"{name}.port.")
-        if ptype != "flat":
-            raise RigFileError(f"{name}.port.type: only 'flat' ports are supported, got {ptype!r}")
-        kwargs = {"normal": _matrix(_get(port_d, "normal", f"{name}.port."), f"{name}.port.normal", (3,))}
-        for key in ("interface_distance_m", "glass_thickness_m", "n_air", "n_glass", "n_water"):
-            kwargs[key] = _number(_get(port_d, key, f"{name}.port."), f"{name}.port.{key}")
-        try:
-            port = FlatPort(**kwargs)
-        except UWStereoError as e:
-            raise RigFileError(f"{name}.port.{e}") from None
+    if port_d is None:
+        return RefractiveCamera(pinhole=pinhole)
+    if shared:
+        raise RigFileError(f"{name}.port: must be null in a rig with a shared interface (the port is derived from it)")
+    types = ("flat",) if version == 1 else tuple(_PORT_TYPES)
+    ptype = _get(port_d, "type", f"{name}.port.")
+    if ptype not in types:
+        raise RigFileError(f"{name}.port.type: rig files of schema_version {version} have "
+                           f"{' or '.join(repr(t) for t in types)} ports, got {ptype!r}")
+    cls, vectors = _PORT_TYPES[ptype]
+    try:
+        port = cls(**_fields(port_d, cls, vectors, f"{name}.port"))
+    except UWStereoError as e:
+        raise RigFileError(f"{name}.port.{e}") from None
     return RefractiveCamera(pinhole=pinhole, port=port)

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..calibration.refractive import HousingFacts, _Problem
+from ..calibration.refractive import HousingFacts, _Problem, tilt_sigma_deg
 from ..errors import CalibrationError, ValueRangeError
 from ..geometry.poses import Pose, axis_angle_from_rotation
 from ..geometry.refractive import RefractiveCamera
@@ -239,17 +239,6 @@ def _inverse(A: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------- prediction
 
 
-def _tilt_sigma_deg(a: float, b: float, C: np.ndarray) -> float:
-    """Sigma (deg) of the tilt atan(|(a, b)|) from the tangents' covariance C (2, 2), as
-    calibration.refractive reports it: first order, or their combined sigma where the tilt is too
-    small for a direction to exist."""
-    r, spread = np.hypot(a, b), np.sqrt(max(np.trace(C), 0.0))
-    if r > 3 * spread:
-        grad = np.array([a, b]) / (r * (1 + r * r))
-        return float(np.degrees(np.sqrt(max(grad @ C @ grad, 0.0))))
-    return float(np.degrees(spread))
-
-
 def _reported(setup: _Setup, names: list, cov: np.ndarray) -> tuple[dict, dict]:
     """(values, sigmas) per reported parameter (see :class:`CalibrationPlan`)."""
     problem = setup.problem([], [])
@@ -261,7 +250,7 @@ def _reported(setup: _Setup, names: list, cov: np.ndarray) -> tuple[dict, dict]:
         values[f"{side}.interface_distance_mm"] = float(g[idist] * 1e3)
         sigmas[f"{side}.interface_distance_mm"] = float(sig[idist] * 1e3)
         values[f"{side}.tilt_deg"] = getattr(setup.rig, side).port.tilt_deg
-        sigmas[f"{side}.tilt_deg"] = _tilt_sigma_deg(g[ia], g[ib], cov[np.ix_([ia, ib], [ia, ib])])
+        sigmas[f"{side}.tilt_deg"] = tilt_sigma_deg(g[ia], g[ib], cov[np.ix_([ia, ib], [ia, ib])])
     for name in names:
         if name.split(".")[-1] not in PORT_PARAMETERS:  # n_water, extrinsics, intrinsics where estimated
             values[name], sigmas[name] = float(g[problem.index[name]]), float(sig[problem.index[name]])

@@ -78,10 +78,7 @@ def in_water(rig: StereoRig, points) -> np.ndarray:
     X = np.asarray(points, dtype=float).reshape(-1, 3)
     ok = np.ones(len(X), dtype=bool)
     for cam, P in ((rig.left, X), (rig.right, rig.right_from_left(X))):
-        if cam.port is None:
-            ok &= P[:, 2] > 0
-        else:
-            ok &= P @ cam.port.normal > cam.port.interface_distance_m + cam.port.glass_thickness_m
+        ok &= cam.in_water(P)
     return ok
 
 

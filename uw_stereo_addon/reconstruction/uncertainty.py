@@ -4,9 +4,13 @@ A refractive calibration stores the covariance of its global parameters in the r
 (``parameter_covariance``: ``names`` and ``matrix``, SI units; see calibration.refractive). Any
 measured quantity q(rig) then gets sigma^2 = J C J^T, with J = dq/dparameters from central
 differences: each parameter moved by +- its own sigma (the measurement is linear over that range).
-Parameter names: ``left.tilt_a``, ``left.tilt_b`` (port normal (a, b, 1) / |(a, b, 1)|), ``left.interface_distance_m``,
-the same for ``right``, ``n_water``, ``rig.rx`` .. ``rig.rz`` (rotation vector of R, rad),
-``rig.tx_m`` .. ``rig.tz_m``, ``left.fx`` .. ``left.k3`` and ``right.fx`` .. ``right.k3``.
+Parameter names: per camera its port's ``FREE`` parameters (a flat port: ``left.tilt_a``,
+``left.tilt_b`` (normal (a, b, 1) / |(a, b, 1)|), ``left.interface_distance_m``; a dome:
+``left.centre_x_m`` .. ``left.centre_z_m``), the same for ``right``; a shared interface's
+``interface.tilt_a``, ``interface.tilt_b``, ``interface.distance_m``; ``n_water``, ``rig.rx`` ..
+``rig.rz`` (rotation vector of R, rad), ``rig.tx_m`` .. ``rig.tz_m``, ``left.fx`` .. ``left.k3`` and
+``right.fx`` .. ``right.k3``. Nothing here depends on the port type: each port moves its own
+parameters (``free_values`` / ``with_free``).
 """
 
 from __future__ import annotations
@@ -17,6 +21,9 @@ import numpy as np
 
 from ..errors import RigFileError
 from ..geometry.camera import PinholeCamera
+from ..geometry.dome import DomePort
+from ..geometry.interface import FlatInterface
+from ..geometry.ports import FlatPort
 from ..geometry.poses import axis_angle_from_rotation, rotation_from_axis_angle
 from ..geometry.refractive import RefractiveCamera
 from ..geometry.rig import StereoRig
@@ -25,10 +32,11 @@ from ..geometry.rig import StereoRig
 LEGACY_NAMES = {"left.d_m": "left.interface_distance_m", "right.d_m": "right.interface_distance_m"}
 #: the calibration's parameter names per camera (``left.<name>``, ``right.<name>``), in its order
 INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
-PORT_PARAMETERS = ("tilt_a", "tilt_b", "interface_distance_m")
+PORT_PARAMETERS = tuple(dict.fromkeys(FlatPort.FREE + DomePort.FREE))
 #: every parameter name :func:`perturbed` knows
 PARAMETERS = ("n_water", *(f"rig.{k}" for k in ("rx", "ry", "rz", "tx_m", "ty_m", "tz_m")),
-              *(f"{side}.{k}" for side in ("left", "right") for k in PORT_PARAMETERS + INTRINSICS))
+              *(f"{side}.{k}" for side in ("left", "right") for k in PORT_PARAMETERS + INTRINSICS),
+              *(f"interface.{k}" for k in FlatInterface.FREE))
 
 
 def calibration_covariance(rig: StereoRig) -> tuple[list, np.ndarray] | None:
@@ -44,7 +52,8 @@ def calibration_covariance(rig: StereoRig) -> tuple[list, np.ndarray] | None:
     unknown = [n for n in names if n not in PARAMETERS]
     if unknown:
         raise RigFileError(f"metadata.parameter_covariance: unknown parameter name {unknown[0]!r} (known: n_water, "
-                           f"rig.rx .. rig.tz_m, left. or right. + {', '.join(PORT_PARAMETERS + INTRINSICS)})")
+                           f"rig.rx .. rig.tz_m, interface.{'/'.join(FlatInterface.FREE)}, left. or right. + "
+                           f"{', '.join(PORT_PARAMETERS + INTRINSICS)})")
     if C.shape != (len(names), len(names)) or not np.all(np.isfinite(C)):
         raise RigFileError(f"metadata.parameter_covariance: a {len(names)}x{len(names)} finite matrix expected, "
                            f"got shape {C.shape}")
@@ -62,23 +71,32 @@ def _camera_with(cam: RefractiveCamera, key: str, delta: float) -> RefractiveCam
             dist[{"k1": 0, "k2": 1, "p1": 2, "p2": 3, "k3": 4}[key]] += delta
         return replace(cam, pinhole=PinholeCamera(K=K, image_size=cam.pinhole.image_size, dist=dist))
     port = cam.port
-    if port is None:
-        raise RigFileError(f"parameter {key}: the camera has no port")
-    if key == "interface_distance_m":
-        return replace(cam, port=replace(port, interface_distance_m=port.interface_distance_m + delta))
-    n = port.normal
-    a, b = n[0] / n[2], n[1] / n[2]
-    a, b = (a + delta, b) if key == "tilt_a" else (a, b + delta)
-    return replace(cam, port=replace(port, normal=np.array([a, b, 1.0]) / np.sqrt(a * a + b * b + 1.0)))
+    if port is None or key not in port.FREE:
+        raise RigFileError(f"parameter {key}: the camera has no port with it "
+                           f"({'no port' if port is None else port.kind + ' port: ' + ', '.join(port.FREE)})")
+    return replace(cam, port=moved(port, key, delta))
+
+
+def moved(part, key: str, delta: float):
+    """A port or interface with its free parameter ``key`` moved by ``delta``."""
+    values = part.free_values()
+    values[part.FREE.index(key)] += delta
+    return part.with_free(values)
 
 
 def perturbed(rig: StereoRig, name: str, delta: float) -> StereoRig:
     """``rig`` with the parameter ``name`` (see the module docstring) moved by ``delta``."""
 
     if name == "n_water":
+        if rig.interface is not None:
+            return replace(rig, interface=replace(rig.interface, n_water=rig.interface.n_water + delta))
         cams = [replace(c, port=replace(c.port, n_water=c.port.n_water + delta)) if c.port else c
                 for c in (rig.left, rig.right)]
         return replace(rig, left=cams[0], right=cams[1])
+    if name.startswith("interface."):
+        if rig.interface is None:
+            raise RigFileError(f"parameter {name}: the rig has no shared interface")
+        return replace(rig, interface=moved(rig.interface, name[len("interface."):], delta))
     if name.startswith("rig."):
         key = name[4:]
         if key in ("rx", "ry", "rz"):

@@ -54,7 +54,7 @@ def check_depth_range(depth_range_m, camera: RefractiveCamera | None = None) -> 
     if not (np.isfinite(near) and np.isfinite(far)) or not 0 < near < far:
         raise CorrectionError(f"distance range: expected 0 < near < far (m), got near {near:g}, far {far:g}")
     if camera is not None and camera.port is not None:
-        outer = camera.port.interface_distance_m + camera.port.glass_thickness_m
+        outer = camera.water_depth_m
         if near <= outer:
             raise CorrectionError(f"distance range: near {near:g} m is not in the water, the port's outer surface "
                                   f"is {outer:g} m from the lens")
