@@ -60,6 +60,14 @@ SECTIONS = {
          "dask.distributed cluster of 1 and of 2 single-threaded worker processes, in the same run; the peak "
          "memory of a worker process; and one pair's survey work against a bare cv2 SGBM of the same rectified "
          "pair.")),
+    "dome_real": (
+        "Real dome port: one camera in air (dome on) and underwater",
+        ("The real `uw_dome_port_sixer51` set (../shared/data, its SOURCE.md): 22 in-air and 25 underwater "
+         "1440x1080 images of an 8x6-corner 30 mm chessboard, through a dome of radii 43.552 / 47.302 mm "
+         "(n_glass 1.495, n_water 1.333, the owner's values). Zhang in air, then the dome's decentring (its "
+         "centre in the camera frame) by the exact refractive adjustment, single-camera mode; the same "
+         "jointly with the intrinsics, the in-air views modelled through the dome in air. RMS per point "
+         "(2-D); the held-out RMS fits only each board's pose.")),
     "render_oracle": (
         "Render-and-detect oracle",
         ("A 9x6 chessboard (40 mm squares) rendered by Cycles through each example housing at 1-2.5 m, "

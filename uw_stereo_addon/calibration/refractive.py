@@ -109,11 +109,14 @@ class RefractiveCalibration:
 
 
 def _paraxial_ratio(port) -> float:
-    """tan(angle in air) / tan(angle outside) of a ray just off the port's axis: ~n_water for a flat
-    port, ~1 for a centred dome (how far the underwater image is magnified, for the first poses)."""
-    v = np.array([0.001, 0.0, 1.0]) / np.sqrt(1.000001)
-    w = port.trace(v).directions
-    return float(0.001 / (np.hypot(w[0], w[1]) / w[2]))
+    """How much the port magnifies the image near the optical axis: the change of the ray tangent
+    in air over its change outside, between the axial ray and one 0.001 off it (~n_water for a flat
+    port, ~1 for a dome; a decentred dome also turns the axial ray, which this difference ignores).
+    For the first board poses."""
+    v = np.array([[0.0, 0.0, 1.0], [0.001, 0.0, 1.0]])
+    w = port.trace(v / np.linalg.norm(v, axis=1, keepdims=True)).directions
+    tangents = w[:, :2] / w[:, 2:]
+    return float(0.001 / np.linalg.norm(tangents[1] - tangents[0]))
 
 
 def _initial_poses(pinhole: PinholeCamera, views, ratio: float) -> list[np.ndarray]:

@@ -3,7 +3,13 @@ centre of the top-left pixel) in the order of the target's ``points``.
 
 - chessboards: ``cv2.findChessboardCornersSB`` (accuracy mode). Its colour rule fixes the 180 deg
   ambiguity of our boards (one side even, one odd; black top-left square), in the opposite order to
-  ``Chessboard.points``, so the corners are reversed here (checked on renders at every roll);
+  ``Chessboard.points``, so the corners are reversed here (checked on renders at every roll). The
+  classic ``cv2.findChessboardCorners`` (adaptive threshold) and ``cv2.cornerSubPix`` check it, and
+  are used where SB finds nothing or other corners: on the real dome-port set (low-contrast pool
+  images, an 8x6 board) SB finds 10 of 47 boards, 3 of them on a grid shifted by a row or column,
+  and the classic detector all 47 right. Its corner order may differ from SB's by a symmetry of the
+  grid, which gives a valid board pose all the same (stereo pairs are made to agree in
+  :mod:`..calibration.observations`);
 - ChArUco: ``cv2.aruco.CharucoDetector`` for the ids, then ``cv2.cornerSubPix`` on every corner:
   OpenCV up to 4.12 returns ChArUco corners shifted by +0.5 px (opencv/opencv#25539, fixed in
   #28380); refining from them converges to the saddle point whatever the version, so the result is
@@ -46,10 +52,16 @@ def detect(image: np.ndarray, target) -> Detection:
 
     if isinstance(target, Chessboard):
         ok, corners = cv2.findChessboardCornersSB(image, (target.cols, target.rows), flags=cv2.CALIB_CB_ACCURACY)
-        if not ok:
-            return _none()
-        # SB orders the corners of our boards (black top-left square) last to first: reverse them
-        return Detection(corners.reshape(-1, 2)[::-1].astype(float), np.arange(target.cols * target.rows))
+        classic = _classic_chessboard(image, target)
+        if ok:
+            sb = corners.reshape(-1, 2)[::-1].astype(float)
+            # SB orders the corners of our boards (black top-left square) last to first: reverse them.
+            # It can also lock onto a grid shifted by a row or column (3 of 22 in-air images of the
+            # real dome set, 2.6-5.7 px RMS after calibration): where the classic detector finds
+            # other corners, it is the one to trust.
+            if not classic.found or np.linalg.norm(sb[:, None] - classic.pixels[None], axis=-1).min(1).max() < 2.0:
+                return Detection(sb, np.arange(target.cols * target.rows))
+        return classic
     if isinstance(target, Charuco):
         corners, ids, _, _ = cv2.aruco.CharucoDetector(target.cv2_board()).detectBoard(image)
         if ids is None or len(ids) == 0:
@@ -76,3 +88,19 @@ def detect(image: np.ndarray, target) -> Detection:
             return _none()
         return Detection(centres.reshape(-1, 2).astype(float), np.arange(target.cols * target.rows))
     raise TypeError(f"no detector for {type(target).__name__} targets")
+
+
+def _classic_chessboard(image: np.ndarray, target: Chessboard) -> Detection:
+    """The classic chessboard detector and sub-pixel refinement (half window 0.4 of the closest
+    corner spacing, 2-11 px), or nothing."""
+    import cv2
+
+    ok, corners = cv2.findChessboardCorners(image, (target.cols, target.rows),
+                                            flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if not ok:
+        return _none()
+    q = corners.reshape(-1, 2)
+    gaps = np.linalg.norm(np.diff(q.reshape(target.rows, target.cols, 2), axis=1), axis=-1)
+    half = int(np.clip(0.4 * gaps.min(), 2, 11))
+    refined = cv2.cornerSubPix(image, corners, (half, half), (-1, -1), _SUBPIX_CRITERIA)
+    return Detection(refined.reshape(-1, 2)[::-1].astype(float), np.arange(target.cols * target.rows))
