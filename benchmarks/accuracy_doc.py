@@ -36,8 +36,9 @@ SECTIONS = {
     "projection_throughput": (
         "Forward projection: speed and exactness",
         ("`RefractiveCamera.project` against the brute-force Fermat (least optical path) reference, "
-         "measured in the same run on one thread: by default 1e6 random points in the field of view of the sample "
-         "rig's cameras at 0.3-15 m (fewer for the reference). The error is the worst round trip "
+         "measured in the same run on one thread: by default 1e6 random points in the field of view of each "
+         "camera at 0.3-15 m (fewer for the reference): the sample rig's two flat ports, the example dome and "
+         "the example tank wall shared by both cameras. The error is the worst round trip "
          "`|project(backproject(px)) - px|`.")),
     "triangulation_speed": (
         "Triangulation: speed and honest covariance",

@@ -4,7 +4,9 @@ reference, measured in the same run on one core, with the accuracy of both.
     python benchmarks/projection_throughput.py [--points 1000000] [--reference-points 300]
 
 Writes benchmarks/results/projection_throughput.{md,json} and prints the table. The points are
-random points in the field of view of the sample rig's cameras at 0.3-15 m.
+random points in the field of view of the sample rig's cameras (flat ports), of the example dome
+rig's left camera and of the example tank rig's right camera (its flat port derived from the shared
+interface), at 0.3-15 m.
 """
 
 import os
@@ -27,6 +29,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))  # accuracy_doc
 from accuracy_doc import publish  # noqa: E402
 
 from uw_stereo_addon import StereoRig  # noqa: E402
+from uw_stereo_addon.geometry.examples import example_rig  # noqa: E402
 from uw_stereo_addon.geometry.fermat import fermat_project  # noqa: E402
 
 
@@ -36,7 +39,7 @@ def random_points(cam, n, rng):
     px = rng.uniform([0.0, 0.0], [w - 1.0, h - 1.0], (n, 2))
     rays = cam.backproject(px)
     depth = rng.uniform(0.3, 15.0, n)
-    s = (depth - rays.origins @ cam.port.normal) / (rays.directions @ cam.port.normal)
+    s = (depth - rays.origins @ cam.axis) / (rays.directions @ cam.axis)
     return px, rays.origins + s[:, None] * rays.directions
 
 
@@ -59,7 +62,11 @@ def main():
     rig = StereoRig.load_json(REPO / "sample_projects" / "flat_port_pair" / "rig.json")
     rng = np.random.default_rng(0)
     rows = []
-    for name, cam in (("left (d 25 mm, t 8 mm)", rig.left), ("right (d 70 mm, t 25 mm, tilt 2 deg)", rig.right)):
+    dome, tank = example_rig("dome").left, example_rig("tank").right
+    cameras = (("flat: left (d 25 mm, t 8 mm)", rig.left), ("flat: right (d 70 mm, t 25 mm, tilt 2 deg)", rig.right),
+               ("dome: R 50 mm, t 7 mm, decentred (1.5, -1.0, -5.0) mm", dome),
+               ("shared tank wall: right camera (d 120 mm, t 10 mm, tilt 7 deg)", tank))
+    for name, cam in cameras:
         px, X = random_points(cam, args.points, rng)
         t_fast = best_time(lambda: cam.project(X), args.repeats)
         err_fast = float(np.abs(cam.project(X).pixels - px).max())

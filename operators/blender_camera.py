@@ -27,9 +27,9 @@ def check_representable(rig: StereoRig) -> None:
             raise RigBuildError(
                 f"{side.lower()} camera: K has skew {cam.pinhole.skew:g} px; Blender cameras cannot "
                 f"render skew. Set it to zero and recalibrate")
-        if cam.port is not None and cam.port.interface_distance_m < MIN_PORT_DISTANCE_M:
+        if cam.port is not None and cam.port.clearance_m < MIN_PORT_DISTANCE_M:
             raise RigBuildError(
-                f"{side.lower()} camera: the port is {cam.port.interface_distance_m * 1e3:g} mm from the centre "
+                f"{side.lower()} camera: the port glass is {cam.port.clearance_m * 1e3:g} mm from the centre "
                 f"of projection; Blender cannot render glass closer than {MIN_PORT_DISTANCE_M * 1e3:g} mm "
                 f"(camera rays start there)")
 

@@ -20,7 +20,11 @@ def calibrate_command(s) -> list[str]:
             "--target", s.target_spec, "--glass-thickness-mm", *(f"{v:g}" for v in s.glass_thickness_mm),
             "--n-glass", *(f"{v:g}" for v in s.n_glass), "--n-water", f"{s.n_water:.6g}",
             "--out", bpy.path.abspath(s.calibration_dir)]
-    return args + (["--estimate-water"] if s.estimate_water else [])
+    if s.port_type == 'DOME':
+        args += ["--dome-radius-mm", *(f"{v:g}" for v in s.dome_radius_mm)]
+    elif s.port_type == 'SHARED':
+        args.append("--shared-interface")
+    return args + (["--estimate-water"] if s.estimate_water else []) + (["--air-housings"] if s.air_housings else [])
 
 
 class UWSTEREO_OT_calibrate(CliJobOperator, bpy.types.Operator):

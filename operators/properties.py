@@ -149,6 +149,19 @@ class UWSTEREO_PG_settings(bpy.types.PropertyGroup):
     n_water: bpy.props.FloatProperty(name="Water Index", default=1.341, min=1.0, max=1.5, precision=4,
                                      description="Refractive index of the water (sea water ~1.341 at 550 nm)")
     estimate_water: bpy.props.BoolProperty(name="Estimate Water Index", default=False)
+    port_type: bpy.props.EnumProperty(
+        name="Ports", default='FLAT',
+        items=(('FLAT', "Flat Ports", "A flat port on each housing"),
+               ('DOME', "Dome Ports", "A dome port on each housing: its decentring is estimated"),
+               ('SHARED', "Shared Interface", "Cameras in air behind one flat wall (a tank): the left glass values "
+                                              "describe it")),
+        description="What the cameras look through")
+    dome_radius_mm: bpy.props.FloatVectorProperty(name="Dome Radius (mm)", size=2, default=(50.0, 50.0), min=1.0,
+                                                  description="Inner radius of each dome port, left and right, mm")
+    air_housings: bpy.props.BoolProperty(
+        name="In-Air Images with Housings", default=False,
+        description="The in-air calibration images were taken with the cameras in their housings (the housings "
+                    "are then modelled in air); off: taken without housings")
     calibration_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH', default="//calibration",
                                               options={'PATH_SUPPORTS_BLEND_RELATIVE'},
                                               description="Folder for rig.json and the report")

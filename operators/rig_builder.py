@@ -8,9 +8,16 @@ Layout of what :func:`build_rig` creates (all in the collection "UW Stereo Rig")
 - "UW Left Frame" / "UW Right Frame": empties in that camera's OpenCV frame (children of "UW Rig");
 - "UW Left Camera" / "UW Right Camera": Blender cameras (children of their frame; Blender cameras
   look down -z with +y up, hence the local rotation diag(1, -1, -1));
-- "UW Left Port Inner/Outer", ...: the two glass surfaces of each flat port (children of the frame),
-  planes whose normals face the camera, with pure Refraction BSDFs of relative IOR n_glass / n_air
-  (inner) and n_water / n_glass (outer): Cycles has no nested dielectrics;
+- "UW Left Port Inner/Outer", ...: the two glass surfaces of each port (children of the frame). A
+  flat port's are planes whose normals face the camera, with pure Refraction BSDFs of relative IOR
+  n_glass / n_air (inner) and n_water / n_glass (outer): Cycles has no nested dielectrics. A dome's
+  are spherical caps (objects at the dome centre, vertices exactly on the sphere every
+  :data:`DOME_STEP_RAD`, normals outwards) whose material uses the EXACT sphere normal at each hit
+  (minus the object position, normalised: facing the rays), not the facets', with IOR n_air / n_glass
+  (inner) and n_glass / n_water (outer): the rays hit both caps from inside, where Cycles uses
+  1 / IOR (TOOLCHAIN.md). A
+  shared flat interface is built as each camera's own pair of planes in the same world plane (the
+  renderer shows each camera only its own port);
 - "UW Water": the water region in front of the ports, a box (shown as a wire frame, rendered only
   when water.set_water_medium gives it absorption and scattering).
 
@@ -92,7 +99,11 @@ def port_half_sizes(cam: RefractiveCamera, margin: float = 1.25) -> tuple[float,
     return half(inner), half(outer)
 
 
-def _refraction_material(name: str, ior: float) -> bpy.types.Material:
+def _refraction_material(name: str, ior: float, *, sphere_normal: bool = False) -> bpy.types.Material:
+    """A pure refraction material of relative index ``ior``; with ``sphere_normal`` its shading normal
+    is the exact normal of a sphere centred on the object's origin (minus the object position,
+    normalised, turned into world space: it must face the rays, which come from inside; the outward
+    normal renders black), so a faceted cap refracts as the true sphere."""
     mat = bpy.data.materials.new(name)
     tree = node_tree(mat)
     nodes, links = tree.nodes, tree.links
@@ -104,7 +115,70 @@ def _refraction_material(name: str, ior: float) -> bpy.types.Material:
     bsdf.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
     out = nodes.new("ShaderNodeOutputMaterial")
     links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
+    if sphere_normal:
+        coords = nodes.new("ShaderNodeTexCoord")
+        to_world = nodes.new("ShaderNodeVectorTransform")
+        to_world.vector_type, to_world.convert_from, to_world.convert_to = 'NORMAL', 'OBJECT', 'WORLD'
+        unit = nodes.new("ShaderNodeVectorMath")
+        unit.operation = 'NORMALIZE'
+        inward = nodes.new("ShaderNodeVectorMath")
+        inward.operation = 'SCALE'
+        inward.inputs["Scale"].default_value = -1.0
+        links.new(coords.outputs["Object"], to_world.inputs["Vector"])
+        links.new(to_world.outputs["Vector"], unit.inputs[0])
+        links.new(unit.outputs["Vector"], inward.inputs[0])
+        links.new(inward.outputs["Vector"], bsdf.inputs["Normal"])
     return mat
+
+
+#: Angular spacing of a dome cap's vertices near its axis (rad): the facets only carry the hits, the
+#: material gives the exact normal, so the remaining error is the hit position's (TOOLCHAIN: a 2.5 mrad
+#: grid leaves <= 2.2e-5 px).
+DOME_STEP_RAD = 0.0025
+
+
+def dome_cap_half_tan(cam: RefractiveCamera, margin: float = 1.15) -> tuple[float, float]:
+    """For the inner and outer sphere of a dome camera: the half-width, as a tangent seen from the
+    dome centre along the camera's z, of a square cap covering the whole field of view (rays of the
+    image border) with a margin."""
+    port = cam.port
+    w, h = cam.image_size
+    u, v = np.linspace(-0.5, w - 0.5, 64), np.linspace(-0.5, h - 0.5, 48)
+    border = np.concatenate([np.stack([u, np.full_like(u, -0.5)], -1), np.stack([u, np.full_like(u, h - 0.5)], -1),
+                             np.stack([np.full_like(v, -0.5), v], -1), np.stack([np.full_like(v, w - 0.5), v], -1)])
+    air = cam.pinhole.backproject(border)
+    c = port.centre_m
+    vc = air @ c
+    inner = air * (vc + np.sqrt(vc * vc - c @ c + port.inner_radius_m ** 2))[:, None]
+    outer = cam.backproject(border).origins
+
+    def half(points):
+        d = points - c
+        if np.any(d[:, 2] <= 0.2 * np.linalg.norm(d, axis=1)):
+            raise RigBuildError("the dome camera sees more than a cap of +-78 deg around its axis; such a wide "
+                                "field of view through a dome is not built")
+        return float(np.abs(d[:, :2] / d[:, 2:]).max()) * margin
+
+    return half(inner), half(outer)
+
+
+def _dome_cap_mesh(name: str, radius: float, half_tan: float) -> bpy.types.Mesh:
+    """A square spherical cap of ``radius`` m around +z (object frame at the sphere centre): the
+    directions (a, b, 1) on a grid of tangents |a|, |b| <= ``half_tan`` every :data:`DOME_STEP_RAD`,
+    normalised onto the sphere; triangles wound so their normals point outwards."""
+    n = int(np.ceil(2 * half_tan / DOME_STEP_RAD)) + 1
+    t = np.linspace(-half_tan, half_tan, n)
+    a, b = np.meshgrid(t, t, indexing="ij")
+    d = np.stack([a, b, np.ones_like(a)], axis=-1).reshape(-1, 3)
+    verts = radius * d / np.linalg.norm(d, axis=1, keepdims=True)
+    i, j = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
+    k = (i * n + j).ravel()
+    # (a, b) -> (a + da, b) -> (a + da, b + db): x cross y = +z, outwards
+    tris = np.concatenate([np.stack([k, k + n, k + n + 1], -1), np.stack([k, k + n + 1, k + 1], -1)])
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(verts, [], tris)
+    mesh.validate()
+    return mesh
 
 
 def _unit_plane_mesh(name: str) -> bpy.types.Mesh:
@@ -124,6 +198,10 @@ def _water_near_z(rig: StereoRig, half_sizes) -> float:
     for cam, pose, halves in zip((rig.left, rig.right), (np.eye(4), left_from_right), half_sizes):
         if cam.port is None:
             near = max(near, pose[2, 3])
+            continue
+        if cam.port.kind == "dome":  # the outer sphere's farthest point along the rig's z
+            centre = pose @ np.append(cam.port.centre_m, 1.0)
+            near = max(near, float(centre[2]) + cam.port.outer_radius_m)
             continue
         corners = np.array([[sx, sy, 0.0, 1.0] for sx in (-1, 1) for sy in (-1, 1)])
         M = pose @ _port_plane_matrix(cam.port.normal, cam.port.outer_distance_m, halves[1])
@@ -174,7 +252,8 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
     if existing and not replace:
         raise RigBuildError(f"the file already has {', '.join(existing[:3])}; remove it or build with "
                             f"'Replace Existing'")
-    half_sizes = [port_half_sizes(cam) if cam.port is not None else None for cam in (rig.left, rig.right)]
+    half_sizes = [None if cam.port is None else dome_cap_half_tan(cam) if cam.port.kind == "dome" else
+                  port_half_sizes(cam) for cam in (rig.left, rig.right)]
     if replace:
         coll = bpy.data.collections.get(RIG_COLLECTION)
         ours = {o.name for o in coll.all_objects} if coll is not None else set()
@@ -213,7 +292,7 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
         cam_data.lens = settings["lens"]
         cam_data.shift_x, cam_data.shift_y = settings["shift_x"], settings["shift_y"]
         # well below the inner glass (TOOLCHAIN: a clip_start beyond it hides the first surface)
-        cam_data.clip_start = min(0.001, cam.port.interface_distance_m / 4) if cam.port is not None else 0.001
+        cam_data.clip_start = 0.001 if cam.port is None else min(0.001, cam.port.clearance_m / 4)
         cam_data.clip_end = 1000.0
         cam_data.display_size = 0.05
         cam_obj = new_object(camera(side), cam_data, side_frame, _homogeneous(CV_FROM_BLENDER_CAM, np.zeros(3)))
@@ -223,6 +302,16 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
         if cam.port is None:
             continue
         p = cam.port
+        if p.kind == "dome":
+            at_centre = _homogeneous(np.eye(3), p.centre_m)
+            for part, radius, half, ior in (("Inner", p.inner_radius_m, halves[0], p.n_air / p.n_glass),
+                                            ("Outer", p.outer_radius_m, halves[1], p.n_glass / p.n_water)):
+                obj = new_object(port(side, part), _dome_cap_mesh(port(side, part), radius, half), side_frame,
+                                 at_centre)
+                obj.data.materials.append(_refraction_material(port(side, part), ior, sphere_normal=True))
+                obj["uw_index_m"] = [p.n_air, p.n_glass, p.n_water]
+                obj["uw_dome_radius_m"] = radius
+            continue
         for part, dist, half, ior in (("Inner", p.interface_distance_m, halves[0], p.n_glass / p.n_air),
                                       ("Outer", p.outer_distance_m, halves[1], p.n_water / p.n_glass)):
             obj = new_object(port(side, part), _unit_plane_mesh(port(side, part)), side_frame,

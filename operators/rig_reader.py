@@ -16,6 +16,8 @@ import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon import FlatPort, RefractiveCamera, RigFileError, StereoRig
+from ..uw_stereo_addon.geometry.dome import DomePort
+from ..uw_stereo_addon.geometry.interface import FlatInterface
 from ..uw_stereo_addon.geometry.poses import nearest_rotation
 from .blender_camera import CV_FROM_BLENDER_CAM, pinhole_from_blender
 from .errors import RigBuildError
@@ -84,6 +86,29 @@ def _read_port(side: str, local_inner: np.ndarray, local_outer: np.ndarray, inne
                     n_air=n_air, n_glass=n_glass, n_water=n_water)
 
 
+def _read_dome(side: str, local_inner: np.ndarray, local_outer: np.ndarray, inner, outer) -> DomePort:
+    centre = local_inner[:3, 3]
+    if not (_close(local_inner[:3, :3], np.eye(3)) and _close(local_outer[:3, :3], np.eye(3))
+            and _close(local_outer[:3, 3], centre, 0.01)):
+        raise RigBuildError(f"{side.lower()} dome: its caps were rotated, scaled or moved apart; a dome is two "
+                            f"concentric spheres (move or rotate '{frame(side)}' to move the whole housing)")
+    n_air, n_glass, n_water = inner["uw_index_m"]
+    ior_in, ior_out = _refraction_ior(inner), _refraction_ior(outer)
+    if not _close(ior_in, n_air / n_glass, 2.0) or not _close(ior_out, n_glass / n_water, 2.0):
+        n_glass = n_air / ior_in  # the user changed the materials: they are what renders (hit from inside)
+        n_water = n_glass / ior_out
+    r_in, r_out = float(inner["uw_dome_radius_m"]), float(outer["uw_dome_radius_m"])
+    return DomePort(centre_m=centre, inner_radius_m=r_in, glass_thickness_m=r_out - r_in, n_air=n_air,
+                    n_glass=n_glass, n_water=n_water)
+
+
+def _interface_of(left_port: FlatPort) -> FlatInterface:
+    """The shared interface whose left-camera port (the rig frame is the left camera's) is ``left_port``."""
+    p = left_port
+    return FlatInterface(normal=p.normal, distance_m=p.interface_distance_m, glass_thickness_m=p.glass_thickness_m,
+                         n_air=p.n_air, n_glass=p.n_glass, n_water=p.n_water)
+
+
 def read_rig_from_blender_data(root) -> tuple[StereoRig, list[str]]:
     """The StereoRig rebuilt from Blender's own (float32) data: camera settings, object transforms
     and glass IORs. Edits that no StereoRig can describe raise RigBuildError."""
@@ -104,16 +129,25 @@ def read_rig_from_blender_data(root) -> tuple[StereoRig, list[str]]:
         pinhole = pinhole_from_blender(cam_obj.data, tuple(cam_obj["uw_image_size"]),
                                        tuple(cam_obj["uw_pixel_aspect"]), list(cam_obj["uw_distortion"]))
         inner, outer = objects.get(port(side, "Inner")), objects.get(port(side, "Outer"))
-        flat_port = None
+        found = None
         if inner is not None and outer is not None:
-            flat_port = _read_port(side, _local(inner), _local(outer), inner, outer)
-        cams.append(RefractiveCamera(pinhole=pinhole, port=flat_port))
+            read = _read_dome if "uw_dome_radius_m" in inner else _read_port
+            found = read(side, _local(inner), _local(outer), inner, outer)
+        cams.append(RefractiveCamera(pinhole=pinhole, port=found))
         frames.append(_local(side_frame))
     left_from_right = np.linalg.inv(frames[0]) @ frames[1]
     R = nearest_rotation(left_from_right[:3, :3]).T  # float32 matrices: orthonormal to ~1e-7 only
     T = -R @ left_from_right[:3, 3]
     stored = _stored_rig(root)
-    return StereoRig(left=cams[0], right=cams[1], R=R, T=T, metadata=stored.metadata if stored else {}), []
+    metadata = stored.metadata if stored else {}
+    if stored is None or stored.interface is None or cams[0].port is None:
+        return StereoRig(left=cams[0], right=cams[1], R=R, T=T, metadata=metadata), []
+    # a shared interface: the left camera's glass is the interface, and the right one's must lie in it
+    rig = StereoRig(left=cams[0], right=cams[1], R=R, T=T, metadata=metadata, interface=_interface_of(cams[0].port))
+    right = cams[1].port.to_dict() if cams[1].port is not None else None
+    diffs = [f"right camera's glass is not in the shared interface's plane ({d})"
+             for d in _differences(rig.right.port.to_dict(), right, "right.port")]
+    return rig, diffs
 
 
 def _differences(a, b, path="") -> list[str]:

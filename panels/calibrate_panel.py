@@ -20,6 +20,10 @@ class UWSTEREO_PT_calibrate(SidebarPanel, bpy.types.Panel):
         col.prop(s, "water_set")
         col.prop(s, "target_spec")
         col = layout.column(align=True)
+        col.prop(s, "port_type")
+        if s.port_type == 'DOME':
+            col.prop(s, "dome_radius_mm")
+        col.prop(s, "air_housings")
         col.prop(s, "glass_thickness_mm")
         col.prop(s, "n_glass")
         col.prop(s, "n_water")

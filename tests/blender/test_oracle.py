@@ -13,14 +13,17 @@ import numpy as np
 import pytest
 from conftest import bpy, core
 
-HOUSINGS, example_rig = core("geometry.examples").HOUSINGS, core("geometry.examples").example_rig
+examples = core("geometry.examples")
+HOUSINGS, example_rig = examples.HOUSINGS, examples.example_rig
+#: every housing type: the flat examples, a decentred dome, a shared tank wall (issue 15)
+ALL_HOUSINGS = sorted(HOUSINGS) + sorted(examples.DOME_HOUSINGS) + sorted(examples.INTERFACES)
 detect, parse_target = core("imaging.detection").detect, core("imaging.targets").parse_target
 
 SCALE = 0.5
 BOARD = "chessboard:9x6:40"
 
 
-@pytest.mark.parametrize("housing", sorted(HOUSINGS))
+@pytest.mark.parametrize("housing", ALL_HOUSINGS)
 def test_render_and_detect(addon, housing, tmp_path):
     ops = bpy.ops.uw_stereo
     rig = example_rig(housing).scaled(SCALE)

@@ -32,13 +32,17 @@ class CalibrationOutcome:
 def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tuple[HousingFacts, HousingFacts], *,
                    air_target=None, estimate_water: bool = False, free_extrinsics: bool = False, joint: bool = True,
                    processes: int = 2, dist_coeffs: int = 5, scene_set: StereoSet | None = None,
-                   baseline_m: float | None = None) -> CalibrationOutcome:
+                   baseline_m: float | None = None, air_housings: bool = False,
+                   shared_interface: bool = False) -> CalibrationOutcome:
     """Run every step; raises CalibrationError (or ImageSetError) with what to do when a step cannot.
 
     ``joint``: adjust the intrinsics and extrinsics with the housings, from the in-air and the
     underwater views together (honest sigmas, better port distances); False: the two-step
     method of [1] (in-air calibration kept fixed; docs/references.md). ``scene_set`` and ``baseline_m`` (both or neither): a
-    stereo set of a textured scene and the measured baseline for baseline (c), self-calibration."""
+    stereo set of a textured scene and the measured baseline for baseline (c), self-calibration.
+    ``air_housings``: the in-air images were taken with the housings on (modelled so in the joint
+    adjustment); ``shared_interface``: both cameras look through one flat interface (a tank wall),
+    described by the left housing's facts (see :func:`~.refractive.calibrate_refractive`)."""
     if (scene_set is None) != (baseline_m is None):
         raise CalibrationError("self-calibration (baseline (c)) needs both a scene set and the measured baseline")
     if tuple(air_set.image_size) != tuple(water_set.image_size):
@@ -59,7 +63,8 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
     views = list(water_det.stereo_views)
     refractive = calibrate_refractive(air.left, air.right, air.R, air.T, views, facts,
                                       estimate_water=estimate_water, free_extrinsics=free_extrinsics,
-                                      air_views=list(air_det.stereo_views) if joint else ())
+                                      air_views=list(air_det.stereo_views) if joint else (),
+                                      air_housings=air_housings, shared_interface=shared_interface)
     baseline = (pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
                 if len(views) >= 3 else None)  # a single-image calibration has no baseline (a)
     selfcal = self_calibrate(scene_set, baseline_m) if scene_set is not None else None

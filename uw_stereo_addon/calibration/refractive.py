@@ -106,6 +106,23 @@ class RefractiveCalibration:
     cost: float = 0.0
     converged: bool = True
     air_housings: bool = False  # in-air views modelled through the housings (with air outside)
+    cameras: int = 2
+
+    def housing_lines(self, truth_rig: StereoRig | None = None) -> list[str]:
+        """One line per housing (or the shared interface): what was estimated, with 1 sigma (mm,
+        deg), and the truth where ``truth_rig`` is given."""
+        rig = self.rig
+        if rig.interface is not None:
+            truth = truth_rig.interface if truth_rig is not None else None
+            return [f"  shared interface: {rig.interface.estimate_text(self.parameters, 'interface', truth)}"]
+        sides = ("left", "right")[:self.cameras]
+        return [f"  {side} {'port' if getattr(rig, side).port.kind == 'flat' else 'dome'}: "
+                f"{getattr(rig, side).port.estimate_text(self.parameters, side, getattr(truth_rig, side).port if truth_rig else None)}"
+                for side in sides]
+
+    def in_air_text(self) -> str:
+        """How the in-air views entered, for reports."""
+        return self.rig.metadata.get("in_air_views", "none")
 
 
 def _paraxial_ratio(port) -> float:
@@ -430,7 +447,8 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
     return RefractiveCalibration(rig=rig, rms_px=float(np.sqrt(np.mean(dist[inliers & water_rows] ** 2))),
                                  per_view_rms_px=per_view, parameters=params, correlations=correlations,
                                  warnings=warnings, iterations=sol.iterations, cost=sol.cost,
-                                 converged=sol.converged, air_housings=problem.air_housings)
+                                 converged=sol.converged, air_housings=problem.air_housings,
+                                 cameras=len(problem.pinholes))
 
 
 def tilt_sigma_deg(a: float, b: float, C: np.ndarray) -> float:

@@ -260,6 +260,8 @@ def write_report(out_dir, *, refractive, air, baseline, views, image_size, facts
                        "parameters": {k: {"value": v, "sigma": s} for k, (v, s) in refractive.parameters.items()},
                        "correlations": {f"{a} / {b}": c for (a, b), c in refractive.correlations.items()},
                        "warnings": list(refractive.warnings),
+                       "in_air_views": refractive.in_air_text(),
+                       "housings": [line.strip() for line in refractive.housing_lines()],
                        "housing_facts": [vars(f) for f in facts]},
         "baseline_pinhole": None if baseline is None else {
             "rms_px": {"left": baseline.rms_left_px, "right": baseline.rms_right_px, "stereo": baseline.rms_stereo_px},
@@ -310,7 +312,9 @@ def _markdown(r: dict) -> str:
              (f"In air: RMS left {r['in_air']['rms_px']['left']:.3f} px, right {r['in_air']['rms_px']['right']:.3f} px, "
              f"stereo {r['in_air']['rms_px']['stereo']:.3f} px; baseline {r['in_air']['baseline_mm']:.2f} mm."), "",
              (f"Underwater (refractive): RMS {r['underwater']['rms_px']:.3f} px after "
-             f"{r['underwater']['iterations']} iterations."), "",
+             f"{r['underwater']['iterations']} iterations. In-air views: "
+             f"{r['underwater'].get('in_air_views', 'without housings')} (as the user said)."), "",
+             *(f"- {line}" for line in r["underwater"].get("housings", [])), "",
              "| parameter | value | sigma |", "|---|---:|---:|"]
     for name, p in r["underwater"]["parameters"].items():
         v, s = p["value"], p["sigma"]

@@ -12,7 +12,7 @@ from . import options
 def cmd_calibrate(args) -> int:
     from ..calibration.pipeline import calibrate_sets, write_outcome
     from ..calibration.refractive import HousingFacts
-    from ..geometry.ports import FlatPort, water_index
+    from ..geometry.ports import water_index
     from ..imaging.imagesets import open_stereo_set
     from ..imaging.targets import parse_target
     from ..io.files import check_output_folder, folder_transaction
@@ -22,15 +22,19 @@ def cmd_calibrate(args) -> int:
     else:
         n_water = water_index(args.temperature, args.salinity, args.wavelength)
     guess = [v * 1e-3 for v in args.port_distance_mm]
-    facts = tuple(HousingFacts(glass_thickness_m=t * 1e-3, n_glass=n, n_water=n_water, initial_distance_m=g)
-                  for t, n, g in zip(args.glass_thickness_mm, args.n_glass, guess))
+    radii = [r * 1e-3 for r in args.dome_radius_mm] if args.dome_radius_mm else [None, None]
+    if args.dome_radius_mm and args.shared_interface:
+        raise UWStereoError("--dome-radius-mm and --shared-interface: a shared interface is flat (a tank wall); "
+                            "give one of them")
+    facts = tuple(HousingFacts(glass_thickness_m=t * 1e-3, n_glass=n, n_water=n_water, initial_distance_m=g,
+                               dome_inner_radius_m=r)
+                  for t, n, g, r in zip(args.glass_thickness_mm, args.n_glass, guess, radii))
     for side, f in zip(("left", "right"), facts):  # before detection: a bad housing fact names its side
         try:
-            FlatPort(normal=(0.0, 0.0, 1.0), interface_distance_m=f.initial_distance_m,
-                     glass_thickness_m=f.glass_thickness_m, n_glass=f.n_glass, n_water=f.n_water)
+            f.start_port()
         except UWStereoError as e:
             raise UWStereoError(f"{side} housing (--glass-thickness-mm, --n-glass, --port-distance-mm, "
-                                f"--n-water): {e}") from None
+                                f"--dome-radius-mm, --n-water): {e}") from None
     options.refuse_out_over_inputs(args.out, args.air, args.water, args.scene)
     target = parse_target(args.target)
     air_target = parse_target(args.air_target) if args.air_target else target
@@ -44,7 +48,8 @@ def cmd_calibrate(args) -> int:
     outcome = calibrate_sets(air_set, water_set, target, facts, air_target=air_target, estimate_water=args.estimate_water,
                              free_extrinsics=args.free_extrinsics, joint=not args.two_step,
                              processes=args.processes, scene_set=scene_set,
-                             baseline_m=args.baseline_mm * 1e-3 if args.baseline_mm else None)
+                             baseline_m=args.baseline_mm * 1e-3 if args.baseline_mm else None,
+                             air_housings=args.air_housings, shared_interface=args.shared_interface)
     with folder_transaction(args.out, overwrite=args.overwrite, job="calibrate") as out:  # all files, or none
         write_outcome(outcome, out, facts)
     _print_outcome(outcome)
@@ -63,10 +68,9 @@ def _print_outcome(outcome) -> None:
         c = outcome.selfcal
         print(f"self-calibration (c): {c.pairs_used} pairs, {c.points} scene points, RMS {c.rms_px:.3f} px, "
               f"f {c.parameters['left.f']:.1f} / {c.parameters['right.f']:.1f} px")
-    for side in ("left", "right"):
-        d, sd = r.parameters[f"{side}.interface_distance_m"]
-        tilt, st = r.parameters[f"{side}.tilt_deg"]
-        print(f"  {side} port: d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.3f} +- {st:.3f} deg")
+    print(f"  in-air views: {r.in_air_text()}")
+    for line in r.housing_lines():
+        print(line)
     if "n_water" in r.parameters:
         print(f"  n_water = {r.parameters['n_water'][0]:.5f} +- {r.parameters['n_water'][1]:.5f}")
     for w in r.warnings:
@@ -86,6 +90,16 @@ def add_calibrate(sub) -> None:
                          help="glass (or acrylic) index of each port")
     housing.add_argument("--port-distance-mm", type=float, nargs=2, default=[30.0, 30.0], metavar=("LEFT", "RIGHT"),
                          help="first guess of lens centre to inner glass (default 30 mm; any sensible value works)")
+    housing.add_argument("--dome-radius-mm", type=float, nargs=2, metavar=("LEFT", "RIGHT"),
+                         help="dome ports: the inner radius of each dome (mm); the glass thickness is then the "
+                              "shell's, and the decentring (dome centre in the camera frame) is estimated")
+    housing.add_argument("--shared-interface", action="store_true",
+                         help="both cameras in air look through ONE flat interface (a tank or flume wall, a calm "
+                              "water surface): its distance and tilt are estimated once (the LEFT values of the "
+                              "glass options describe it)")
+    housing.add_argument("--air-housings", action="store_true",
+                         help="the in-air images were taken with the housings ON: model them through the ports "
+                              "with air outside (default: taken without housings)")
     housing.add_argument("--n-water", type=float, help="water index (else from --temperature/--salinity/--wavelength)")
     water = options.water(15.0, 35.0, ("degC, for the water index", "psu, for the water index (0: fresh water)",
                                        "nm, for the water index"))

@@ -80,6 +80,11 @@ class DomePort:
         object.__setattr__(self, "centre_m", c)
 
     @property
+    def clearance_m(self) -> float:
+        """Distance (m) from the centre of projection to the nearest point of the inner glass."""
+        return self.inner_radius_m - float(np.linalg.norm(self.centre_m))
+
+    @property
     def outer_radius_m(self) -> float:
         """Radius of the outer glass surface, m."""
         return self.inner_radius_m + self.glass_thickness_m
@@ -105,6 +110,16 @@ class DomePort:
         outer glass sphere."""
         P = check_last_dim(points_cam, 3, "points_cam")
         return (P[..., 2] > 0) & (np.linalg.norm(P - self.centre_m, axis=-1) > self.outer_radius_m)
+
+    def estimate_text(self, parameters: dict, prefix: str, truth: "DomePort | None" = None) -> str:
+        """The calibrated decentring with 1 sigma from a calibration's ``parameters`` ({name: (value,
+        sigma)}, names ``<prefix>.centre_x_m`` ..), mm, and the truth where given."""
+        values = [parameters[f"{prefix}.{k}"] for k in self.FREE]
+        text = ("centre (" + ", ".join(f"{v * 1e3:.2f}" for v, _ in values) + ") +- ("
+                + ", ".join(f"{s * 1e3:.2f}" for _, s in values) + ") mm")
+        if truth is not None:
+            text += " (true (" + ", ".join(f"{v * 1e3:.2f}" for v in truth.centre_m) + ") mm)"
+        return text
 
     def describe(self) -> str:
         """The port in one line for a user (mm)."""

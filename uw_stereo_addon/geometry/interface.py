@@ -71,11 +71,25 @@ class FlatInterface:
         return flat_port_from_world_plane(R, T, self.normal, self.distance_m, self.glass_thickness_m,
                                           n_air=self.n_air, n_glass=self.n_glass, n_water=self.n_water)
 
+    @property
+    def tilt_deg(self) -> float:
+        """Angle between the interface's normal and the left camera's optical axis, degrees."""
+        return float(np.degrees(np.arccos(np.clip(self.normal[2], -1.0, 1.0))))
+
+    def estimate_text(self, parameters: dict, prefix: str = "interface", truth: "FlatInterface | None" = None) -> str:
+        """The calibrated distance and tilt with 1 sigma from a calibration's ``parameters``, mm and
+        deg, and the truth where given."""
+        d, sd = parameters[f"{prefix}.distance_m"]
+        tilt, st = parameters[f"{prefix}.tilt_deg"]
+        text = f"d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg"
+        if truth is not None:
+            text += f" (true {truth.distance_m * 1e3:.2f} mm, {truth.tilt_deg:.2f} deg)"
+        return text
+
     def describe(self) -> str:
         """The interface in one line for a user (mm, deg)."""
-        tilt = np.degrees(np.arccos(np.clip(self.normal[2], -1.0, 1.0)))
         return (f"shared flat interface {self.distance_m * 1e3:.1f} mm from the left camera, "
-                f"t={self.glass_thickness_m * 1e3:.1f} mm, {tilt:.2f} deg off its axis, "
+                f"t={self.glass_thickness_m * 1e3:.1f} mm, {self.tilt_deg:.2f} deg off its axis, "
                 f"n_glass={self.n_glass:.4f}, n_water={self.n_water:.4f}")
 
     def to_dict(self) -> dict:

@@ -117,6 +117,11 @@ class FlatPort:
         return float(np.degrees(np.arccos(np.clip(self.normal[2], -1.0, 1.0))))
 
     @property
+    def clearance_m(self) -> float:
+        """Distance (m) from the centre of projection to the nearest point of the inner glass."""
+        return self.interface_distance_m
+
+    @property
     def outer_distance_m(self) -> float:
         """Distance from the centre of projection to the outer glass surface along the normal (m)."""
         return self.interface_distance_m + self.glass_thickness_m
@@ -156,6 +161,17 @@ class FlatPort:
     def in_water(self, points_cam) -> np.ndarray:
         """True where points (..., 3), camera frame, m, lie beyond the outer glass surface."""
         return check_last_dim(points_cam, 3, "points_cam") @ self.normal > self.outer_distance_m
+
+    def estimate_text(self, parameters: dict, prefix: str, truth: "FlatPort | None" = None) -> str:
+        """This port's calibrated parameters with 1 sigma, from a calibration's ``parameters``
+        ({name: (value, sigma)}, names ``<prefix>.interface_distance_m`` and ``<prefix>.tilt_deg``),
+        mm and deg, and the truth where given."""
+        d, sd = parameters[f"{prefix}.interface_distance_m"]
+        tilt, st = parameters[f"{prefix}.tilt_deg"]
+        text = f"d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg"
+        if truth is not None:
+            text += f" (true {truth.interface_distance_m * 1e3:.2f} mm, {truth.tilt_deg:.2f} deg)"
+        return text
 
     def describe(self) -> str:
         """The port in one line for a user (mm, deg)."""

@@ -57,6 +57,8 @@ class Project:
     truth: Path | None
     surfaces: dict = field(default_factory=dict)  # scene set -> (near, far) m: dense surfaces of its pairs
     quality: QualityRules = field(default_factory=QualityRules)  # the rules each measurement is checked by
+    air_housings: bool = False  # the in-air images were taken with the housings on
+    shared_interface: bool = False  # both cameras look through one flat interface (the left facts)
 
 
 def _get(d: dict, key: str, where: str, kind=None):
@@ -115,11 +117,23 @@ def load_project(folder) -> Project:
     housings = _get(d, "housings", where, dict)
     for side in ("left", "right"):
         h, at = _get(housings, side, f"{where}: housings", dict), f"{where}: housings: {side}"
+        radius = h.get("dome_radius_mm")
         facts.append(HousingFacts(glass_thickness_m=_number(_get(h, "glass_thickness_mm", at),
                                                             f"{at}: glass_thickness_mm") * 1e-3,
                                   n_glass=_number(_get(h, "n_glass", at), f"{at}: n_glass"), n_water=n_water,
                                   initial_distance_m=_number(h.get("port_distance_guess_mm", 30.0),
-                                                             f"{at}: port_distance_guess_mm") * 1e-3))
+                                                             f"{at}: port_distance_guess_mm") * 1e-3,
+                                  dome_inner_radius_m=None if radius is None else
+                                  _number(radius, f"{at}: dome_radius_mm") * 1e-3))
+        try:
+            facts[-1].start_port()
+        except UWStereoError as e:
+            raise ProjectError(f"{at}: {e}") from None
+    flags = {}
+    for key in ("air_housings", "shared_interface"):
+        flags[key] = d.get(key, False)
+        if not isinstance(flags[key], bool):
+            raise ProjectError(f"{where}: '{key}' must be true or false, got {flags[key]!r}")
     near, far = _range(d.get("working_range_m", [0.5, 4.0]), f"{where}: working_range_m")
     clicks, truth = d.get("clicks"), d.get("truth")
     for key, value in (("clicks", clicks), ("truth", truth), ("name", d.get("name", ""))):
@@ -132,7 +146,7 @@ def load_project(folder) -> Project:
                    range_m=(near, far), clicks=folder / clicks if clicks else None,
                    pixel_sigma_px=_pixel_sigmas(d.get("pixel_sigma_px", {}), where),
                    truth=folder / truth if truth else None, surfaces=_surfaces(d.get("surfaces", {}), scenes, where),
-                   quality=_quality(d.get("quality", {}), where))
+                   quality=_quality(d.get("quality", {}), where), **flags)
 
 
 def _quality(given, where: str) -> QualityRules:

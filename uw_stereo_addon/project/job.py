@@ -57,7 +57,8 @@ def _run(project: Project, out: Path, air_set, water_set, clicked, truth, truth_
     from ..rectification.images import correct_set
 
     progress(f"calibrating: {len(air_set)} pairs in air, {len(water_set)} underwater, target {project.target}")
-    outcome = calibrate_sets(air_set, water_set, parse_target(project.target), project.facts, processes=processes)
+    outcome = calibrate_sets(air_set, water_set, parse_target(project.target), project.facts, processes=processes,
+                             air_housings=project.air_housings, shared_interface=project.shared_interface)
     write_outcome(outcome, out / "calibration", project.facts)
     rig = outcome.refractive.rig
     lines = _calibration_lines(outcome, truth_rig)

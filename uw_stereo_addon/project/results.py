@@ -166,15 +166,7 @@ def _calibration_lines(outcome, truth_rig: StereoRig | None) -> list[str]:
     r, a = outcome.refractive, outcome.air
     lines = [f"calibration: in air RMS {a.rms_stereo_px:.3f} px ({len(outcome.air_detections.stereo_views)} pairs), "
              f"underwater RMS {r.rms_px:.3f} px ({len(outcome.water_detections.stereo_views)} pairs)"]
-    for side in ("left", "right"):
-        d, sd = r.parameters[f"{side}.interface_distance_m"]
-        tilt, st = r.parameters[f"{side}.tilt_deg"]
-        true = ""
-        if truth_rig is not None:
-            port = getattr(truth_rig, side).port
-            true = f" (true {port.interface_distance_m * 1e3:.2f} mm, {port.tilt_deg:.2f} deg)"
-        lines.append(f"  {side} port: d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg{true}")
-    return lines + [f"  warning: {w}" for w in r.warnings]
+    return lines + r.housing_lines(truth_rig) + [f"  warning: {w}" for w in r.warnings]
 
 
 

@@ -1,9 +1,10 @@
-"""Regenerate the images, clicks and ground truth of the flat_port_pair sample project.
+"""Regenerate the images, clicks and ground truth of a sample project (sample_projects/*/).
 
-The rig of rig.json at half size (800x600) photographs, through Cycles renders:
+The project's rig (its make_rig.py, saved as rig.json) at half size (800x600) photographs, through
+Cycles renders:
 
-- air/: a chessboard of 10x7 squares of 60 mm (9x6 inner corners) in air (the same cameras
-  without housings), 0.7-1.6 m;
+- air/: a chessboard of 10x7 squares of 60 mm (9x6 inner corners) in air: the same cameras
+  without housings, or with the housings in air when project.json says "air_housings": true; 0.7-1.6 m;
 - water/: the same board underwater, 0.6-3.0 m;
 - bar/: a 500 mm scale bar (two 2x2-checker targets), 0.8-3.0 m;
 - specimens/: the specimen plate of O'Byrne et al. 2016 (cones and domes on a textured plate), 0.5-0.9 m.
@@ -16,13 +17,16 @@ The plate points and the tops are refined by fitting the plate's plane and the s
 images (refine 'plane' and 'top': photometric.refine_height). truth.json holds the true lengths and heights and the rendered rig,
 which only the main job's error columns read.
 
-    .venv/bin/python sample_projects/flat_port_pair/make_sample.py [--samples 16] [--clicks-only] [--only SET ...]
+    .venv/bin/python scripts/make_sample.py sample_projects/flat_port_pair [--samples 16] [--clicks-only] [--only SET ...]
 
-Renders take about 8 min on two cores; the images are stored as 8-bit grey PNGs (about 3 MB).
+Renders take about 8 min on two cores (flat ports; about 15 for the dome sample, whose caps are
+finely meshed); the images are stored as 8-bit grey PNGs (about 3 MB).
 """
 
 import argparse
 import csv
+import dataclasses
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -31,12 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-REPO = HERE.parents[1]
+REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(HERE))
-
-from make_rig import make_rig  # noqa: E402
 
 from uw_stereo_addon.geometry.poses import Pose  # noqa: E402
 from uw_stereo_addon.geometry.refractive import RefractiveCamera  # noqa: E402
@@ -54,20 +54,38 @@ SETS = {  # folder: (in water, target, poses, near m, far m, max tilt deg, seed)
 BASE_RING_M = 0.020  # beyond the specimen's base radius (Specimens.base_ring)
 
 
-def render(samples: int, work: Path, only=None) -> None:
+def make_rig(project: Path) -> StereoRig:
+    """The rig of the project's own make_rig.py."""
+    spec = importlib.util.spec_from_file_location(f"make_rig_{project.name}", project / "make_rig.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.make_rig()
+
+
+def in_air(rig: StereoRig, with_housings: bool, name: str) -> StereoRig:
+    """The rig in air: the bare cameras, or the same housings with air outside."""
+    def camera(cam):
+        port = dataclasses.replace(cam.port, n_water=1.0) if with_housings and cam.port is not None else None
+        return RefractiveCamera(pinhole=cam.pinhole, port=port)
+
+    interface = dataclasses.replace(rig.interface, n_water=1.0) if with_housings and rig.interface else None
+    return StereoRig(left=camera(rig.left), right=camera(rig.right), R=rig.R, T=rig.T, interface=interface,
+                     metadata={"name": f"{name} in air" + (" (housings on)" if with_housings else "")})
+
+
+def render(project: Path, samples: int, work: Path, only=None) -> None:
     import cv2
 
-    rig = make_rig().scaled(SCALE)
-    air = StereoRig(left=RefractiveCamera(pinhole=rig.left.pinhole, port=None),
-                    right=RefractiveCamera(pinhole=rig.right.pinhole, port=None), R=rig.R, T=rig.T,
-                    metadata={"name": "flat_port_pair in air"})
+    rig = make_rig(project).scaled(SCALE)
+    settings = json.loads((project / "project.json").read_text())
+    air = in_air(rig, settings.get("air_housings", False), project.name)
     work.mkdir(parents=True, exist_ok=True)
     rig.save_json(work / "water_rig.json", overwrite=True)
     air.save_json(work / "air_rig.json", overwrite=True)
     for name, (water, target, poses, near, far, tilt, seed) in SETS.items():
         if only and name not in only:
             continue
-        out = HERE / name
+        out = project / name
         if out.exists():
             shutil.rmtree(out)
         subprocess.run([sys.executable, str(REPO / "scripts" / "render_stereo_set.py"),
@@ -86,7 +104,7 @@ def _project(rig: StereoRig, pose: Pose, points_target: np.ndarray):
     return rig.left.project(X).pixels, rig.right.project(rig.right_from_left(X)).pixels
 
 
-def write_clicks(click_sigma: float, seed: int = 5) -> None:
+def write_clicks(project: Path, click_sigma: float, seed: int = 5) -> None:
     """clicks.csv (set, pair, measurement, kind, point, refine, x_left, y_left, x_right, y_right; px;
     docs/file-formats.md) and truth.json (true values by measurement, and the rendered rig)."""
     rng = np.random.default_rng(seed)
@@ -98,14 +116,14 @@ def write_clicks(click_sigma: float, seed: int = 5) -> None:
         rows.append([stereo_set, pair, f"{measurement} ({Path(pair).stem})", kind, point, refine,
                      *(f"{v:.2f}" for v in (*pl, *pr))])
 
-    bar = json.loads((HERE / "bar" / "ground_truth.json").read_text())
+    bar = json.loads((project / "bar" / "ground_truth.json").read_text())
     for image in bar["images"]:
         for k, end in enumerate("ab"):
             add("bar", image["name"], "bar", "length", end, "corner", np.array(image["pixels_left"][k]),
                 np.array(image["pixels_right"][k]))
         truth[f"bar ({Path(image['name']).stem})"] = {"kind": "length", "value_mm": bar["target"]["length_m"] * 1e3}
 
-    gt = json.loads((HERE / "specimens" / "ground_truth.json").read_text())
+    gt = json.loads((project / "specimens" / "ground_truth.json").read_text())
     rig, plate = StereoRig.from_dict(gt["rig"]), Specimens()
     items = [("cone", c) for c in plate.cones] + [("dome", d) for d in plate.domes]
     for image in gt["images"]:
@@ -123,17 +141,18 @@ def write_clicks(click_sigma: float, seed: int = 5) -> None:
                 add("specimens", image["name"], name, "height", "apex" if j == 0 else f"base {j}", refine,
                     pl[j], pr[j])
             truth[f"{name} ({Path(image['name']).stem})"] = {"kind": "height", "value_mm": height * 1e3}
-    with open(HERE / "clicks.csv", "w", newline="") as f:
+    with open(project / "clicks.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["set", "pair", "measurement", "kind", "point", "refine", "x_left", "y_left", "x_right", "y_right"])
         w.writerows(rows)
-    (HERE / "truth.json").write_text(json.dumps({"note": "true values of the sample's measurements (renders)",
+    (project / "truth.json").write_text(json.dumps({"note": "true values of the sample's measurements (renders)",
                                                  "measurements": truth, "rig": gt["rig"]}, indent=1) + "\n")
-    print(f"wrote {HERE / 'clicks.csv'} ({len(rows)} clicks) and {HERE / 'truth.json'}")
+    print(f"wrote {project / 'clicks.csv'} ({len(rows)} clicks) and {project / 'truth.json'}")
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("project", type=Path, help="the sample project's folder (holding project.json and make_rig.py)")
     p.add_argument("--samples", type=int, default=16)
     p.add_argument("--click-sigma", type=float, default=0.3,
                    help="click noise, px (right clicks that are refined: twice that)")
@@ -141,9 +160,11 @@ def main():
     p.add_argument("--only", nargs="+", choices=list(SETS), help="render only these sets")
     p.add_argument("--work", default="/tmp/uw_sample_rigs", help="folder for the rigs handed to the renderer")
     args = p.parse_args()
+    project = args.project.resolve()
+    make_rig(project).save_json(project / "rig.json", overwrite=True)
     if not args.clicks_only:
-        render(args.samples, Path(args.work), args.only)
-    write_clicks(args.click_sigma)
+        render(project, args.samples, Path(args.work), args.only)
+    write_clicks(project, args.click_sigma)
 
 
 if __name__ == "__main__":
