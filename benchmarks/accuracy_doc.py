@@ -69,6 +69,14 @@ SECTIONS = {
          "centre in the camera frame) by the exact refractive adjustment, single-camera mode; the same "
          "jointly with the intrinsics, the in-air views modelled through the dome in air. RMS per point "
          "(2-D); the held-out RMS fits only each board's pose.")),
+    "air_housings": (
+        "In-air calibration images with the housings on",
+        ("The two sample projects (800x600 Cycles renders with truth): the flat ports' underwater boards and "
+         "500 mm bars with an in-air board set rendered through the same ports with air outside (the sample's "
+         "own in-air poses; its own in-air set, without housings, is the control), and the dome sample as it is "
+         "(its in-air images are taken through the domes). Each calibrated jointly with the in-air views "
+         "modelled through the housings in air, and as if taken without housings. The bar from its ends' exact "
+         "projections (the calibration's error alone) and from refined clicks 1 px off.")),
     "render_oracle": (
         "Render-and-detect oracle",
         ("A 9x6 chessboard (40 mm squares) rendered by Cycles through each example housing at 1-2.5 m, "

@@ -1,6 +1,7 @@
 """The render-and-detect oracle at full resolution, and Cycles render time per stereo pair.
 
-For each example housing (uw_stereo_addon.geometry.examples): build the virtual rig in Blender, render a
+For each example housing (uw_stereo_addon.geometry.examples: the flat ports, the decentred dome, the
+tank wall shared by both cameras): build the virtual rig in Blender, render a
 9x6 chessboard (40 mm squares) at POSES poses (1-2.5 m) with Cycles at 1600x1200, detect the corners
 with cv2.findChessboardCornersSB and compare with RefractiveCamera.project of the true corners.
 Render time per pair is reported absolute and as a ratio against the camera in air (no port)
@@ -66,7 +67,9 @@ def main():
     board = parse_target("chessboard:9x6:40")
     rows = []
     work = Path(tempfile.mkdtemp(prefix="uwstereo-oracle-"))
-    for housing in ["air"] + sorted(h for h in HOUSINGS if h != "air"):
+    housings = (["air"] + sorted(h for h in HOUSINGS if h != "air") + sorted(examples.DOME_HOUSINGS)
+                + sorted(examples.INTERFACES))
+    for housing in housings:
         bpy.ops.wm.read_homefile(use_empty=True)
         rig = example_rig(housing).scaled(args.scale)
         rig_file = rig.save_json(work / f"{housing}.json", overwrite=True)

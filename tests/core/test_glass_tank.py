@@ -72,6 +72,7 @@ import numpy as np
 import pytest
 
 from uw_stereo_addon.geometry.camera import PinholeCamera
+from uw_stereo_addon.geometry.interface import FlatInterface
 from uw_stereo_addon.geometry.ports import flat_port_from_world_plane
 from uw_stereo_addon.geometry.refractive import RefractiveCamera
 from uw_stereo_addon.geometry.rig import StereoRig
@@ -406,3 +407,24 @@ def test_reposed_check_fails_on_a_broken_model(tank, mutation):
     too), or the interface 30 mm off either way."""
     passes, refractive, control = check_b(tank, **mutation)
     assert not passes, f"broken model: refractive {refractive:.2f} mm vs in-air control {control:.2f} mm"
+
+
+def test_the_box_face_as_one_shared_interface(tank):
+    """The tank wall given ONCE (issue 15: a FlatInterface in the view-1 frame, 3 parameters instead
+    of a port per camera): the rig derives view 2's port from it, equal to the port built from the
+    world plane for that camera (to 1e-12), and check (a) gives the same result through it."""
+    (K1, R1, T1), (K2, R2, T2) = tank["cams"]
+    left = tank_port(R1, T1)
+    interface = FlatInterface(normal=left.normal, distance_m=left.interface_distance_m, glass_thickness_m=GLASS_M,
+                              n_glass=N_GLASS, n_water=N_WATER)
+    rig = StereoRig(left=RefractiveCamera(pinhole=PinholeCamera(K=K1, image_size=SIZE)),
+                    right=RefractiveCamera(pinhole=PinholeCamera(K=K2, image_size=SIZE)),
+                    R=R2 @ R1.T, T=T2 - R2 @ R1.T @ T1, interface=interface)
+    right = tank_port(R2, T2)
+    np.testing.assert_allclose(rig.right.port.normal, right.normal, atol=1e-12)
+    assert rig.right.port.interface_distance_m == pytest.approx(right.interface_distance_m, abs=1e-12)
+    tri = triangulate(rig, *tank["clicked"])
+    world = (tri.points - T1) @ R1
+    through_interface = float(np.linalg.norm(world - tank["truth"], axis=1).mean() * 1000.0)
+    passes, per_camera, naive = check_a(tank)
+    assert through_interface == pytest.approx(per_camera, abs=1e-6) and passes

@@ -35,7 +35,8 @@ class PinholeBaseline:
 def pinhole_underwater(views, image_size, air_left: PinholeCamera, air_right: PinholeCamera,
                        n_water: float = 1.34) -> PinholeBaseline:
     """Fit baseline (a) with OpenCV (5 distortion coefficients), starting from the in-air
-    intrinsics with the focal lengths scaled by ``n_water``."""
+    intrinsics with the focal lengths scaled by ``n_water`` (the housing's magnification: the water
+    index for a flat port, about 1 for a dome)."""
     import cv2
 
     if len(views) < 3:

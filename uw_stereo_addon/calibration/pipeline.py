@@ -14,7 +14,7 @@ from ..io.files import prepare_output_folder
 from .air import AirCalibration, calibrate_air
 from .baselines import PinholeBaseline, pinhole_underwater
 from .observations import DetectionResult, detect_image, detect_set
-from .refractive import HousingFacts, RefractiveCalibration, calibrate_refractive
+from .refractive import HousingFacts, RefractiveCalibration, calibrate_refractive, paraxial_ratio
 from .report import write_report
 from .selfcal import SelfCalibration, self_calibrate
 
@@ -65,7 +65,10 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
                                       estimate_water=estimate_water, free_extrinsics=free_extrinsics,
                                       air_views=list(air_det.stereo_views) if joint else (),
                                       air_housings=air_housings, shared_interface=shared_interface)
-    baseline = (pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=facts[0].n_water)
+    # the pinhole starts from the in-air focal lengths times the housing's magnification (~n_water for a
+    # flat port, ~1 for a dome)
+    magnification = paraxial_ratio(refractive.rig.left.port)
+    baseline = (pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=magnification)
                 if len(views) >= 3 else None)  # a single-image calibration has no baseline (a)
     selfcal = self_calibrate(scene_set, baseline_m) if scene_set is not None else None
     return CalibrationOutcome(air_det, water_det, air, refractive, baseline, selfcal)

@@ -125,7 +125,7 @@ class RefractiveCalibration:
         return self.rig.metadata.get("in_air_views", "none")
 
 
-def _paraxial_ratio(port) -> float:
+def paraxial_ratio(port) -> float:
     """How much the port magnifies the image near the optical axis: the change of the ray tangent
     in air over its change outside, between the axial ray and one 0.001 off it (~n_water for a flat
     port, ~1 for a dome; a decentred dome also turns the axial ray, which this difference ignores).
@@ -138,7 +138,7 @@ def _paraxial_ratio(port) -> float:
 
 def _initial_poses(pinhole: PinholeCamera, views, ratio: float) -> list[np.ndarray]:
     """Board poses (6,) per view by solvePnP on the paraxial model of the first camera (its in-air
-    ray tangents divided by ``ratio``, see :func:`_paraxial_ratio`)."""
+    ray tangents divided by ``ratio``, see :func:`paraxial_ratio`)."""
     import cv2
 
     out = []
@@ -361,8 +361,8 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera | None, R, T,
                        air_views=air_views, free_intrinsics=joint, air_housings=air_housings,
                        shared_interface=shared_interface)
     water_port = problem.cameras(np.asarray(problem.initial_globals()))[0][0].port
-    air_ratio = _paraxial_ratio(replace(water_port, n_water=1.0)) if air_housings else 1.0
-    poses0 = _initial_poses(left, views, _paraxial_ratio(water_port)) + _initial_poses(left, air_views, air_ratio)
+    air_ratio = paraxial_ratio(replace(water_port, n_water=1.0)) if air_housings else 1.0
+    poses0 = _initial_poses(left, views, paraxial_ratio(water_port)) + _initial_poses(left, air_views, air_ratio)
     p0 = np.concatenate([problem.initial_globals(), np.concatenate(poses0)])
     sol = levenberg_marquardt(problem.residuals, problem.jacobian, p0, f_scale=f_scale_px,
                               max_iterations=max_iterations)

@@ -162,9 +162,13 @@ class _Setup:
 
     def __post_init__(self):
         for side in ("left", "right"):
-            if getattr(self.rig, side).port is None:
+            port = getattr(self.rig, side).port
+            if port is None:
                 raise CalibrationError(f"{side} camera: no flat port, nothing to calibrate underwater (plan a "
                                        f"rig with housings)")
+            if port.kind != "flat" or self.rig.interface is not None:
+                raise CalibrationError(f"{side} camera: the calibration planner plans rigs with a flat port on each "
+                                       f"camera; this rig has {'a shared interface' if self.rig.interface else 'a ' + port.kind + ' port'}")
         object.__setattr__(self, "facts", tuple(
             HousingFacts(glass_thickness_m=c.port.glass_thickness_m, n_glass=c.port.n_glass, n_water=c.port.n_water,
                          n_air=c.port.n_air, initial_distance_m=c.port.interface_distance_m)
