@@ -35,6 +35,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ..uw_stereo_addon import RefractiveCamera, StereoRig
+from ..uw_stereo_addon.geometry.dome import sphere_exit
 from .blender_camera import CV_FROM_BLENDER_CAM, apply_render_settings, blender_intrinsics, check_representable
 from .errors import RigBuildError
 from .names import LEFT_CAMERA, RIG_COLLECTION, RIG_ROOT, SIDES, WATER, camera, frame, port
@@ -83,10 +84,7 @@ def _port_plane_matrix(normal: np.ndarray, distance: float, half_size: float) ->
 def port_half_sizes(cam: RefractiveCamera, margin: float = 1.25) -> tuple[float, float]:
     """Half-widths (m) of square inner and outer port surfaces that cover the camera's whole field
     of view with a margin (from the rays of the image border)."""
-    w, h = cam.image_size
-    u, v = np.linspace(-0.5, w - 0.5, 64), np.linspace(-0.5, h - 0.5, 48)
-    border = np.concatenate([np.stack([u, np.full_like(u, -0.5)], -1), np.stack([u, np.full_like(u, h - 0.5)], -1),
-                             np.stack([np.full_like(v, -0.5), v], -1), np.stack([np.full_like(v, w - 0.5), v], -1)])
+    border = cam.pinhole.border_pixels()
     n = cam.port.normal
     air = cam.pinhole.backproject(border)
     inner = air * (cam.port.interface_distance_m / (air @ n))[:, None]
@@ -142,14 +140,10 @@ def dome_cap_half_tan(cam: RefractiveCamera, margin: float = 1.15) -> tuple[floa
     dome centre along the camera's z, of a square cap covering the whole field of view (rays of the
     image border) with a margin."""
     port = cam.port
-    w, h = cam.image_size
-    u, v = np.linspace(-0.5, w - 0.5, 64), np.linspace(-0.5, h - 0.5, 48)
-    border = np.concatenate([np.stack([u, np.full_like(u, -0.5)], -1), np.stack([u, np.full_like(u, h - 0.5)], -1),
-                             np.stack([np.full_like(v, -0.5), v], -1), np.stack([np.full_like(v, w - 0.5), v], -1)])
+    border = cam.pinhole.border_pixels()
     air = cam.pinhole.backproject(border)
     c = port.centre_m
-    vc = air @ c
-    inner = air * (vc + np.sqrt(vc * vc - c @ c + port.inner_radius_m ** 2))[:, None]
+    inner = sphere_exit(air, c, port.inner_radius_m)
     outer = cam.backproject(border).origins
 
     def half(points):

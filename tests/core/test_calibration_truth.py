@@ -45,18 +45,18 @@ def calibrate(out, facts):
     return StereoRig.load_json(out / "rig.json"), json.loads((out / "report.json").read_text())
 
 
-def bar_errors_pct(rig_file, tmp_path) -> list[float]:
-    """Relative errors (%) of the sample's bars measured with ``rig_file`` from their clicked ends,
-    refined onto the ends' checker targets ('corner'), against the rendered truth."""
-    rows = [r for r in csv.DictReader((SAMPLE / "clicks.csv").open()) if r["set"] == "bar"]
+def bar_errors_pct(rig_file, tmp_path, sample=SAMPLE) -> list[float]:
+    """Relative errors (%) of a sample project's bars measured with ``rig_file`` from their clicked
+    ends, refined onto the ends' checker targets ('corner'), against the rendered truth."""
+    rows = [r for r in csv.DictReader((sample / "clicks.csv").open()) if r["set"] == "bar"]
     clicks = tmp_path / "bar_clicks.csv"
     with clicks.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
     out = tmp_path / f"bars_{rig_file.parent.name}.csv"
-    cli("measure", "--rig", rig_file, "--clicks", clicks, "--sets", f"bar={SAMPLE / 'bar'}", "--out", out)
-    truth = TRUTH["measurements"]
+    cli("measure", "--rig", rig_file, "--clicks", clicks, "--sets", f"bar={sample / 'bar'}", "--out", out)
+    truth = json.loads((sample / "truth.json").read_text())["measurements"]
     return [abs(float(r["value_mm"]) / truth[r["label"]]["value_mm"] - 1) * 100
             for r in csv.DictReader(out.open())]
 

@@ -9,12 +9,13 @@ import dataclasses
 from dataclasses import dataclass
 
 from ..errors import CalibrationError
+from ..geometry.refractive import paraxial_magnification
 from ..imaging.imagesets import StereoSet, load_grey
 from ..io.files import prepare_output_folder
 from .air import AirCalibration, calibrate_air
 from .baselines import PinholeBaseline, pinhole_underwater
 from .observations import DetectionResult, detect_image, detect_set
-from .refractive import HousingFacts, RefractiveCalibration, calibrate_refractive, paraxial_ratio
+from .refractive import HousingFacts, RefractiveCalibration, calibrate_refractive
 from .report import write_report
 from .selfcal import SelfCalibration, self_calibrate
 
@@ -67,7 +68,7 @@ def calibrate_sets(air_set: StereoSet, water_set: StereoSet, target, facts: tupl
                                       air_housings=air_housings, shared_interface=shared_interface)
     # the pinhole starts from the in-air focal lengths times the housing's magnification (~n_water for a
     # flat port, ~1 for a dome)
-    magnification = paraxial_ratio(refractive.rig.left.port)
+    magnification = paraxial_magnification(refractive.rig.left.port)
     baseline = (pinhole_underwater(views, water_det.image_size, air.left, air.right, n_water=magnification)
                 if len(views) >= 3 else None)  # a single-image calibration has no baseline (a)
     selfcal = self_calibrate(scene_set, baseline_m) if scene_set is not None else None

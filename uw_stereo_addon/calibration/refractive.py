@@ -47,7 +47,7 @@ from ..geometry.dome import DomePort
 from ..geometry.interface import FlatInterface
 from ..geometry.ports import FlatPort
 from ..geometry.poses import axis_angle_from_rotation, rotation_from_axis_angle
-from ..geometry.refractive import RefractiveCamera
+from ..geometry.refractive import RefractiveCamera, paraxial_magnification
 from ..geometry.rig import StereoRig
 from ..reconstruction.uncertainty import INTRINSICS
 from .least_squares import covariance, levenberg_marquardt
@@ -115,30 +115,23 @@ class RefractiveCalibration:
         if rig.interface is not None:
             truth = truth_rig.interface if truth_rig is not None else None
             return [f"  shared interface: {rig.interface.estimate_text(self.parameters, 'interface', truth)}"]
-        sides = ("left", "right")[:self.cameras]
-        return [f"  {side} {'port' if getattr(rig, side).port.kind == 'flat' else 'dome'}: "
-                f"{getattr(rig, side).port.estimate_text(self.parameters, side, getattr(truth_rig, side).port if truth_rig else None)}"
-                for side in sides]
+        lines = []
+        for side in ("left", "right")[:self.cameras]:
+            port = getattr(rig, side).port
+            truth = getattr(truth_rig, side).port if truth_rig is not None else None
+            truth = truth if truth is not None and truth.kind == port.kind else None  # a truth of another type: not shown
+            lines.append(f"  {side} {'port' if port.kind == 'flat' else 'dome'}: "
+                         f"{port.estimate_text(self.parameters, side, truth)}")
+        return lines
 
     def in_air_text(self) -> str:
         """How the in-air views entered, for reports."""
         return self.rig.metadata.get("in_air_views", "none")
 
 
-def paraxial_ratio(port) -> float:
-    """How much the port magnifies the image near the optical axis: the change of the ray tangent
-    in air over its change outside, between the axial ray and one 0.001 off it (~n_water for a flat
-    port, ~1 for a dome; a decentred dome also turns the axial ray, which this difference ignores).
-    For the first board poses."""
-    v = np.array([[0.0, 0.0, 1.0], [0.001, 0.0, 1.0]])
-    w = port.trace(v / np.linalg.norm(v, axis=1, keepdims=True)).directions
-    tangents = w[:, :2] / w[:, 2:]
-    return float(0.001 / np.linalg.norm(tangents[1] - tangents[0]))
-
-
 def _initial_poses(pinhole: PinholeCamera, views, ratio: float) -> list[np.ndarray]:
     """Board poses (6,) per view by solvePnP on the paraxial model of the first camera (its in-air
-    ray tangents divided by ``ratio``, see :func:`paraxial_ratio`)."""
+    ray tangents divided by ``ratio``, see geometry.refractive.paraxial_magnification)."""
     import cv2
 
     out = []
@@ -344,6 +337,11 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera | None, R, T,
     facts = tuple(facts)
     if len(facts) < (1 if mono or shared_interface else 2):
         raise CalibrationError(f"{len(facts)} housing description(s) for {'one camera' if mono else 'two cameras'}")
+    if shared_interface and facts[0].dome_inner_radius_m is not None:
+        raise CalibrationError("a shared interface is flat (a tank wall, a water surface): drop the dome radius")
+    if len({f.n_water for f in facts}) > 1 and not estimate_water:
+        raise CalibrationError(f"the housings give different water indices ({', '.join(str(f.n_water) for f in facts)}); "
+                               f"both cameras are in the same water")
     three_d = any(np.ptp(v.object_points @ np.linalg.svd(v.object_points - v.object_points.mean(0))[2][2]) > 1e-6
                   for v in views)
     seen = "seen by the camera" if mono else "seen by both cameras"
@@ -361,8 +359,8 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera | None, R, T,
                        air_views=air_views, free_intrinsics=joint, air_housings=air_housings,
                        shared_interface=shared_interface)
     water_port = problem.cameras(np.asarray(problem.initial_globals()))[0][0].port
-    air_ratio = paraxial_ratio(replace(water_port, n_water=1.0)) if air_housings else 1.0
-    poses0 = _initial_poses(left, views, paraxial_ratio(water_port)) + _initial_poses(left, air_views, air_ratio)
+    air_ratio = paraxial_magnification(replace(water_port, n_water=1.0)) if air_housings else 1.0
+    poses0 = _initial_poses(left, views, paraxial_magnification(water_port)) + _initial_poses(left, air_views, air_ratio)
     p0 = np.concatenate([problem.initial_globals(), np.concatenate(poses0)])
     sol = levenberg_marquardt(problem.residuals, problem.jacobian, p0, f_scale=f_scale_px,
                               max_iterations=max_iterations)
@@ -435,9 +433,15 @@ def _result(problem: _Problem, sol) -> RefractiveCalibration:
                             f"than 1 m and tilted boards")
     # the globals' covariance travels with the rig, so measurements can carry the calibration's
     # uncertainty (reconstruction/uncertainty.py)
+    joint = problem.n_water_views < len(problem.views)
+    if problem.air_housings and not joint:
+        warnings.append("the in-air images were taken with the housings on, but the two-step method keeps the in-air "
+                        "pinhole calibration, which absorbs the housings in air (a flat port: ~0.02-0.1 % of focal "
+                        "length); the joint adjustment models them exactly")
     metadata = {"calibration": "refractive bundle adjustment",
-                "in_air_views": ("through the housings" if problem.air_housings else "without housings")
-                if problem.n_water_views < len(problem.views) else "none",
+                "in_air_views": ("through the housings" if problem.air_housings else "without housings") if joint
+                else ("in-air pinhole kept (two-step), taken with the housings on" if problem.air_housings
+                      else "in-air pinhole kept (two-step)"),
                 "parameter_covariance": {"names": list(problem.names), "matrix": cov[:n, :n].tolist()}}
     interface = problem.interface0.with_free(g[:3]) if problem.interface0 is not None else None
     if interface is not None:

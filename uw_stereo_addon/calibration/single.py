@@ -21,11 +21,11 @@ import numpy as np
 
 from ..errors import CalibrationError
 from ..geometry.poses import rotation_from_axis_angle
-from ..geometry.refractive import RefractiveCamera
+from ..geometry.refractive import RefractiveCamera, paraxial_magnification
 from ..imaging.imagesets import load_grey
 from .air import _calibrate_camera, _plane_offset
 from .observations import MIN_VIEW_POINTS, MonoView, detect_image
-from .refractive import HousingFacts, RefractiveCalibration, _initial_poses, paraxial_ratio, calibrate_refractive
+from .refractive import HousingFacts, RefractiveCalibration, _initial_poses, calibrate_refractive
 
 
 @dataclass(frozen=True)
@@ -95,7 +95,7 @@ def held_out_rms(camera: RefractiveCamera, views) -> tuple[float, dict]:
     else: how well the model predicts images it was not calibrated on."""
     from scipy.optimize import least_squares
 
-    ratio = 1.0 if camera.port is None else paraxial_ratio(camera.port)
+    ratio = 1.0 if camera.port is None else paraxial_magnification(camera.port)
     per_view, squares, count = {}, 0.0, 0
     for view, q0 in zip(views, _initial_poses(camera.pinhole, views, ratio)):
         def residuals(q, view=view):

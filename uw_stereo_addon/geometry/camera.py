@@ -216,16 +216,20 @@ class PinholeCamera:
         xy[~ok] = np.nan
         return xy.reshape(target_in.shape), ok.reshape(target_in.shape[:-1])
 
+    def border_pixels(self, across: int = 64, down: int = 48) -> np.ndarray:
+        """Points (2 (across + down), 2) px on the image's outer edge (pixel edges, -0.5 and w - 0.5),
+        ``across`` along the top and the bottom, ``down`` along each side, corners included."""
+        w, h = self.image_size
+        u, v = np.linspace(-0.5, w - 0.5, across), np.linspace(-0.5, h - 0.5, down)
+        return np.concatenate([np.stack([u, np.full_like(u, -0.5)], -1), np.stack([u, np.full_like(u, h - 0.5)], -1),
+                               np.stack([np.full_like(v, -0.5), v], -1), np.stack([np.full_like(v, w - 0.5), v], -1)])
+
     @cached_property
     def fov_radius(self) -> float:
         """Largest undistorted normalised radius (tan of the angle off the optical axis) of the
         image border (sampled every ~1/128 of each side, corners included): directions farther out
         cannot be imaged, even where the distortion polynomial folds them back into the image."""
-        w, h = self.image_size
-        u, v = np.linspace(-0.5, w - 0.5, 129), np.linspace(-0.5, h - 0.5, 97)  # corners included
-        border = np.concatenate([np.stack([u, np.full_like(u, -0.5)], -1), np.stack([u, np.full_like(u, h - 0.5)], -1),
-                                 np.stack([np.full_like(v, -0.5), v], -1), np.stack([np.full_like(v, w - 0.5), v], -1)])
-        xy, ok = self.undistort_normalized(self.pixels_to_normalized(border))
+        xy, ok = self.undistort_normalized(self.pixels_to_normalized(self.border_pixels(129, 97)))
         if not ok.all():
             raise CameraModelError(
                 "dist: the distortion cannot be inverted at the image border; the coefficients do not "

@@ -142,8 +142,7 @@ class DomePort:
         c, r1, r2 = self.centre_m, self.inner_radius_m, self.outer_radius_m
         valid = np.all(np.isfinite(v), axis=-1)
         with np.errstate(invalid="ignore"):
-            vc = v @ c
-            a = v * (vc + np.sqrt(vc * vc - c @ c + r1 * r1))[..., None]  # on the inner sphere (O is inside)
+            a = sphere_exit(v, c, r1)  # on the inner sphere (O is inside)
             n_a = (a - c) / r1
             g, ok_g = refract(v, n_a, self.n_air / self.n_glass)
             qg = np.einsum("...i,...i->...", a - c, g)
@@ -209,10 +208,19 @@ class DomePort:
                 bad = ~np.isfinite(step)
                 theta[idx] = np.where(bad, np.nan, t + step)
                 idx = idx[~bad & (np.abs(step) > 1e-15)]
-            _, ahead = self._plane_path(theta, c1, c2, rho)
-        reachable &= np.isfinite(theta) & (ahead > 0)
+            miss, ahead = self._plane_path(theta, c1, c2, rho)
+        # the traced ray must pass through the point (to 0.1 nm per m) and reach it going forwards
+        reachable &= np.isfinite(theta) & (ahead > 0) & (np.abs(miss) <= 1e-10 * (1.0 + rho))
         v = np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2
         return np.where(reachable[:, None], v, np.nan)
+
+
+def sphere_exit(directions, centre, radius) -> np.ndarray:
+    """Where rays from the origin (inside the sphere) along unit ``directions`` (..., 3) leave the
+    sphere of ``centre`` (3,) and ``radius`` (m): points (..., 3)."""
+    c = np.asarray(centre, dtype=float)
+    vc = directions @ c
+    return directions * (vc + np.sqrt(vc * vc - c @ c + radius * radius))[..., None]
 
 
 def _refract_2d(dx, dy, nx, ny, ratio):

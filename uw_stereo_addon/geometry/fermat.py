@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import UWStereoError
 from ..io.arrays import check_last_dim
-from .dome import DomePort
+from .dome import DomePort, sphere_exit
 from .refractive import RefractiveCamera
 
 
@@ -52,9 +52,7 @@ class _Sphere:
 
     def __init__(self, c, radius, towards):
         self.c, self.radius = c, radius
-        u = towards / np.linalg.norm(towards)
-        uc = u @ c
-        start = u * (uc + np.sqrt(uc * uc - c @ c + radius * radius))
+        start = sphere_exit(towards / np.linalg.norm(towards), c, radius)
         self.u0 = (start - c) / radius
         self.E = _tangent_basis(self.u0)
 

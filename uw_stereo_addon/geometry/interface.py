@@ -20,8 +20,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import HousingGeometryError
-from .ports import (UNIT_TOLERANCE, FlatPort, check_distances, check_indices, flat_port_from_world_plane,
-                    tangents_normal)
+from .ports import (UNIT_TOLERANCE, FlatPort, check_distances, check_indices, distance_tilt_text,
+                    flat_port_from_world_plane, tangents_normal)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -79,12 +79,8 @@ class FlatInterface:
     def estimate_text(self, parameters: dict, prefix: str = "interface", truth: "FlatInterface | None" = None) -> str:
         """The calibrated distance and tilt with 1 sigma from a calibration's ``parameters``, mm and
         deg, and the truth where given."""
-        d, sd = parameters[f"{prefix}.distance_m"]
-        tilt, st = parameters[f"{prefix}.tilt_deg"]
-        text = f"d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg"
-        if truth is not None:
-            text += f" (true {truth.distance_m * 1e3:.2f} mm, {truth.tilt_deg:.2f} deg)"
-        return text
+        return distance_tilt_text(parameters, prefix, "distance_m",
+                                  None if truth is None else (truth.distance_m, truth.tilt_deg))
 
     def describe(self) -> str:
         """The interface in one line for a user (mm, deg)."""

@@ -68,6 +68,15 @@ def check_distances(port, names) -> None:
         object.__setattr__(port, name, v)
 
 
+def distance_tilt_text(parameters: dict, prefix: str, distance: str, truth=None) -> str:
+    """'d = .. +- .. mm, tilt = .. +- .. deg' of a plane's calibrated distance ``<prefix>.<distance>``
+    and ``<prefix>.tilt_deg`` ({name: (value, sigma)}, m and deg), with the truth (d m, tilt deg)."""
+    d, sd = parameters[f"{prefix}.{distance}"]
+    tilt, st = parameters[f"{prefix}.tilt_deg"]
+    text = f"d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg"
+    return text if truth is None else text + f" (true {truth[0] * 1e3:.2f} mm, {truth[1]:.2f} deg)"
+
+
 def tangents_normal(a: float, b: float) -> np.ndarray:
     """The unit normal (a, b, 1) / |(a, b, 1)|: a, b are the tangents of its tilt about y and x."""
     n = np.array([a, b, 1.0])
@@ -166,12 +175,8 @@ class FlatPort:
         """This port's calibrated parameters with 1 sigma, from a calibration's ``parameters``
         ({name: (value, sigma)}, names ``<prefix>.interface_distance_m`` and ``<prefix>.tilt_deg``),
         mm and deg, and the truth where given."""
-        d, sd = parameters[f"{prefix}.interface_distance_m"]
-        tilt, st = parameters[f"{prefix}.tilt_deg"]
-        text = f"d = {d * 1e3:.2f} +- {sd * 1e3:.2f} mm, tilt = {tilt:.2f} +- {st:.2f} deg"
-        if truth is not None:
-            text += f" (true {truth.interface_distance_m * 1e3:.2f} mm, {truth.tilt_deg:.2f} deg)"
-        return text
+        return distance_tilt_text(parameters, prefix, "interface_distance_m",
+                                  None if truth is None else (truth.interface_distance_m, truth.tilt_deg))
 
     def describe(self) -> str:
         """The port in one line for a user (mm, deg)."""

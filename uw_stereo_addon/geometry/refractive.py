@@ -25,7 +25,7 @@ from .dome import DomePort
 from .ports import FlatPort
 from .snell import Rays, refract
 
-__all__ = ["Port", "Projection", "Rays", "RefractiveCamera", "refract"]
+__all__ = ["Port", "Projection", "Rays", "RefractiveCamera", "paraxial_magnification", "refract"]
 
 #: A housing port of any type: what :class:`RefractiveCamera` and every layer above accept.
 Port = FlatPort | DomePort
@@ -39,6 +39,17 @@ class Projection(NamedTuple):
 
     pixels: np.ndarray
     valid: np.ndarray
+
+
+def paraxial_magnification(port) -> float:
+    """How much ``port`` magnifies the image near the optical axis: the change of the ray tangent in
+    air over its change outside, between the axial ray and one 0.001 off it (~n_water / n_air for a
+    flat port, ~1 for a dome; a decentred dome also turns the axial ray, which the difference
+    ignores). The start of fits that absorb the housing into a pinhole, and of first board poses."""
+    v = np.array([[0.0, 0.0, 1.0], [0.001, 0.0, 1.0]])
+    w = port.trace(v / np.linalg.norm(v, axis=1, keepdims=True)).directions
+    tangents = w[:, :2] / w[:, 2:]
+    return float(0.001 / np.linalg.norm(tangents[1] - tangents[0]))
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

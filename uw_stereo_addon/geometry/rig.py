@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import RigFileError, UWStereoError
+from ..errors import HousingGeometryError, RigFileError, UWStereoError
 from ..io.arrays import finite_number
 from ..io.files import atomic_output_path, atomic_write_text
 from .camera import PinholeCamera
@@ -67,7 +67,11 @@ class StereoRig:
         object.__setattr__(self, "T", T)
         if self.interface is not None:
             for side, pose in (("left", (np.eye(3), np.zeros(3))), ("right", (self.R, T))):
-                port = self.interface.port_for(*pose)
+                try:
+                    port = self.interface.port_for(*pose)
+                except HousingGeometryError:
+                    raise RigFileError(f"interface: the {side} camera is not on the air side of the interface (its "
+                                       f"distance_m and normal put the camera in the water)") from None
                 object.__setattr__(self, side, RefractiveCamera(pinhole=getattr(self, side).pinhole, port=port))
 
     @property
@@ -135,14 +139,13 @@ class StereoRig:
             raise RigFileError("metadata: expected a JSON object")
         R = check_rotation(_matrix(_get(pose, "R", "right_from_left."), "right_from_left.R", (3, 3)),
                             "right_from_left.R")
+        if version == 1 and data.get("interface") is not None:
+            raise RigFileError("interface: rig files of schema_version 1 have no shared interface (write schema_version 2)")
         interface = _interface_from_dict(data.get("interface")) if version >= 2 else None
         left = _camera_from_dict(_get(data, "left", ""), "left", version, shared=interface is not None)
         right = _camera_from_dict(_get(data, "right", ""), "right", version, shared=interface is not None)
         T = _matrix(_get(pose, "T_m", "right_from_left."), "right_from_left.T_m", (3,))
-        try:
-            return cls(left=left, right=right, R=R, T=T, metadata=metadata, interface=interface)
-        except UWStereoError as e:
-            raise RigFileError(f"interface: {e}") from None
+        return cls(left=left, right=right, R=R, T=T, metadata=metadata, interface=interface)
 
     def save_json(self, path, *, overwrite: bool = False) -> Path:
         """Write the rig as JSON atomically; refuses to replace an existing file unless ``overwrite``."""

@@ -15,6 +15,7 @@ import numpy as np
 from ..calibration.baselines import pinhole_underwater
 from ..calibration.observations import StereoView
 from ..errors import ValueRangeError
+from ..geometry.refractive import paraxial_magnification
 from ..geometry.rig import StereoRig
 from ..imaging.synthetic import sample_poses
 from ..imaging.targets import Chessboard
@@ -47,9 +48,9 @@ def pinhole_absorbed_rig(rig: StereoRig, *, depth_range_m=(1.0, 2.0), views: int
     if views < 3:
         raise ValueRangeError(f"pinhole calibration views: expected at least 3, got {views}")
     poses = sample_poses(rig, BOARD.outline, views, depth_range_m=(lo, hi), max_tilt_deg=40.0, seed=seed)
-    n_water = (rig.left.port or rig.right.port).n_water
+    magnification = paraxial_magnification(rig.left.port or rig.right.port)  # ~n_water flat, ~1 dome
     return pinhole_underwater(simulated_views(rig, poses), rig.left.image_size, rig.left.pinhole, rig.right.pinhole,
-                              n_water=n_water).rig
+                              n_water=magnification).rig
 
 
 def pinhole_points(pinhole_rig: StereoRig, pixels: np.ndarray) -> np.ndarray:

@@ -134,6 +134,8 @@ def load_project(folder) -> Project:
         flags[key] = d.get(key, False)
         if not isinstance(flags[key], bool):
             raise ProjectError(f"{where}: '{key}' must be true or false, got {flags[key]!r}")
+    if flags["shared_interface"] and any(f.dome_inner_radius_m is not None for f in facts):
+        raise ProjectError(f"{where}: 'shared_interface' is a flat wall; the housings cannot also have a dome_radius_mm")
     near, far = _range(d.get("working_range_m", [0.5, 4.0]), f"{where}: working_range_m")
     clicks, truth = d.get("clicks"), d.get("truth")
     for key, value in (("clicks", clicks), ("truth", truth), ("name", d.get("name", ""))):
