@@ -2,11 +2,13 @@
 
 ``import uw_stereo_addon as uws`` gives what a user script needs (docs/api.md shows a whole job):
 
-- models: :class:`PinholeCamera`, :class:`FlatPort`, :class:`RefractiveCamera`, :class:`StereoRig`
+- models: :class:`PinholeCamera`, :class:`FlatPort`, :class:`DomePort`, :class:`FlatInterface` (a
+  wall shared by both cameras), :class:`RefractiveCamera`, :class:`StereoRig`
   (``StereoRig.load_json`` / ``save_json``), :func:`water_index`, :func:`normal_from_tilt`;
 - images: :func:`read_stereo_set`, :func:`pair_by_pattern`, :func:`load_grey`, :func:`parse_target`;
 - calibration: :func:`calibrate_sets` (in air, Zhang 2000; underwater, bundle adjustment of the exact
-  refractive projection; the baselines), :func:`write_outcome`, :class:`HousingFacts`;
+  refractive projection; the baselines), :func:`write_outcome`, :class:`HousingFacts`; one camera at
+  a time: :func:`calibrate_single`, :func:`detect_views`, :func:`held_out_rms`;
 - correction: :func:`rectify`, :class:`StereoMaps`, :func:`correct_set` (virtual pinhole, rectified images);
 - 3-D: :func:`triangulate` (exact, through the ports), :func:`reconstruct_pair` (dense surface),
   :func:`write_ply` / :func:`read_ply`;
@@ -38,9 +40,12 @@ if _sys.argv[:1] == ["-m"]:  # `python -m uw_stereo_addon` is starting (cli/sign
 
 from .calibration.pipeline import CalibrationOutcome, calibrate_sets, write_outcome
 from .calibration.refractive import HousingFacts
+from .calibration.single import calibrate_single, detect_views, held_out_rms
 from .errors import (CalibrationError, CameraModelError, HousingGeometryError, RigFileError, ShapeError,
                      UWStereoError, ValueRangeError)
 from .geometry.camera import PinholeCamera
+from .geometry.dome import DomePort
+from .geometry.interface import FlatInterface
 from .geometry.ports import FlatPort, normal_from_tilt, water_index
 from .geometry.refractive import Projection, Rays, RefractiveCamera, refract
 from .geometry.rig import StereoRig
@@ -71,12 +76,14 @@ from .rectification.images import StereoMaps, correct_set
 
 __all__ = [
     # models
-    "FlatPort", "PinholeCamera", "Projection", "Rays", "RefractiveCamera", "StereoRig", "normal_from_tilt",
+    "DomePort", "FlatInterface", "FlatPort", "PinholeCamera", "Projection", "Rays", "RefractiveCamera", "StereoRig",
+    "normal_from_tilt",
     "refract", "water_index",
     # images
     "StereoSet", "load_grey", "pair_by_pattern", "parse_target", "read_stereo_set",
     # calibration, correction, 3-D, measurement, projects
-    "CalibrationOutcome", "HousingFacts", "calibrate_sets", "write_outcome",
+    "CalibrationOutcome", "HousingFacts", "calibrate_sets", "write_outcome", "calibrate_single", "detect_views",
+    "held_out_rms",
     "StereoMaps", "correct_set", "rectify",
     "read_ply", "reconstruct_pair", "triangulate", "write_ply",
     "fit_plane", "measure_height", "measure_polyline",
