@@ -139,14 +139,20 @@ def test_opencv_yaml_on_a_full_disk_is_an_error_and_keeps_the_old_file(rig, tmp_
     assert path.read_bytes() == good and [p.name for p in tmp_path.iterdir()] == ["stereo.yaml"]
 
 
-def test_sample_rig_is_regenerable():
-    """sample_projects/flat_port_pair/rig.json is exactly what its script writes."""
+@pytest.mark.parametrize("project", ["flat_port_pair", "dome_port_pair"])
+def test_sample_rig_is_regenerable(project):
+    """sample_projects/<project>/rig.json is exactly what its script writes, and the rig its renders
+    were made from (truth.json, at half size)."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("make_rig", SAMPLE.with_name("make_rig.py"))
+    folder = SAMPLE.parents[1] / project
+    spec = importlib.util.spec_from_file_location(f"make_rig_{project}", folder / "make_rig.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    assert mod.make_rig().equals(StereoRig.load_json(SAMPLE))
+    rig = mod.make_rig()
+    assert rig.equals(StereoRig.load_json(folder / "rig.json"))
+    rendered = StereoRig.from_dict(json.loads((folder / "truth.json").read_text())["rig"])
+    assert rendered.left.port.equals(rig.left.port) and rendered.right.port.equals(rig.right.port)
 
 
 def test_more_bad_files(tmp_path, rig):
