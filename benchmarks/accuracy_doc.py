@@ -69,6 +69,13 @@ SECTIONS = {
          "centre in the camera frame) by the exact refractive adjustment, single-camera mode; the same "
          "jointly with the intrinsics, the in-air views modelled through the dome in air. RMS per point "
          "(2-D); the held-out RMS fits only each board's pose.")),
+    "dome_accuracy": (
+        "Dome ports: calibration and the 500 mm bar at 1600x1200",
+        ("The example dome rig (50 mm acrylic domes, 7 mm thick, decentred (+-1.5, -1.0, -5.0) mm) rendered by "
+         "Cycles at 1600x1200: 30 in-air board pairs at 0.5-1.2 m with the domes on, 15 underwater at 1-2.5 m, "
+         "12 pairs of a 500 mm bar at 0.8-3.5 m. Calibrated jointly, the in-air views through the domes in air "
+         "or the domes ignored in air; the decentrings against the truth, the bar from its ends' exact "
+         "projections and from refined clicks 1 px off, against the pinhole baseline (a) and the true rig.")),
     "air_housings": (
         "In-air calibration images with the housings on",
         ("The two sample projects (800x600 Cycles renders with truth): the flat ports' underwater boards and "

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from uw_stereo_addon import FlatPort, PinholeCamera, RefractiveCamera, StereoRig, normal_from_tilt
-from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refractive
 from uw_stereo_addon.calibration.observations import MonoView, StereoView
+from uw_stereo_addon.calibration.refractive import HousingFacts, calibrate_refractive
 from uw_stereo_addon.errors import HousingGeometryError, RigFileError
 from uw_stereo_addon.geometry.dome import DomePort
 from uw_stereo_addon.geometry.fermat import fermat_project

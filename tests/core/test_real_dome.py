@@ -59,7 +59,7 @@ def test_dome_model_explains_the_underwater_images(dome_set, calibrated):
     """The refractive dome, with the in-air intrinsics FIXED and only 3 decentring parameters (plus
     the board poses), fits the underwater corners as well as the in-air ones (measured 0.234 against
     0.250 px) and within 10 % of a pinhole with all 9 intrinsics refitted underwater (0.222 px)."""
-    air, water, size, _ = dome_set
+    _, water, size, _ = dome_set
     rms = calibrated.refractive.rms_px
     assert rms <= calibrated.air_rms_px, (rms, calibrated.air_rms_px)
     assert rms <= 1.1 * pinhole_underwater(water, size).rms_px

@@ -20,8 +20,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..errors import HousingGeometryError
-from .ports import (UNIT_TOLERANCE, FlatPort, check_distances, check_indices, distance_tilt_text,
-                    flat_port_from_world_plane, tangents_normal)
+from .ports import (
+    UNIT_TOLERANCE,
+    FlatPort,
+    check_distances,
+    check_indices,
+    distance_tilt_text,
+    flat_port_from_world_plane,
+    tangents_normal,
+)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -65,9 +72,11 @@ class FlatInterface:
             getattr(self, k) == getattr(other, k)
             for k in ("distance_m", "glass_thickness_m", "n_air", "n_glass", "n_water"))
 
-    def port_for(self, R=np.eye(3), T=np.zeros(3)) -> FlatPort:
+    def port_for(self, R=None, T=None) -> FlatPort:
         """The interface as the flat port of a camera with ``X_cam = R @ X_rig + T`` (T in m): the
-        left camera with the defaults, the right one with the rig's (R, T)."""
+        left camera without them (identity, 0), the right one with the rig's (R, T)."""
+        R = np.eye(3) if R is None else R
+        T = np.zeros(3) if T is None else T
         return flat_port_from_world_plane(R, T, self.normal, self.distance_m, self.glass_thickness_m,
                                           n_air=self.n_air, n_glass=self.n_glass, n_water=self.n_water)
 
