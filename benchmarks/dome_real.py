@@ -32,7 +32,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 from accuracy_doc import publish  # noqa: E402
 
-from uw_stereo_addon.calibration.air import _calibrate_camera  # noqa: E402
+from uw_stereo_addon.calibration.air import calibrate_camera  # noqa: E402
 from uw_stereo_addon.calibration.refractive import HousingFacts  # noqa: E402
 from uw_stereo_addon.calibration.single import calibrate_single, detect_views, held_out_rms  # noqa: E402
 from uw_stereo_addon.geometry.refractive import RefractiveCamera  # noqa: E402
@@ -57,7 +57,7 @@ def views(root: Path):
 
 def pinhole_underwater(water_views, size):
     """OpenCV's pinhole (5 coefficients) fitted to underwater views: the refraction absorbed."""
-    return _calibrate_camera(water_views, size, 0.0, 5, 0, "underwater pinhole")
+    return calibrate_camera(water_views, size, 0.0, 5, 0, "underwater pinhole")
 
 
 def run(root: Path) -> dict:

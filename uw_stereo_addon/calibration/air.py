@@ -92,16 +92,10 @@ def calibrate_air(detections: DetectionResult, *, dist_coeffs: int = 5, fix=()) 
     """
     import cv2
 
-    if dist_coeffs not in _DIST_FLAGS:
-        raise CalibrationError(f"dist_coeffs: expected 0, 4, 5 or 8, got {dist_coeffs!r}")
-    if isinstance(fix, str) or set(fix) - set(FIX_FLAGS):
-        raise CalibrationError(f"fix: expected a list of names out of {', '.join(FIX_FLAGS)}, got {fix!r}")
-    flags = 0
-    for name in (*_DIST_FLAGS[dist_coeffs], *(FIX_FLAGS[f] for f in fix)):
-        flags |= getattr(cv2, name)
-    z0 = _plane_offset(detections.target)
+    flags = opencv_flags(dist_coeffs, fix)
+    z0 = plane_offset(detections.target)
     _check_views(detections)
-    left, right = (_calibrate_camera(views, detections.image_size, z0, dist_coeffs, flags, side)
+    left, right = (calibrate_camera(views, detections.image_size, z0, dist_coeffs, flags, side)
                    for side, views in (("left", detections.left_views), ("right", detections.right_views)))
     views = detections.stereo_views
     n = max(dist_coeffs, 4)
@@ -120,7 +114,22 @@ def calibrate_air(detections: DetectionResult, *, dist_coeffs: int = 5, fix=()) 
                           board_poses=left.poses)
 
 
-def _plane_offset(target) -> float:
+def opencv_flags(dist_coeffs: int = 5, fix=()) -> int:
+    """OpenCV's calibration flags for ``dist_coeffs`` coefficients (0, 4, 5 or 8) and the parameters
+    ``fix`` names (see :func:`calibrate_air`)."""
+    import cv2
+
+    if dist_coeffs not in _DIST_FLAGS:
+        raise CalibrationError(f"dist_coeffs: expected 0, 4, 5 or 8, got {dist_coeffs!r}")
+    if isinstance(fix, str) or set(fix) - set(FIX_FLAGS):
+        raise CalibrationError(f"fix: expected a list of names out of {', '.join(FIX_FLAGS)}, got {fix!r}")
+    flags = 0
+    for name in (*_DIST_FLAGS[dist_coeffs], *(FIX_FLAGS[f] for f in fix)):
+        flags |= getattr(cv2, name)
+    return flags
+
+
+def plane_offset(target) -> float:
     """z (m) of the plane of a flat target's points, in the target frame."""
     z = np.asarray(target.points, dtype=float)[:, 2]
     if np.ptp(z) > 1e-9:
@@ -145,7 +154,10 @@ def _check_views(detections: DetectionResult) -> None:
                 raise CalibrationError(f"{label} view {v.name}: NaN or infinite coordinates in the detections")
 
 
-class _Camera(NamedTuple):
+class CameraCalibration(NamedTuple):
+    """One camera by Zhang's method: the camera, RMS (px), sigmas of its intrinsics, per-view RMS and
+    the board poses (camera_from_target)."""
+
     camera: PinholeCamera
     rms_px: float
     std: dict       # {parameter: sigma}
@@ -153,7 +165,10 @@ class _Camera(NamedTuple):
     poses: dict     # {view: Pose} camera_from_target
 
 
-def _calibrate_camera(views, image_size, z0: float, dist_coeffs: int, flags: int, side: str) -> _Camera:
+def calibrate_camera(views, image_size, z0: float, dist_coeffs: int, flags: int, side: str) -> CameraCalibration:
+    """Zhang's calibration (``cv2.calibrateCameraExtended``) of one camera's mono ``views`` of a flat
+    target at z = ``z0`` (m, target frame) with ``dist_coeffs`` coefficients and OpenCV ``flags``;
+    ``side`` names the camera in errors."""
     import cv2
 
     objects = [(v.object_points - (0.0, 0.0, z0)).astype(np.float32) for v in views]
@@ -168,6 +183,6 @@ def _calibrate_camera(views, image_size, z0: float, dist_coeffs: int, flags: int
     for v, rvec, tvec in zip(views, rvecs, tvecs):
         R = rotation_from_axis_angle(rvec)
         poses[v.name] = Pose(R, tvec.ravel() - R[:, 2] * z0)  # back from the plane z = 0 to the target frame
-    return _Camera(camera=PinholeCamera(K=K, image_size=image_size, dist=dist.ravel()[:dist_coeffs]),
+    return CameraCalibration(camera=PinholeCamera(K=K, image_size=image_size, dist=dist.ravel()[:dist_coeffs]),
                    rms_px=float(rms), std=dict(zip(PARAMETERS[:4 + dist_coeffs], std.ravel().tolist())),
                    view_rms_px={v.name: float(e) for v, e in zip(views, per_view.ravel())}, poses=poses)

@@ -129,7 +129,7 @@ class RefractiveCalibration:
         return self.rig.metadata.get("in_air_views", "none")
 
 
-def _initial_poses(pinhole: PinholeCamera, views, ratio: float) -> list[np.ndarray]:
+def initial_poses(pinhole: PinholeCamera, views, ratio: float) -> list[np.ndarray]:
     """Board poses (6,) per view by solvePnP on the paraxial model of the first camera (its in-air
     ray tangents divided by ``ratio``, see geometry.refractive.paraxial_magnification)."""
     import cv2
@@ -360,7 +360,7 @@ def calibrate_refractive(left: PinholeCamera, right: PinholeCamera | None, R, T,
                        shared_interface=shared_interface)
     water_port = problem.cameras(np.asarray(problem.initial_globals()))[0][0].port
     air_ratio = paraxial_magnification(replace(water_port, n_water=1.0)) if air_housings else 1.0
-    poses0 = _initial_poses(left, views, paraxial_magnification(water_port)) + _initial_poses(left, air_views, air_ratio)
+    poses0 = initial_poses(left, views, paraxial_magnification(water_port)) + initial_poses(left, air_views, air_ratio)
     p0 = np.concatenate([problem.initial_globals(), np.concatenate(poses0)])
     sol = levenberg_marquardt(problem.residuals, problem.jacobian, p0, f_scale=f_scale_px,
                               max_iterations=max_iterations)

@@ -23,9 +23,9 @@ from ..errors import CalibrationError
 from ..geometry.poses import rotation_from_axis_angle
 from ..geometry.refractive import RefractiveCamera, paraxial_magnification
 from ..imaging.imagesets import load_grey
-from .air import _calibrate_camera, _plane_offset
+from .air import calibrate_camera, opencv_flags, plane_offset
 from .observations import MIN_VIEW_POINTS, MonoView, detect_image
-from .refractive import HousingFacts, RefractiveCalibration, _initial_poses, calibrate_refractive
+from .refractive import HousingFacts, RefractiveCalibration, initial_poses, calibrate_refractive
 
 
 @dataclass(frozen=True)
@@ -75,14 +75,11 @@ def calibrate_single(air_views, water_views, image_size, target, facts: HousingF
         exactly through the housing with air outside.
     :param joint: estimate intrinsics and housing from both sets together (else intrinsics fixed).
     """
-    import cv2
-
     if len(air_views) < 3:
         raise CalibrationError(f"{len(air_views)} in-air view(s) with the target found; Zhang's method needs at "
                                f"least 3, with the board tilted in different directions")
-    flags = {0: cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
-             4: cv2.CALIB_FIX_K3, 5: 0}[dist_coeffs]
-    air = _calibrate_camera(air_views, image_size, _plane_offset(target), dist_coeffs, flags, "camera")
+    air = calibrate_camera(air_views, image_size, plane_offset(target), dist_coeffs, opencv_flags(dist_coeffs),
+                           "camera")
     refractive = calibrate_refractive(air.camera, None, np.eye(3), np.zeros(3), water_views, (facts,),
                                       air_views=air_views if joint else (), air_housings=air_housings)
     return SingleCalibration(air_camera=RefractiveCamera(pinhole=air.camera), air_rms_px=air.rms_px,
@@ -97,7 +94,7 @@ def held_out_rms(camera: RefractiveCamera, views) -> tuple[float, dict]:
 
     ratio = 1.0 if camera.port is None else paraxial_magnification(camera.port)
     per_view, squares, count = {}, 0.0, 0
-    for view, q0 in zip(views, _initial_poses(camera.pinhole, views, ratio)):
+    for view, q0 in zip(views, initial_poses(camera.pinhole, views, ratio)):
         def residuals(q, view=view):
             X = view.object_points @ rotation_from_axis_angle(q[:3]).T + q[3:]
             d = camera.project(X).pixels - view.pixels
