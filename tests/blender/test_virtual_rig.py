@@ -44,6 +44,30 @@ def test_read_back_is_exact(addon, housing, tmp_path):
     np.testing.assert_allclose(scene_only.T, rig.T, atol=1e-7)
 
 
+@pytest.mark.parametrize("housing", ["dome", "tank"])
+def test_dome_and_tank_read_back_and_edits(addon, housing, tmp_path):
+    """A dome rig and a tank rig (issue 15) read back exactly; moving a dome's caps together moves its
+    decentring; moving one cap alone, or the right tank glass off the shared plane, is named."""
+    rig = example_rig(housing)
+    load_and_build(rig, tmp_path)
+    root = bpy.data.objects[names.RIG_ROOT]
+    back, diffs = reader().read_rig(root)
+    assert diffs == [] and back.to_dict() == rig.to_dict()
+    if housing == "dome":
+        for part in ("Inner", "Outer"):
+            bpy.data.objects[names.port("Left", part)].location.z += 0.001  # the dome 1 mm farther
+        moved, diffs = reader().read_rig(root)
+        assert moved.left.port.centre_m[2] == pytest.approx(rig.left.port.centre_m[2] + 0.001, abs=1e-6)
+        assert any("centre_m" in d for d in diffs)
+        bpy.data.objects[names.port("Left", "Outer")].location.z += 0.001  # the caps no longer concentric
+        with pytest.raises(RuntimeError, match="concentric"):
+            bpy.ops.uw_stereo.rig_from_scene()
+    else:
+        assert back.interface is not None and back.right.port.equals(rig.right.port)
+        bpy.data.objects[names.port("Right", "Inner")].location.z += 0.002
+        assert any("shared interface's plane" in d for d in reader().read_rig(root)[1])
+
+
 def test_moving_the_rig_moves_everything_and_edits_are_read_back(addon, tmp_path):
     rig = example_rig("tilted")
     load_and_build(rig, tmp_path)
