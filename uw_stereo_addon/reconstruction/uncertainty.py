@@ -19,7 +19,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..errors import RigFileError
+from ..errors import HousingGeometryError, RigFileError
 from ..geometry.camera import PinholeCamera
 from ..geometry.dome import DomePort
 from ..geometry.interface import FlatInterface
@@ -125,7 +125,13 @@ def calibration_sigma(rig: StereoRig, quantity) -> np.ndarray | None:
     for j, (name, s) in enumerate(zip(names, sig)):
         if s == 0.0:
             continue
-        plus = np.asarray(quantity(perturbed(rig, name, s)), dtype=float)
-        minus = np.asarray(quantity(perturbed(rig, name, -s)), dtype=float)
-        J[..., j] = (plus - minus) / (2 * s)
+        for step in (s, s / 10):  # a step of a whole sigma may leave the valid housings (a dome centre
+            try:                  # beyond its inner radius): the derivative is then taken closer in
+                plus = np.asarray(quantity(perturbed(rig, name, step)), dtype=float)
+                minus = np.asarray(quantity(perturbed(rig, name, -step)), dtype=float)
+                break
+            except HousingGeometryError:
+                if step != s:
+                    raise
+        J[..., j] = (plus - minus) / (2 * step)
     return np.sqrt(np.einsum("...i,ij,...j->...", J, C, J))
