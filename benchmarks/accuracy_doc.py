@@ -72,8 +72,8 @@ SECTIONS = {
     "dome_accuracy": (
         "Dome ports: calibration and the 500 mm bar at 1600x1200",
         ("The example dome rig (50 mm acrylic domes, 7 mm thick, decentred (+-1.5, -1.0, -5.0) mm) rendered by "
-         "Cycles at 1600x1200: 30 in-air board pairs at 0.5-1.2 m with the domes on, 15 underwater at 1-2.5 m, "
-         "12 pairs of a 500 mm bar at 0.8-3.5 m. Calibrated jointly, the in-air views through the domes in air "
+         "Cycles at 1600x1200: 30 in-air board pairs at 0.5-1.2 m with the domes on, 10 underwater at 1-2.5 m, "
+         "8 pairs of a 500 mm bar at 0.8-3.5 m. Calibrated jointly, the in-air views through the domes in air "
          "or the domes ignored in air; the decentrings against the truth, the bar from its ends' exact "
          "projections and from refined clicks 1 px off, against the pinhole baseline (a) and the true rig.")),
     "air_housings": (

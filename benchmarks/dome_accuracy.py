@@ -5,8 +5,8 @@ decentred (1.5, -1.0, -5.0) mm on the left and (-1.5, -1.0, -5.0) on the right) 
 by scripts/render_stereo_set.py (skipped where the folders exist in --work):
 
 - dome_air_boards: a 9x6 chessboard (40 mm squares) in AIR with the domes on, 0.5-1.2 m;
-- dome_boards: the same board underwater, 1-2.5 m;
-- dome_bar: a 500 mm scale bar underwater at 0.8-3.5 m (the range extrapolates, as in the field).
+- dome_boards: the same board underwater, 10 pairs at 1-2.5 m;
+- dome_bar: a 500 mm scale bar underwater, 8 pairs at 0.8-3.5 m (the range extrapolates, as in the field).
 
 Calibrated jointly (the default) with the in-air views through the domes in air, and with the
 domes ignored in air; the decentrings against the truth (with their sigmas), and the bar from its
@@ -44,8 +44,8 @@ from uw_stereo_addon.imaging.targets import parse_target  # noqa: E402
 BOARD = "chessboard:9x6:40"
 SETS = {  # name: (in water, target, poses, near m, far m, max tilt deg, seed)
     "dome_air_boards": (False, BOARD, 30, 0.5, 1.2, 40, 1),
-    "dome_boards": (True, BOARD, 15, 1.0, 2.5, 40, 2),
-    "dome_bar": (True, "scalebar:500", 12, 0.8, 3.5, 30, 3),
+    "dome_boards": (True, BOARD, 10, 1.0, 2.5, 40, 2),
+    "dome_bar": (True, "scalebar:500", 8, 0.8, 3.5, 30, 3),
 }
 
 
@@ -64,7 +64,9 @@ def render_missing(work: Path, samples: int) -> None:
     files = {True: water.save_json(work / "dome_rig.json", overwrite=True),
              False: air.save_json(work / "dome_air_rig.json", overwrite=True)}
     for name, (in_water, target, poses, near, far, tilt, seed) in SETS.items():
-        if (work / name / "ground_truth.json").is_file():
+        folder = work / name
+        # a board set already rendered is kept as it is (only its images are read); the bar needs its truth
+        if (folder / "ground_truth.json").is_file() or (target == BOARD and any((folder / "left").glob("*.png"))):
             continue
         subprocess.run([sys.executable, str(REPO / "scripts" / "render_stereo_set.py"), "--rig", str(files[in_water]),
                         "--target", target, "--poses", str(poses), "--near", str(near), "--far", str(far),
@@ -81,7 +83,9 @@ def evaluate(work: Path, air_housings: bool) -> dict:
                              parse_target(BOARD), facts, air_housings=air_housings)
     r = outcome.refractive
     _, ends = bar_ends(work / "dome_bar")
-    row = {"air_housings": air_housings, "rms_px": r.rms_px, "decentring": {}}
+    row = {"air_housings": air_housings, "rms_px": r.rms_px, "decentring": {},
+           "pairs": {"in air": len(outcome.air_detections.stereo_views),
+                     "underwater": len(outcome.water_detections.stereo_views), "bar": len(ends["exact"][0])}}
     for side in ("left", "right"):
         err = (getattr(r.rig, side).port.centre_m - getattr(truth, side).port.centre_m) * 1e3
         sig = [r.parameters[f"{side}.centre_{a}_m"][1] * 1e3 for a in "xyz"]
@@ -119,7 +123,9 @@ def main():
     render_missing(work, args.samples)
     rows = [evaluate(work, True), evaluate(work, False)]
     text = table(rows)
-    publish("dome_accuracy", text + f"\n\n1600x1200, Cycles {args.samples} samples; measured by "
+    pairs = rows[0]["pairs"]
+    publish("dome_accuracy", text + f"\n\n1600x1200, Cycles {args.samples} samples; {pairs['in air']} in-air, "
+                                    f"{pairs['underwater']} underwater and {pairs['bar']} bar pairs used; measured by "
                                     f"`python benchmarks/dome_accuracy.py`.\n", {"rows": rows})
     print(text)
 
