@@ -103,3 +103,27 @@ def test_an_interrupt_is_one_line_and_stops_the_workers(tmp_path, signum):
     out, err = run.communicate(timeout=60)
     assert run.returncode == 130, err
     assert err.strip().startswith("interrupted: calibrate stopped") and "Traceback" not in err, err
+
+
+def test_an_interrupt_lost_in_a_finaliser_is_delivered_again():
+    """A Ctrl-C landing in a finaliser (a matplotlib weakref callback: seen once in CI's kill test)
+    is not printed as 'Exception ignored ... Traceback' and lost: main()'s unraisable hook hands it
+    back to the main thread, where the command then stops cleanly."""
+    from uw_stereo_addon import cli
+
+    class Finalised:
+        def __del__(self):
+            raise KeyboardInterrupt
+
+    hook, handler = sys.unraisablehook, signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    sys.unraisablehook = cli._interrupt_again
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            Finalised()
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 5.0:
+                pass
+    finally:
+        sys.unraisablehook = hook
+        signal.signal(signal.SIGINT, handler)

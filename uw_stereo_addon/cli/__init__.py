@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import _thread
 import signal
 import sys
 import tempfile
@@ -61,15 +62,28 @@ def _terminated(signum, frame):
     raise KeyboardInterrupt  # SIGTERM ends a command the way Ctrl-C does
 
 
+def _interrupt_again(hook_args) -> None:
+    """sys.unraisablehook during a command: a Ctrl-C or SIGTERM that landed in a finaliser (e.g. a
+    matplotlib weakref callback) would be printed as 'Exception ignored ... KeyboardInterrupt' and
+    then lost; it is delivered again to the main thread from a helper thread (so that it lands after
+    the finaliser has returned: 50 ms later), where main() ends the command cleanly."""
+    if isinstance(hook_args.exc_value, KeyboardInterrupt):
+        threading.Timer(0.05, _thread.interrupt_main).start()
+        return
+    sys.__unraisablehook__(hook_args)
+
+
 def main(argv=None) -> int:
     """Run the command in ``argv`` (default: sys.argv[1:]). One error path for every command, each
     a single line on stderr: an error in the input -> ``error: ...``, exit status 2 (argparse's own
     usage errors also exit 2); Ctrl-C or SIGTERM -> ``interrupted: ...``, 130; anything else ->
     ``internal error: ...`` with the path of a log file holding the traceback, 1."""
     args = build_parser().parse_args(argv)
+    unraisable = sys.unraisablehook
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminated)
         signal.signal(signal.SIGINT, signal.default_int_handler)  # (signals.quiet_start's until here)
+        sys.unraisablehook = _interrupt_again
     try:
         return args.func(args)
     except UWStereoError as e:
@@ -86,3 +100,5 @@ def main(argv=None) -> int:
             f.write(f"uw-stereo {command}\n\n{traceback.format_exc()}")
         print(f"internal error: {type(e).__name__}: {e} (the traceback is in {log}; please report it)", file=sys.stderr)
         return 1
+    finally:
+        sys.unraisablehook = unraisable
