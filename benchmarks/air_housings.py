@@ -21,7 +21,6 @@ Writes benchmarks/results/air_housings.{md,json} and its section of docs/accurac
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import subprocess
 import sys
@@ -51,9 +50,7 @@ def render_flat_air_through_housings(work: Path, samples: int) -> Path:
     if (out / "ground_truth.json").is_file():
         return out
     truth = StereoRig.from_dict(json.loads((SAMPLES / "flat_port_pair" / "truth.json").read_text())["rig"])
-    in_air = StereoRig(left=dataclasses.replace(truth.left, port=dataclasses.replace(truth.left.port, n_water=1.0)),
-                       right=dataclasses.replace(truth.right, port=dataclasses.replace(truth.right.port, n_water=1.0)),
-                       R=truth.R, T=truth.T, metadata={"name": "flat_port_pair in air, housings on"})
+    in_air = truth.in_air(True, "flat_port_pair in air, housings on")
     work.mkdir(parents=True, exist_ok=True)
     rig_file = in_air.save_json(work / "flat_air_housings_rig.json", overwrite=True)
     # the poses of the sample's own air set (scripts/make_sample.py: 20 poses, 0.7-1.6 m, 40 deg, seed 1)

@@ -20,7 +20,6 @@ Writes benchmarks/results/dome_accuracy.{md,json} and its section of docs/accura
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -52,10 +51,7 @@ SETS = {  # name: (in water, target, poses, near m, far m, max tilt deg, seed)
 def rigs() -> tuple[StereoRig, StereoRig]:
     """(the rig underwater, the same rig in air with its domes on)."""
     rig = example_rig("dome")
-    in_air = StereoRig(left=dataclasses.replace(rig.left, port=dataclasses.replace(rig.left.port, n_water=1.0)),
-                       right=dataclasses.replace(rig.right, port=dataclasses.replace(rig.right.port, n_water=1.0)),
-                       R=rig.R, T=rig.T, metadata={"name": "example dome, in air"})
-    return rig, in_air
+    return rig, rig.in_air(True, "example dome, in air")
 
 
 def render_missing(work: Path, samples: int) -> None:

@@ -25,7 +25,6 @@ finely meshed); the images are stored as 8-bit grey PNGs (about 3 MB).
 
 import argparse
 import csv
-import dataclasses
 import importlib.util
 import json
 import shutil
@@ -39,7 +38,6 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from uw_stereo_addon.geometry.poses import Pose  # noqa: E402
-from uw_stereo_addon.geometry.refractive import RefractiveCamera  # noqa: E402
 from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
 from uw_stereo_addon.imaging.specimens import Specimens  # noqa: E402
 
@@ -62,23 +60,13 @@ def make_rig(project: Path) -> StereoRig:
     return module.make_rig()
 
 
-def in_air(rig: StereoRig, with_housings: bool, name: str) -> StereoRig:
-    """The rig in air: the bare cameras, or the same housings with air outside."""
-    def camera(cam):
-        port = dataclasses.replace(cam.port, n_water=1.0) if with_housings and cam.port is not None else None
-        return RefractiveCamera(pinhole=cam.pinhole, port=port)
-
-    interface = dataclasses.replace(rig.interface, n_water=1.0) if with_housings and rig.interface else None
-    return StereoRig(left=camera(rig.left), right=camera(rig.right), R=rig.R, T=rig.T, interface=interface,
-                     metadata={"name": f"{name} in air" + (" (housings on)" if with_housings else "")})
-
-
 def render(project: Path, samples: int, work: Path, only=None) -> None:
     import cv2
 
     rig = make_rig(project).scaled(SCALE)
     settings = json.loads((project / "project.json").read_text())
-    air = in_air(rig, settings.get("air_housings", False), project.name)
+    with_housings = settings.get("air_housings", False)
+    air = rig.in_air(with_housings, f"{project.name} in air" + (" (housings on)" if with_housings else ""))
     work.mkdir(parents=True, exist_ok=True)
     rig.save_json(work / "water_rig.json", overwrite=True)
     air.save_json(work / "air_rig.json", overwrite=True)

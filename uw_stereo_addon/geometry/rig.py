@@ -21,6 +21,7 @@ See docs/file-formats.md for the JSON layout.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -93,6 +94,18 @@ class StereoRig:
             left=RefractiveCamera(pinhole=self.left.pinhole.scaled(factor), port=self.left.port),
             right=RefractiveCamera(pinhole=self.right.pinhole.scaled(factor), port=self.right.port),
             R=self.R, T=self.T, metadata=dict(self.metadata), interface=self.interface)
+
+    def in_air(self, with_housings: bool = True, name: str | None = None) -> "StereoRig":
+        """The same rig in air: its housings (or shared interface) with air outside (n_water 1.0), as
+        for in-air calibration images taken with the housings on, or the bare cameras
+        (``with_housings`` False). ``name`` goes into the metadata."""
+        def outside_air(part):
+            return dataclasses.replace(part, n_water=1.0) if with_housings and part is not None else None
+
+        return StereoRig(left=RefractiveCamera(pinhole=self.left.pinhole, port=outside_air(self.left.port)),
+                         right=RefractiveCamera(pinhole=self.right.pinhole, port=outside_air(self.right.port)),
+                         R=self.R, T=self.T, metadata={"name": name} if name else {},
+                         interface=outside_air(self.interface))
 
     def equals(self, other: "StereoRig") -> bool:
         """Exact equality of every parameter (metadata included)."""
