@@ -40,6 +40,7 @@ TARGETS_COLLECTION = "UW Stereo Targets"
 TARGET = "UW Target"
 SUN = "UW Sun"
 WORLD = "UW World"
+ORACLE_PLANE = "UW Oracle Plane"  # the per-pixel oracle's plane, object, mesh and material (pixel_oracle)
 
 # ---- texts and images
 RIG_TEXT = "UW Stereo Rig.json"  # the default of the scene's Rig Text setting

@@ -70,8 +70,9 @@ def _homogeneous(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def _port_plane_matrix(normal: np.ndarray, distance: float, half_size: float) -> np.ndarray:
-    """Local matrix (camera OpenCV frame) of a unit plane: centred on the axis point distance * n,
-    its +z (the mesh normal) facing the camera (-n), scaled to 2 * half_size across."""
+    """Local matrix (camera OpenCV frame) of a port surface (:data:`PORT_TRIANGLE`): its unit square
+    centred on the axis point distance * n, its +z (the mesh normal) facing the camera (-n), scaled
+    to 2 * half_size across."""
     z = -normal
     helper = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
     x = np.cross(helper, z)
@@ -175,9 +176,16 @@ def _dome_cap_mesh(name: str, radius: float, half_tan: float) -> bpy.types.Mesh:
     return mesh
 
 
-def _unit_plane_mesh(name: str) -> bpy.types.Mesh:
+#: A flat port surface in its local frame: ONE triangle around the unit square |x|, |y| <= 1. A
+#: square of two triangles let through the rays that hit their shared diagonal exactly (Cycles'
+#: intersection is not watertight there: single pixels seen without refraction, up to 120 px off,
+#: found by the per-pixel oracle); one triangle has no inner edge.
+PORT_TRIANGLE = ((-1.0, -1.0, 0.0), (3.0, -1.0, 0.0), (-1.0, 3.0, 0.0))
+
+
+def _port_plane_mesh(name: str) -> bpy.types.Mesh:
     mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata([(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)], [], [(0, 1, 2, 3)])
+    mesh.from_pydata(PORT_TRIANGLE, [], [(0, 1, 2)])
     return mesh
 
 
@@ -197,7 +205,7 @@ def _water_near_z(rig: StereoRig, half_sizes) -> float:
             centre = pose @ np.append(cam.port.centre_m, 1.0)
             near = max(near, float(centre[2]) + cam.port.outer_radius_m)
             continue
-        corners = np.array([[sx, sy, 0.0, 1.0] for sx in (-1, 1) for sy in (-1, 1)])
+        corners = np.column_stack([PORT_TRIANGLE, np.ones(3)])
         M = pose @ _port_plane_matrix(cam.port.normal, cam.port.outer_distance_m, halves[1])
         near = max(near, float((corners @ M.T)[:, 2].max()))
     return near + 0.002
@@ -308,7 +316,7 @@ def build_rig(scene, rig: StereoRig, *, replace: bool = False) -> bpy.types.Obje
             continue
         for part, dist, half, ior in (("Inner", p.interface_distance_m, halves[0], p.n_glass / p.n_air),
                                       ("Outer", p.outer_distance_m, halves[1], p.n_water / p.n_glass)):
-            obj = new_object(port(side, part), _unit_plane_mesh(port(side, part)), side_frame,
+            obj = new_object(port(side, part), _port_plane_mesh(port(side, part)), side_frame,
                              _port_plane_matrix(p.normal, dist, half))
             obj.data.materials.append(_refraction_material(port(side, part), ior))
             obj["uw_index_m"] = [p.n_air, p.n_glass, p.n_water]

@@ -181,3 +181,24 @@ def test_written_files_have_ordinary_permissions_and_clear_write_errors(rig, tmp
     (tmp_path / "dir.json").mkdir()
     with pytest.raises(UWStereoError, match="cannot write"):
         rig.save_json(tmp_path / "dir.json", overwrite=True)
+
+
+@pytest.mark.parametrize("housing", ["thick_far", "dome", "tank"])
+def test_with_housings_changes_the_housing_and_nothing_else(housing):
+    import dataclasses
+
+    from uw_stereo_addon.geometry.examples import example_rig
+
+    rig = example_rig(housing)
+    thicker = rig.with_housings(lambda part: dataclasses.replace(part, glass_thickness_m=part.glass_thickness_m + 1e-3))
+    for before, after in ((rig.left, thicker.left), (rig.right, thicker.right)):
+        assert after.pinhole.equals(before.pinhole)
+        assert after.port.glass_thickness_m == pytest.approx(before.port.glass_thickness_m + 1e-3, abs=1e-15)
+        assert after.port.kind == before.port.kind
+        assert np.allclose(after.port.free_values(), before.port.free_values(), atol=1e-15)
+    assert np.array_equal(thicker.R, rig.R) and np.array_equal(thicker.T, rig.T)
+    assert (thicker.interface is None) == (rig.interface is None)
+    dry = rig.in_air()
+    assert dry.left.port.n_water == 1.0 and dry.right.port.n_water == 1.0
+    bare = rig.in_air(with_housings=False)
+    assert bare.left.port is None and bare.right.port is None and bare.interface is None

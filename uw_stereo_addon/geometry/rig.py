@@ -95,17 +95,29 @@ class StereoRig:
             right=RefractiveCamera(pinhole=self.right.pinhole.scaled(factor), port=self.right.port),
             R=self.R, T=self.T, metadata=dict(self.metadata), interface=self.interface)
 
+    def with_housings(self, change, name: str | None = None) -> "StereoRig":
+        """The same rig with its shared interface, or else each camera's port, replaced by
+        ``change(part)`` (a port or interface -> another; a camera in air stays in air, and ports
+        derived from an interface are derived again). ``name`` goes into the metadata."""
+        shared = self.interface is not None
+
+        def port(cam):
+            return None if shared or cam.port is None else change(cam.port)
+
+        return StereoRig(left=RefractiveCamera(pinhole=self.left.pinhole, port=port(self.left)),
+                         right=RefractiveCamera(pinhole=self.right.pinhole, port=port(self.right)),
+                         R=self.R, T=self.T, metadata={"name": name} if name else {},
+                         interface=change(self.interface) if shared else None)
+
     def in_air(self, with_housings: bool = True, name: str | None = None) -> "StereoRig":
         """The same rig in air: its housings (or shared interface) with air outside (n_water 1.0), as
         for in-air calibration images taken with the housings on, or the bare cameras
         (``with_housings`` False). ``name`` goes into the metadata."""
-        def outside_air(part):
-            return dataclasses.replace(part, n_water=1.0) if with_housings and part is not None else None
-
-        return StereoRig(left=RefractiveCamera(pinhole=self.left.pinhole, port=outside_air(self.left.port)),
-                         right=RefractiveCamera(pinhole=self.right.pinhole, port=outside_air(self.right.port)),
-                         R=self.R, T=self.T, metadata={"name": name} if name else {},
-                         interface=outside_air(self.interface))
+        if with_housings:
+            return self.with_housings(lambda part: dataclasses.replace(part, n_water=1.0), name)
+        return StereoRig(left=RefractiveCamera(pinhole=self.left.pinhole),
+                         right=RefractiveCamera(pinhole=self.right.pinhole),
+                         R=self.R, T=self.T, metadata={"name": name} if name else {})
 
     def equals(self, other: "StereoRig") -> bool:
         """Exact equality of every parameter (metadata included)."""
