@@ -84,6 +84,17 @@ SECTIONS = {
          "(its in-air images are taken through the domes). Each calibrated jointly with the in-air views "
          "modelled through the housings in air, and as if taken without housings. The bar from its ends' exact "
          "projections (the calibration's error alone) and from refined clicks 1 px off.")),
+    "pixel_oracle": (
+        "Per-pixel oracle: the virtual rig against the exact model at every pixel",
+        ("A plane that emits its own coordinates as colour, rendered by Cycles through each example "
+         "housing (one sample per pixel through a Gaussian pixel filter 0.01 px wide, float EXR, no view "
+         "transform), so that every pixel tells where the ray through its centre lands; those points "
+         "projected with `RefractiveCamera.project` and compared with the pixels (operators/pixel_oracle.py). "
+         "No feature detection: the floor is Cycles' float arithmetic. Then each housing built wrong in "
+         "Blender, rendered and compared with the true model: what the oracle sees of a construction error. "
+         "The test suite runs the same at 800x600 (tests/blender/test_pixel_oracle.py: RMS <= 0.002 px, "
+         "99.9th percentile <= 0.001 px, no crack through a flat port, at most 5e-4 of a dome's pixels; "
+         "every housing built wrong above 0.01 px RMS).")),
     "render_oracle": (
         "Render-and-detect oracle",
         ("A 9x6 chessboard (40 mm squares) rendered by Cycles through each example housing at 1-2.5 m, "
@@ -206,6 +217,7 @@ by 3 deg, mild barrel distortion, sea water (15 degC, 35 psu, 550 nm), behind
 python benchmarks/projection_throughput.py                   # seconds
 python benchmarks/triangulation_speed.py                     # seconds
 python benchmarks/render_oracle.py                           # Cycles renders, minutes
+python benchmarks/pixel_oracle.py                            # Cycles renders, minutes
 python benchmarks/calibration_accuracy.py --work DIR --render  # renders the boards, bar, surface and specimen sets
 python benchmarks/correction.py --work DIR --render          # renders its own board sets
 python benchmarks/measurement.py --work DIR                  # after calibration_accuracy (its rigs and renders)
