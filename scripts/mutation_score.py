@@ -1,0 +1,138 @@
+"""Mutation score of the geometry and measurement core: how many deliberately broken versions of the
+code (mutants: an operator flipped, a constant changed, a branch forced) the fast unit tests catch.
+
+    .venv/bin/python scripts/mutation_score.py [--modules geometry measurement] [--workers 2]
+
+Runs mutmut (installed into this interpreter on first use: it is a tool of this script, not of the
+product or its tests) in a scratch copy of the checkout's tracked files, so the checkout is never
+touched, with the unit tests in UNIT_TESTS. Writes docs/mutation-score.md (the score per module and
+every surviving mutant, named as ``mutmut show`` names them) and benchmarks/results/mutation_score.json.
+Not part of CI: about half an hour on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+MUTMUT = "mutmut==3.10.0"
+#: the fast unit tests of the geometry and measurement core (seconds each, no Blender, no renders)
+UNIT_TESTS = ["tests/core/test_camera.py", "tests/core/test_refractive.py", "tests/core/test_ports.py",
+              "tests/core/test_rig.py", "tests/core/test_housing.py", "tests/core/test_triangulation.py",
+              "tests/core/test_measurement.py", "tests/core/test_photometric.py",
+              "tests/core/test_field_dataset.py"]
+DOC = REPO / "docs" / "mutation-score.md"
+RESULTS = REPO / "benchmarks" / "results" / "mutation_score.json"
+
+
+def _ensure_mutmut() -> None:
+    if importlib.util.find_spec("mutmut") is None:
+        print(f"installing {MUTMUT} into {sys.prefix}", flush=True)
+        subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--disable-pip-version-check", MUTMUT],
+                       check=True)
+
+
+def _scratch_copy(dest: Path, modules: list[str]) -> None:
+    """The checkout's tracked files (as they are on disk) in ``dest``, with mutmut's configuration."""
+    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, check=True, capture_output=True).stdout
+    for name in filter(None, tracked.decode().split("\0")):
+        source = REPO / name
+        if source.is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, dest / name)
+    only = ", ".join(f'"uw_stereo_addon/{m}/*"' for m in modules)
+    tests = ", ".join(f'"{t}"' for t in UNIT_TESTS)
+    with open(dest / "pyproject.toml", "a", encoding="utf-8") as f:
+        f.write(f'\n[tool.mutmut]\nsource_paths = ["uw_stereo_addon/"]\nonly_mutate = [{only}]\n'
+                f'pytest_add_cli_args_test_selection = [{tests}]\n'
+                f'also_copy = ["tests/", "sample_projects/", "pytest.ini"]\n')
+
+
+def _statuses(work: Path) -> dict[str, dict[str, str]]:
+    """module -> {mutant name: status} from mutmut's result files."""
+    from mutmut.stats import status_by_exit_code
+
+    by_module: dict[str, dict[str, str]] = defaultdict(dict)
+    for meta in sorted((work / "mutants").rglob("*.py.meta")):
+        module = meta.relative_to(work / "mutants").as_posix()[: -len(".py.meta")].replace("/", ".")
+        for key, code in json.loads(meta.read_text())["exit_code_by_key"].items():
+            by_module[module][key] = status_by_exit_code[code]
+    return by_module
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile("w", dir=path.parent, delete=False, encoding="utf-8", suffix=".tmp") as f:
+        f.write(text)
+    os.replace(f.name, path)
+
+
+def _report(by_module: dict[str, dict[str, str]], commit: str) -> tuple[str, dict]:
+    rows, survivors = [], []
+    for module, statuses in sorted(by_module.items()):
+        counts = defaultdict(int)
+        for status in statuses.values():
+            counts[status] += 1
+        total = len(statuses)
+        rows.append({"module": module, "mutants": total, "killed": counts["killed"] + counts["timeout"],
+                     "survived": counts["survived"], "no_tests": counts["no tests"]})
+        survivors += [k for k, s in sorted(statuses.items()) if s in ("survived", "no tests")]
+    total = sum(r["mutants"] for r in rows)
+    killed = sum(r["killed"] for r in rows)
+    score = killed / total if total else float("nan")
+    lines = ["# Mutation score of the geometry and measurement core", "",
+             f"_Written by `python scripts/mutation_score.py` on {datetime.date.today()} at commit {commit}._", "",
+             f"**{killed} of {total} mutants killed: {100 * score:.1f} %** (mutmut 3.10; a mutant is killed when "
+             f"a unit test fails or it runs into a time-out). Tests: {', '.join(UNIT_TESTS)}.", "",
+             "| module | mutants | killed | survived | no test | score |", "|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['module']} | {r['mutants']} | {r['killed']} | {r['survived']} | {r['no_tests']} "
+                     f"| {100 * r['killed'] / r['mutants']:.1f} % |")
+    lines += ["", "Surviving mutants (`mutmut show NAME` in the scratch copy prints one; many are equivalent: "
+              "they change nothing a caller can observe):", ""]
+    lines += [f"- `{name}`" for name in survivors]
+    data = {"commit": commit, "killed": killed, "total": total, "score": score, "modules": rows,
+            "survivors": survivors}
+    return "\n".join(lines) + "\n", data
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--modules", nargs="+", default=["geometry", "measurement"],
+                        help="packages of uw_stereo_addon to mutate")
+    parser.add_argument("--workers", type=int, default=os.cpu_count())
+    parser.add_argument("--keep", type=Path, help="run in this folder and keep it (default: a temporary one)")
+    args = parser.parse_args()
+    _ensure_mutmut()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
+                            text=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
+                           capture_output=True, text=True).stdout.strip()
+    work = args.keep or Path(tempfile.mkdtemp(prefix="uwstereo-mutation-"))
+    work.mkdir(parents=True, exist_ok=True)
+    try:
+        _scratch_copy(work, args.modules)
+        mutmut = [sys.executable, "-c", "import sys; from mutmut.__main__ import cli; sys.exit(cli())"]
+        subprocess.run(mutmut + ["run", "--max-children", str(args.workers)], cwd=work, check=True)
+        text, data = _report(_statuses(work), commit + ("+dirty" if dirty else ""))
+    finally:
+        if args.keep is None:
+            shutil.rmtree(work, ignore_errors=True)
+    _write_atomic(DOC, text)
+    _write_atomic(RESULTS, json.dumps(data, indent=1) + "\n")
+    print(text.split("\n\n")[2])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
