@@ -70,14 +70,17 @@ def test_no_faces_across_depth_jumps():
     assert len(faces) == 4 and not np.isin(faces, [2, 5, 8]).any()
 
 
-def test_the_sets_pairs_in_one_model():
+@pytest.mark.parametrize("sample", ["flat_port_pair", "dome_port_pair"])
+def test_the_sets_pairs_in_one_model(sample):
     """COLMAP on the rectified sample pairs with the rig known, then the exact adjustment of all
     poses and points in the original pixels: every pair registered, the points on the plate to
-    0.15 mm median, 0.6 mm at 90 % (COLMAP's poses alone: 0.23 and 0.92 mm, so this fails without
-    the adjustment), every pair's pose within 1 mm and 0.05 deg of the renders' truth."""
+    0.15 mm median, 0.6 mm at 90 % (flat ports, COLMAP's poses alone: 0.23 and 0.92 mm, so this
+    fails without the adjustment), every pair's pose within 1 mm and 0.05 deg of the renders' truth;
+    the same through the decentred domes."""
     from uw_stereo_addon.imaging.imagesets import read_stereo_set
     from uw_stereo_addon.reconstruction.sfm import SfmError, reconstruct_set
 
+    SPECIMENS = REPO / "sample_projects" / sample / "specimens"
     gt = json.loads((SPECIMENS / "ground_truth.json").read_text())
     rig = StereoRig.from_dict(gt["rig"])
     model = reconstruct_set(rig, read_stereo_set(SPECIMENS), (0.6, 1.2))
