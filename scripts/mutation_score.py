@@ -1,13 +1,15 @@
 """Mutation score of the geometry and measurement core: how many deliberately broken versions of the
 code (mutants: an operator flipped, a constant changed, a branch forced) the fast unit tests catch.
 
-    .venv/bin/python scripts/mutation_score.py [--modules geometry measurement] [--workers 2]
+    .venv/bin/python scripts/mutation_score.py [--modules geometry measurement] [--skip ...] [--workers 2]
 
 Runs mutmut (installed into this interpreter on first use: it is a tool of this script, not of the
 product or its tests) in a scratch copy of the checkout's tracked files, so the checkout is never
-touched, with the unit tests in UNIT_TESTS. Writes docs/mutation-score.md (the score per module and
-every surviving mutant, named as ``mutmut show`` names them) and benchmarks/results/mutation_score.json.
-Not part of CI: about half an hour on 2 cores.
+touched, with the unit tests in UNIT_TESTS (and the real datasets of ../shared/data, as
+scripts/test.sh sets them). Writes docs/mutation-score.md (the score per module and every surviving
+mutant, named as ``mutmut show`` names them) and benchmarks/results/mutation_score.json. Not part
+of CI: about 20 minutes on 2 cores without SKIP; measurement/photometric.py (the height fits,
+whose tests take some 20 s per mutant) adds about an hour.
 """
 
 from __future__ import annotations
@@ -30,7 +32,10 @@ MUTMUT = "mutmut==3.10.0"
 UNIT_TESTS = ["tests/core/test_camera.py", "tests/core/test_refractive.py", "tests/core/test_ports.py",
               "tests/core/test_rig.py", "tests/core/test_housing.py", "tests/core/test_triangulation.py",
               "tests/core/test_measurement.py", "tests/core/test_photometric.py",
-              "tests/core/test_field_dataset.py"]
+              "tests/core/test_field_dataset.py", "tests/core/test_glass_tank.py",
+              "tests/core/test_geometry_contracts.py"]
+#: left out by default: data tables with no logic, and the module whose tests are too slow per mutant
+SKIP = ["geometry/examples.py", "measurement/photometric.py"]
 DOC = REPO / "docs" / "mutation-score.md"
 RESULTS = REPO / "benchmarks" / "results" / "mutation_score.json"
 
@@ -42,7 +47,12 @@ def _ensure_mutmut() -> None:
                        check=True)
 
 
-def _scratch_copy(dest: Path, modules: list[str]) -> None:
+def _pattern(module: str) -> str:
+    """"geometry" -> "uw_stereo_addon/geometry/*"; "measurement/clicks.py" stays a file."""
+    return f"uw_stereo_addon/{module}" if module.endswith(".py") else f"uw_stereo_addon/{module}/*"
+
+
+def _scratch_copy(dest: Path, modules: list[str], skip: list[str]) -> None:
     """The checkout's tracked files (as they are on disk) in ``dest``, with mutmut's configuration."""
     tracked = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, check=True, capture_output=True).stdout
     for name in filter(None, tracked.decode().split("\0")):
@@ -50,11 +60,12 @@ def _scratch_copy(dest: Path, modules: list[str]) -> None:
         if source.is_file():
             (dest / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(source, dest / name)
-    only = ", ".join(f'"uw_stereo_addon/{m}/*"' for m in modules)
+    only = ", ".join(f'"{_pattern(m)}"' for m in modules)
+    never = ", ".join(f'"{_pattern(m)}"' for m in skip)
     tests = ", ".join(f'"{t}"' for t in UNIT_TESTS)
     with open(dest / "pyproject.toml", "a", encoding="utf-8") as f:
         f.write(f'\n[tool.mutmut]\nsource_paths = ["uw_stereo_addon/"]\nonly_mutate = [{only}]\n'
-                f'pytest_add_cli_args_test_selection = [{tests}]\n'
+                f'do_not_mutate = [{never}]\npytest_add_cli_args_test_selection = [{tests}]\n'
                 f'also_copy = ["tests/", "sample_projects/", "pytest.ini"]\n')
 
 
@@ -77,7 +88,7 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(f.name, path)
 
 
-def _report(by_module: dict[str, dict[str, str]], commit: str) -> tuple[str, dict]:
+def _report(by_module: dict[str, dict[str, str]], commit: str, skip: list[str]) -> tuple[str, dict]:
     rows, survivors = [], []
     for module, statuses in sorted(by_module.items()):
         counts = defaultdict(int)
@@ -93,7 +104,8 @@ def _report(by_module: dict[str, dict[str, str]], commit: str) -> tuple[str, dic
     lines = ["# Mutation score of the geometry and measurement core", "",
              f"_Written by `python scripts/mutation_score.py` on {datetime.date.today()} at commit {commit}._", "",
              f"**{killed} of {total} mutants killed: {100 * score:.1f} %** (mutmut 3.10; a mutant is killed when "
-             f"a unit test fails or it runs into a time-out). Tests: {', '.join(UNIT_TESTS)}.", "",
+             f"a unit test fails or it runs into a time-out). Tests: {', '.join(UNIT_TESTS)}. Not mutated: "
+             f"{', '.join(skip) or 'nothing'}.", "",
              "| module | mutants | killed | survived | no test | score |", "|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['module']} | {r['mutants']} | {r['killed']} | {r['survived']} | {r['no_tests']} "
@@ -102,14 +114,15 @@ def _report(by_module: dict[str, dict[str, str]], commit: str) -> tuple[str, dic
               "they change nothing a caller can observe):", ""]
     lines += [f"- `{name}`" for name in survivors]
     data = {"commit": commit, "killed": killed, "total": total, "score": score, "modules": rows,
-            "survivors": survivors}
+            "skipped": skip, "survivors": survivors}
     return "\n".join(lines) + "\n", data
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--modules", nargs="+", default=["geometry", "measurement"],
-                        help="packages of uw_stereo_addon to mutate")
+                        help="packages or files of uw_stereo_addon to mutate (geometry, measurement/clicks.py)")
+    parser.add_argument("--skip", nargs="*", default=SKIP, help=f"files or packages left out (default: {SKIP})")
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     parser.add_argument("--keep", type=Path, help="run in this folder and keep it (default: a temporary one)")
     args = parser.parse_args()
@@ -121,10 +134,13 @@ def main() -> int:
     work = args.keep or Path(tempfile.mkdtemp(prefix="uwstereo-mutation-"))
     work.mkdir(parents=True, exist_ok=True)
     try:
-        _scratch_copy(work, args.modules)
+        _scratch_copy(work, args.modules, args.skip)
+        data = REPO.parent / "shared" / "data"
+        if "UWSTEREO_REAL_DATA" not in os.environ and data.is_dir():
+            os.environ["UWSTEREO_REAL_DATA"] = str(data)
         mutmut = [sys.executable, "-c", "import sys; from mutmut.__main__ import cli; sys.exit(cli())"]
         subprocess.run(mutmut + ["run", "--max-children", str(args.workers)], cwd=work, check=True)
-        text, data = _report(_statuses(work), commit + ("+dirty" if dirty else ""))
+        text, data = _report(_statuses(work), commit + ("+dirty" if dirty else ""), args.skip)
     finally:
         if args.keep is None:
             shutil.rmtree(work, ignore_errors=True)

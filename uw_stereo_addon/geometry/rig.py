@@ -317,8 +317,9 @@ def _interface_from_dict(block: Any) -> FlatInterface | None:
     kind = _get(block, "type", "interface.")
     if kind != "flat":
         raise RigFileError(f"interface.type: only 'flat' shared interfaces are supported, got {kind!r}")
+    fields = _fields(block, FlatInterface, ("normal",), "interface")  # its errors name the field already
     try:
-        return FlatInterface(**_fields(block, FlatInterface, ("normal",), "interface"))
+        return FlatInterface(**fields)
     except UWStereoError as e:
         raise RigFileError(f"interface.{e}") from None
 
@@ -352,8 +353,9 @@ def _camera_from_dict(d: Any, name: str, version: int = SCHEMA_VERSION, shared: 
         raise RigFileError(f"{name}.port.type: rig files of schema_version {version} have "
                            f"{' or '.join(repr(t) for t in types)} ports, got {ptype!r}")
     cls, vectors = _PORT_TYPES[ptype]
+    fields = _fields(port_d, cls, vectors, f"{name}.port")  # its errors name the field already
     try:
-        port = cls(**_fields(port_d, cls, vectors, f"{name}.port"))
+        port = cls(**fields)
     except UWStereoError as e:
         raise RigFileError(f"{name}.port.{e}") from None
     return RefractiveCamera(pinhole=pinhole, port=port)
