@@ -188,3 +188,66 @@ def test_a_port_block_without_a_field_is_named_once(housing, side):
     d[side]["port"]["glass_thickness_m"] = -0.001
     with pytest.raises(RigFileError, match=rf"^{side}\.port\.glass_thickness_m"):
         StereoRig.from_dict(d)
+
+
+def test_what_a_user_reads_of_each_housing():
+    from uw_stereo_addon.geometry.rig import describe_camera
+
+    flat = FlatPort(normal=tangents_normal(np.tan(np.radians(2.0)), 0.0), interface_distance_m=0.07,
+                    glass_thickness_m=0.02, n_glass=1.52, n_water=1.34)
+    assert flat.describe() == "flat port d=70.0 mm, t=20.0 mm, tilt=2.00 deg, n_glass=1.5200, n_water=1.3400"
+    params = {"left.interface_distance_m": (0.07123, 0.00045), "left.tilt_deg": (1.987, 0.031)}
+    assert flat.estimate_text(params, "left") == "d = 71.23 +- 0.45 mm, tilt = 1.99 +- 0.03 deg"
+    assert flat.estimate_text(params, "left", truth=flat) == ("d = 71.23 +- 0.45 mm, tilt = 1.99 +- 0.03 deg "
+                                                             "(true 70.00 mm, 2.00 deg)")
+    dome = DomePort(centre_m=(0.0015, -0.001, -0.005), inner_radius_m=0.05, glass_thickness_m=0.007, n_glass=1.49)
+    assert dome.describe() == ("dome port R=50.00 mm, t=7.00 mm, decentring (1.50, -1.00, -5.00) mm, "
+                               "n_glass=1.4900, n_water=1.3330")
+    dparams = {"right.centre_x_m": (0.00151, 0.0001), "right.centre_y_m": (-0.00098, 0.00012),
+               "right.centre_z_m": (-0.0052, 0.0004)}
+    assert dome.estimate_text(dparams, "right") == "centre (1.51, -0.98, -5.20) +- (0.10, 0.12, 0.40) mm"
+    assert dome.estimate_text(dparams, "right", truth=dome).endswith(" mm (true (1.50, -1.00, -5.00) mm)")
+    wall = interface()
+    assert wall.describe() == ("shared flat interface 200.0 mm from the left camera, t=10.0 mm, "
+                               f"{wall.tilt_deg:.2f} deg off its axis, n_glass=1.5200, n_water=1.3400")
+    assert wall.estimate_text({"interface.distance_m": (0.2001, 0.0002), "interface.tilt_deg": (6.4, 0.02)}) == (
+        "d = 200.10 +- 0.20 mm, tilt = 6.40 +- 0.02 deg")
+    cam = example_rig("thick_far").left
+    p = cam.pinhole
+    assert describe_camera("left", cam) == (f"left: {p.image_size[0]}x{p.image_size[1]} px, fx={p.fx:.1f} "
+                                            f"fy={p.fy:.1f} cx={p.cx:.1f} cy={p.cy:.1f} px; {cam.port.describe()}")
+    bare = example_rig("air").right
+    assert describe_camera("right", bare).endswith("px, in air (no housing)")
+    assert bare.describe_port() == "in air (no housing)" and cam.describe_port() == cam.port.describe()
+
+
+def test_poses_and_rotations():
+    from uw_stereo_addon.geometry.poses import (Pose, axis_angle_from_rotation, nearest_rotation,
+                                                rotation_from_axis_angle)
+
+    R = rotation_from_axis_angle([0.1, -0.2, 0.3])
+    pose = Pose(R=R, t=np.array([0.1, 0.2, 1.5]))
+    M = pose.matrix()
+    assert M.shape == (4, 4) and np.array_equal(M[:3, :3], R) and np.array_equal(M[:3, 3], pose.t)
+    assert np.array_equal(M[3], [0.0, 0.0, 0.0, 1.0])
+    X = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]])
+    assert np.allclose(pose.apply(X), (np.column_stack([X, np.ones(2)]) @ M.T)[:, :3], atol=1e-15)
+    assert pose.to_dict() == {"R": R.tolist(), "t_m": [0.1, 0.2, 1.5]}
+    assert np.allclose(axis_angle_from_rotation(R), [0.1, -0.2, 0.3], atol=1e-12)
+    assert axis_angle_from_rotation(R.tolist()).shape == (3,)
+    noisy = R + 1e-4 * np.arange(9).reshape(3, 3)
+    Q = nearest_rotation(noisy)
+    assert np.allclose(Q @ Q.T, np.eye(3), atol=1e-12) and np.linalg.det(Q) == pytest.approx(1.0)
+    assert np.abs(Q - R).max() < 1e-3
+    # a reflection's nearest rotation is a rotation, not the reflection
+    F = nearest_rotation(np.diag([1.0, 1.0, -1.0]))
+    assert np.linalg.det(F) == pytest.approx(1.0)
+    assert np.allclose(nearest_rotation(R.astype(np.float32)), R, atol=1e-6)
+
+
+def test_image_sizes_in_messages():
+    from uw_stereo_addon.geometry.camera import _size_text
+
+    assert _size_text((1600, 1200)) == "1600x1200 px"
+    assert _size_text((10**12 - 1, 5)) == "999999999999x5 px"
+    assert _size_text((10**12, 5)) == "(a 13-digit number)x5 px"
