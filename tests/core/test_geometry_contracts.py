@@ -251,3 +251,35 @@ def test_image_sizes_in_messages():
     assert _size_text((1600, 1200)) == "1600x1200 px"
     assert _size_text((10**12 - 1, 5)) == "999999999999x5 px"
     assert _size_text((10**12, 5)) == "(a 13-digit number)x5 px"
+
+
+def test_a_rig_in_air_keeps_its_cameras_and_pose():
+    rig = example_rig("dome")
+    for dry in (rig.in_air(True), rig.in_air(False)):
+        assert np.array_equal(dry.R, rig.R) and np.array_equal(dry.T, rig.T)
+        assert dry.left.pinhole.equals(rig.left.pinhole) and dry.right.pinhole.equals(rig.right.pinhole)
+    assert rig.in_air(False).metadata == {} and rig.in_air(True).metadata == {}
+
+
+def test_the_pixel_grid_covers_the_image_to_its_last_pixel():
+    pinhole = example_rig("air").scaled(0.01).left.pinhole  # 16x12 px
+    grid = pinhole.pixel_grid(5.0)
+    assert grid.shape == (4, 4, 2)
+    assert grid[0, :, 0].tolist() == [0.0, 5.0, 10.0, 15.0] and grid[:, 0, 1].tolist() == [0.0, 5.0, 10.0, 11.0]
+    assert pinhole.pixel_grid().shape == (12, 16, 2)  # every pixel by default
+    assert pinhole.pixel_grid(3.0)[-1, -1].tolist() == [15.0, 11.0]
+
+
+def test_the_opencv_yaml_has_opencv_shapes(tmp_path):
+    import cv2
+
+    rig = example_rig("dome")
+    path = rig.export_opencv_yaml(tmp_path / "rig.yaml")
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    try:
+        assert fs.getNode("D1").mat().shape == (1, 8) and fs.getNode("T").mat().shape == (3, 1)
+        assert fs.getNode("image_size1").mat().shape == (1, 2) and fs.getNode("image_size1").mat().dtype == np.int32
+        assert fs.getNode("port1_centre_m").mat().shape == (1, 3)
+        assert np.allclose(fs.getNode("port1_centre_m").mat().ravel(), rig.left.port.centre_m)
+    finally:
+        fs.release()
