@@ -246,6 +246,26 @@ def test_fish_table(tmp_path):
     assert "nan" not in path.read_text().lower()
 
 
+def test_fish_table_edge_cases(tmp_path):
+    from uw_stereo_addon.io.files import OutputExistsError
+
+    records = [rec(species="Pagrus auratus major", pair="0042.png", frame=0, time_s=0.0, sigma_mm=0.5),
+               rec("count", value_mm=7.0, species="Sparidae", number=3, comment="school")]
+    path, left_out = write_fish_table(tmp_path / "fish.csv", records)
+    assert left_out == 0
+    header, rows = read_csv(path)
+    first, count = (dict(zip(header, row)) for row in rows)
+    assert (first["Genus"], first["Species"]) == ("Pagrus", "auratus major")
+    assert first["Filename"] == "0042.png"  # no image path: the pair's name
+    assert first["Frame"] == "0" and float(first["Time (mins)"]) == 0.0
+    assert float(first["Length (mm)"]) == 100.0 and float(first["Precision (mm)"]) == 0.5
+    assert count["Length (mm)"] == "" and count["Precision (mm)"] == ""  # a count has no length, whatever its value
+    assert (count["Genus"], count["Species"], count["Number"], count["Comment"]) == ("Sparidae", "", "3", "t; school")
+    with pytest.raises(OutputExistsError):
+        write_fish_table(path, records)
+    assert write_fish_table(path, records[:1], overwrite=True)[0] == path and len(read_csv(path)[1]) == 1
+
+
 # ---------------------------------------------------------------- detections
 
 def coco(tmp_path, annotations, images=None, name="d.json"):

@@ -283,3 +283,22 @@ def test_the_opencv_yaml_has_opencv_shapes(tmp_path):
         assert np.allclose(fs.getNode("port1_centre_m").mat().ravel(), rig.left.port.centre_m)
     finally:
         fs.release()
+
+
+def test_the_fermat_reference_refuses_what_it_cannot_solve_and_gives_unit_directions():
+    from uw_stereo_addon import RefractiveCamera, UWStereoError
+    from uw_stereo_addon.geometry.fermat import fermat_air_direction, fermat_project
+
+    cam = example_rig("thick_far").left
+    d = fermat_air_direction(cam, [0.2, -0.1, 1.5])
+    assert np.linalg.norm(d) == pytest.approx(1.0, abs=1e-12)
+    assert np.allclose(fermat_project(cam, [[0.2, -0.1, 1.5]]), cam.project([[0.2, -0.1, 1.5]]).pixels, atol=1e-6)
+    for port, match in ((None, "needs a port with glass of thickness t > 0"),
+                        (FlatPort(normal=(0, 0, 1), interface_distance_m=0.05, glass_thickness_m=0.0),
+                         "needs a port with glass of thickness t > 0"),
+                        (FlatPort(normal=(0, 0, 1), interface_distance_m=0.0, glass_thickness_m=0.01),
+                         "needs a flat port with d > 0")):
+        with pytest.raises(UWStereoError, match=f"^the Fermat reference {match}$"):
+            fermat_air_direction(RefractiveCamera(pinhole=cam.pinhole, port=port), [0.0, 0.0, 1.0])
+    with pytest.raises(Exception, match="points_cam"):
+        fermat_project(cam, np.zeros((2, 2)))
