@@ -36,7 +36,7 @@ def test_the_table_shows_the_in_air_error_and_the_absorbed_one_only_away_from_th
     for r in rows:
         # the in-air pinhole is off by about (n - 1) times the distance from the centre: tens of px
         assert 0.05 * w < r.shift_mean_px < r.shift_max_px < 0.5 * w
-        assert 0.0 <= r.absorbed_mean_px <= r.absorbed_max_px
+        assert 0.0 < r.absorbed_mean_px < 0.9 * r.absorbed_max_px  # per pixel: the mean well under the max
     near, ref, far = rows
     assert ref.absorbed_max_px < 0.05
     assert near.absorbed_mean_px > 5 * ref.absorbed_mean_px and far.absorbed_mean_px > 5 * ref.absorbed_mean_px
@@ -51,19 +51,43 @@ def test_the_table_shows_the_in_air_error_and_the_absorbed_one_only_away_from_th
 
 def test_the_table_refuses_what_it_cannot_tabulate(thin):
     bare = example_rig("air").left
-    with pytest.raises(UWStereoError, match="this camera has no housing"):
+    with pytest.raises(UWStereoError, match="^this camera has no housing: there is no refraction to tabulate$"):
         refraction_table(bare, [1.0])
     inside = thin.water_depth_m / 2
     with pytest.raises(UWStereoError, match=rf"^reference distance {inside:g} m is not beyond the port's outer glass"):
         refraction_table(thin, [1.0], reference_m=inside)
-    with pytest.raises(UWStereoError, match=rf"^distance {inside:g} m is not beyond the port's outer glass surface "
-                                            rf"\({thin.water_depth_m * 1e3:.1f} mm from the lens\)"):
-        refraction_table(thin, [1.0, inside])
+    far = example_rig("thick_far").scaled(0.25).left
+    on_glass = far.water_depth_m  # exactly on the outer surface: not in the water
+    with pytest.raises(UWStereoError, match=rf"^distance {on_glass:g} m is not beyond the port's outer glass surface "
+                                            rf"\({far.water_depth_m * 1e3:.1f} mm from the lens\): give distances"):
+        refraction_table(far, [1.0, on_glass])
+
+
+def test_the_defaults_are_the_documented_ones(thin):
+    assert refraction_table(thin, [1.0, 3.0]) == refraction_table(thin, [1.0, 3.0], reference_m=1.5, grid_step_px=40.0)
+    assert fit_absorbing_pinhole(thin, 2.0).equals(fit_absorbing_pinhole(thin, 2.0, grid_step_px=40.0))
+    rig = example_rig("thin_close").scaled(0.25)
+    lines = list(rig_table_lines(rig, [1.0]))
+    assert lines == list(rig_table_lines(rig, [1.0], reference_m=1.5, grid_step_px=40.0))
+    assert lines[1].endswith("(grid every 40 px)") and "at 1.5 m" in lines[2]
+
+
+def test_points_at_depth_lie_on_their_rays_at_that_depth(thin):
+    from uw_stereo_addon.geometry.refraction_table import points_at_depth
+
+    px = thin.pinhole.pixel_grid(50.0).reshape(-1, 2)
+    for depth in (0.5, 2.0):
+        X = points_at_depth(thin, px, depth)
+        assert np.allclose(X @ thin.axis, depth, atol=1e-12)
+        assert np.abs(thin.project(X).pixels - px).max() < 1e-6
 
 
 def test_round_trip_over_the_image(thin):
     assert round_trip_px(thin, grid_step_px=40.0) < 1e-6
     assert round_trip_px(thin, depths_m=(thin.water_depth_m / 2,)) == 0.0  # depths inside the port: skipped
+    assert round_trip_px(thin, depths_m=(thin.water_depth_m,)) == 0.0  # on the glass: skipped too
+    # a skipped depth does not end the list
+    assert round_trip_px(thin, (thin.water_depth_m / 2, 3.0)) == round_trip_px(thin, (3.0,)) > 0.0
 
 
 def test_the_rig_table_comes_camera_by_camera():
@@ -71,7 +95,9 @@ def test_the_rig_table_comes_camera_by_camera():
     lines = rig_table_lines(rig, [1.0, 3.0], reference_m=2.0, grid_step_px=40.0)
     assert next(lines) == ""
     assert next(lines) == "left camera: image displacement by the port, over the whole image (grid every 40 px)"
-    assert next(lines).startswith("| distance (m) |") and "at 2 m" in format_table([], reference_m=2.0)
+    table = next(lines)
+    assert table == format_table(refraction_table(rig.left, [1.0, 3.0], reference_m=2.0, grid_step_px=40.0),
+                                 reference_m=2.0)
     rest = list(lines)
     assert rest[0] == "" and rest[1].startswith("right camera: image displacement") and len(rest) == 3
     bare = example_rig("air")
