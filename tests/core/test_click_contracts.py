@@ -73,3 +73,17 @@ def test_saddle_refinement_refuses_points_off_the_image_by_name():
             refine_saddle(image, px)
     assert np.allclose(refine_saddle(image, (30.0, 31.0)), (31.5, 30.5), atol=0.01)
     assert np.allclose(nearest_saddle(image, (36.0, 26.0)), (31.5, 30.5), atol=0.01)
+
+
+def test_distance_to_a_finely_sampled_curve():
+    t = np.arange(0.0, 2.0, 0.05)  # vertices 0.05 px apart: segments far shorter than a pixel
+    curve = np.column_stack([t, np.zeros_like(t)])
+    assert curve_distance_px(curve, (1.0125, 0.3)) == pytest.approx(0.3, abs=1e-12)
+
+
+def test_the_epipolar_check_uses_the_depths_given(rig):
+    X = np.array([[0.3, 0.1, 6.0]])  # 6 m away
+    left, right = rig.left.project(X).pixels, rig.right.project(rig.right_from_left(X)).pixels
+    assert check_clicks(rig, left, right) == []  # the default depths reach 10 m
+    warnings = check_clicks(rig, left, right, depth_range_m=(0.3, 1.0))
+    assert len(warnings) == 1 and warnings[0].startswith("point 1:")

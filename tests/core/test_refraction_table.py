@@ -137,7 +137,7 @@ def test_heights_above_a_plane_kept_as_four_numbers():
     assert h.top == 1 and h.foot == pytest.approx(points[1] - 0.05 * n, abs=1e-12)
     assert n @ h.foot == pytest.approx(d, abs=1e-12)
     assert heights_above_plane(n, d, points[2]).top == 0  # one point
-    with pytest.raises(MeasurementError, match="need 1 or more points, got none"):
+    with pytest.raises(MeasurementError, match="^heights above a plane need 1 or more points, got none$"):
         heights_above_plane(n, d, np.zeros((0, 3)))
     with pytest.raises(Exception, match="normal"):
         heights_above_plane([0.0, 1.0], d, points)
