@@ -302,3 +302,29 @@ def test_the_fermat_reference_refuses_what_it_cannot_solve_and_gives_unit_direct
             fermat_air_direction(RefractiveCamera(pinhole=cam.pinhole, port=port), [0.0, 0.0, 1.0])
     with pytest.raises(Exception, match="points_cam"):
         fermat_project(cam, np.zeros((2, 2)))
+
+
+def test_with_housings_leaves_a_camera_in_air_in_air():
+    import dataclasses
+
+    from uw_stereo_addon import RefractiveCamera
+
+    housed = example_rig("thick_far")
+    rig = StereoRig(left=RefractiveCamera(pinhole=housed.left.pinhole), right=housed.right, R=housed.R, T=housed.T)
+    thicker = rig.with_housings(lambda p: dataclasses.replace(p, glass_thickness_m=0.03))
+    assert thicker.left.port is None and thicker.right.port.glass_thickness_m == 0.03
+
+
+def test_rig_files_that_cannot_be_read_say_why(tmp_path):
+    folder = tmp_path / "rig.json"
+    folder.mkdir()
+    with pytest.raises(RigFileError, match=r"rig\.json: cannot read the rig file \(Is a directory\)$"):
+        StereoRig.load_json(folder)
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100000 + "]" * 100000)
+    with pytest.raises(RigFileError, match=r"deep\.json: not a rig file \(lists or objects nested too deeply\)$"):
+        StereoRig.load_json(deep)
+    d = example_rig("tank").to_dict()
+    d["interface"]["normal"] = [0.0, 0.0, 2.0]
+    with pytest.raises(RigFileError, match=r"^interface\.normal: expected a unit vector"):
+        StereoRig.from_dict(d)
