@@ -35,7 +35,7 @@ UNIT_TESTS = ["tests/core/test_camera.py", "tests/core/test_refractive.py", "tes
               "tests/core/test_field_dataset.py", "tests/core/test_glass_tank.py",
               "tests/core/test_geometry_contracts.py", "tests/core/test_click_contracts.py",
               "tests/core/test_detection_files.py", "tests/core/test_refraction_table.py",
-              "tests/core/test_shape_errors.py"]
+              "tests/core/test_shape_errors.py", "tests/core/test_rig_file_messages.py"]
 #: left out by default: data tables with no logic, and the module whose tests are too slow per mutant
 SKIP = ["geometry/examples.py", "measurement/photometric.py"]
 DOC = REPO / "docs" / "mutation-score.md"
