@@ -450,3 +450,46 @@ def test_project_quality_rules(tmp_path):
 def test_project_quality_errors(tmp_path, quality, message):
     with pytest.raises(ProjectError, match=message):
         load_project(write_project(tmp_path / "p", quality=quality))
+
+
+def test_quality_rule_thresholds_are_inclusive_and_combine():
+    rules = QualityRules()
+    at = rec(sigma_mm=2.0, range_m=5.0, gap_mm=5.0, reprojection_px=1.0)  # 100 mm: sigma exactly 2 %
+    assert rules.failures(at) == []
+    over = rec(sigma_mm=2.01, range_m=5.01, gap_mm=5.01, reprojection_px=1.01)
+    assert rules.failures(over) == ["sigma 2.01 % > 2 %", "range 5.01 m > 5 m", "ray gap 5.01 mm > 5 mm",
+                                    "reprojection 1.01 px > 1 px"]
+    assert rules.failures(rec(value_mm=0.0, sigma_mm=5.0)) == []  # no share of a zero length
+    assert rules.failures(rec(value_mm=0.5, sigma_mm=0.011)) == ["sigma 2.20 % > 2 %"]  # a length under 1 mm
+    columns = dataset_columns([over, at])
+    assert columns["quality"].tolist() == ["; ".join(rules.failures(over)), "pass"]
+    assert columns["frame"].dtype == int and columns["label"].dtype == object
+
+
+def test_a_record_knows_its_kinds_and_frames():
+    with pytest.raises(DatasetError, match=r"^t: kind must be one of length, height, plane, count, got 'area'$"):
+        rec("area")
+    assert rec(frame=0, pair="frame_000125.png").frame == 0  # a frame given is kept, 0 included
+    assert rec(pair="frame_000125.png").frame == 125
+    assert rec(left_image="/data/left/frame_000007.png").frame == 7
+    assert rec(pair="0042.png", left_image="/x/frame_000009.png").frame == -1  # the pair's name decides
+    assert rec().frame == -1
+    r = rec(points=[[0, 0, 1], [1, 0, 1]], pixels=[[1, 2, 3, 4], [5, 6, 7, 8]])
+    assert r.points_m.dtype == float and r.pixels.dtype == float and r.pixels.shape == (2, 4)
+
+
+def test_dataset_files_are_not_replaced_and_bad_ones_are_named(tmp_path):
+    from uw_stereo_addon.io.files import OutputExistsError
+
+    path = write_dataset(tmp_path / "m.csv", [rec()])
+    with pytest.raises(OutputExistsError):
+        write_dataset(path, [rec()])
+    assert write_dataset(path, [rec(), rec()], overwrite=True) == path and len(read_dataset(path)) == 2
+    header, rows = read_csv(path)
+    text = path.read_text().splitlines()
+    (tmp_path / "short.csv").write_text(text[0] + "\n" + ",".join(text[1].split(",")[:5]) + "\n")
+    with pytest.raises(DatasetError, match=rf"short\.csv: line 2: 5 cells, the header has {len(header)}$"):
+        read_dataset(tmp_path / "short.csv")
+    (tmp_path / "other.csv").write_text("uid,label\na,b\n")
+    with pytest.raises(DatasetError, match=r"other\.csv: not a uw-stereo measurement table: no column kind, set, "):
+        read_dataset(tmp_path / "other.csv")
