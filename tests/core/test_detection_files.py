@@ -97,3 +97,12 @@ def test_files_of_other_kinds_and_origins_are_refused(tmp_path):
         read_detections(tmp_path / "d.txt")
     with pytest.raises(DetectionError, match=r"pixel_origin: expected 'centre' or 'corner', got 'top'"):
         read_detections(tmp_path / "d.csv", pixel_origin="top")
+
+
+def test_csv_keypoints_are_counted_one_by_one_and_flat_boxes_are_boxes(tmp_path):
+    path = tmp_path / "d.csv"
+    path.write_text("image,category,x1,y1,x2,y2,x3,y3,box_x,box_y,box_w,box_h\na.png,eel,1,2,3,4,5,6,0,0,9,0\n")
+    (a,) = read_detections(path)
+    assert a.keypoints.tolist() == [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]] and a.box == (0.0, 0.0, 9.0, 0.0)
+    coco_path = coco(tmp_path, [{"image_id": 7, "bbox": [0, 0, 3, 0]}])
+    assert read_detections(coco_path)[0].box == (0.0, 0.0, 3.0, 0.0)

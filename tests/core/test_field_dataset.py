@@ -493,3 +493,20 @@ def test_dataset_files_are_not_replaced_and_bad_ones_are_named(tmp_path):
     (tmp_path / "other.csv").write_text("uid,label\na,b\n")
     with pytest.raises(DatasetError, match=r"other\.csv: not a uw-stereo measurement table: no column kind, set, "):
         read_dataset(tmp_path / "other.csv")
+
+
+def test_dataset_cells_that_are_not_measurements_are_named(tmp_path):
+    path = write_dataset(tmp_path / "m.csv", [rec()])
+    header, rows = read_csv(path)
+    for column, value, match in (("value_mm", "inf", r"line 2: column value_mm: expected a finite number or a blank, "
+                                                     r"got 'inf'$"),
+                                 ("points_m", "[" * 5000 + "]" * 5000, r"line 2: points_m or pixels nested too deeply$")):
+        row = dict(zip(header, rows[0]))
+        row[column] = value
+        bad = tmp_path / f"bad_{column}.csv"
+        with open(bad, "w", newline="") as f:
+            csv.writer(f).writerows([header, [row[c] for c in header]])
+        with pytest.raises(DatasetError, match=match):
+            read_dataset(bad)
+    back = read_dataset(path)[0]
+    assert back.points_m.dtype == float and back.pixels.shape == (0, 4) and back.pixels.dtype == float
