@@ -76,6 +76,14 @@ SECTIONS = {
          "8 pairs of a 500 mm bar at 0.8-3.5 m. Calibrated jointly, the in-air views through the domes in air "
          "or the domes ignored in air; the decentrings against the truth, the bar from its ends' exact "
          "projections and from refined clicks 1 px off, against the pinhole baseline (a) and the true rig.")),
+    "thick_far_accuracy": (
+        "The far flat port, in-air images with the housings on, at 1600x1200",
+        ("The example thick_far rig (20 mm glass 70 mm from the lens, both cameras) rendered by Cycles at "
+         "1600x1200: 30 in-air board pairs at 0.5-1.2 m taken with the housings on (air outside the ports), "
+         "10 underwater at 1-2.5 m, 8 pairs of a 500 mm bar at 0.8-3.5 m. Calibrated jointly, the in-air views "
+         "through the housings in air or the housings ignored in air; the port distances and tilts against "
+         "the truth, the bar from its ends' exact projections and from refined clicks 1 px off, against the "
+         "pinhole baseline (a) and the true rig.")),
     "air_housings": (
         "In-air calibration images with the housings on",
         ("The two sample projects (800x600 Cycles renders with truth): the flat ports' underwater boards and "
@@ -276,6 +284,11 @@ def markers(name: str) -> tuple[str, str]:
     return f"<!-- begin {name} -->", f"<!-- end {name} -->"
 
 
+#: the command of a benchmark whose name is not its script's
+COMMANDS = {"dome_accuracy": "benchmarks/housing_accuracy.py --housing dome",
+            "thick_far_accuracy": "benchmarks/housing_accuracy.py --housing thick_far"}
+
+
 def section(name: str, text: str, stamp: tuple[str, str]) -> str:
     """The whole section of ``name``, markers included."""
     if name not in SECTIONS:
@@ -285,7 +298,7 @@ def section(name: str, text: str, stamp: tuple[str, str]) -> str:
     date, commit = stamp
     setup = textwrap.fill(setup, width=100, break_long_words=False, break_on_hyphens=False)
     return (f"{begin}\n## {title}\n\n{setup}\n\n"
-            f"_Written by `python benchmarks/{name}.py` on {date} at commit {commit}._\n\n"
+            f"_Written by `python {COMMANDS.get(name, f'benchmarks/{name}.py')}` on {date} at commit {commit}._\n\n"
             f"{text.strip()}\n{end}\n")
 
 
