@@ -97,7 +97,8 @@ def _report(by_module: dict[str, dict[str, str]], commit: str, skip: list[str]) 
         for status in statuses.values():
             counts[status] += 1
         total = len(statuses)
-        rows.append({"module": module, "mutants": total, "killed": counts["killed"] + counts["timeout"],
+        crashed = counts["timeout"] + counts["suspicious"] + counts["segfault"]
+        rows.append({"module": module, "mutants": total, "killed": counts["killed"] + crashed, "crashed": crashed,
                      "survived": counts["survived"], "no_tests": counts["no tests"]})
         survivors += [k for k, s in sorted(statuses.items()) if s in ("survived", "no tests")]
     total = sum(r["mutants"] for r in rows)
@@ -106,12 +107,14 @@ def _report(by_module: dict[str, dict[str, str]], commit: str, skip: list[str]) 
     lines = ["# Mutation score of the geometry and measurement core", "",
              f"_Written by `python scripts/mutation_score.py` on {datetime.date.today()} at commit {commit}._", "",
              f"**{killed} of {total} mutants killed: {100 * score:.1f} %** (mutmut 3.10; a mutant is killed when "
-             f"a unit test fails or it runs into a time-out). Tests: {', '.join(UNIT_TESTS)}. Not mutated: "
+             f"a unit test fails, or when the tests cannot run it to the end: a time-out, a crash, or an error "
+             f"before any test ran, counted under 'crashed'). Tests: {', '.join(UNIT_TESTS)}. Not mutated: "
              f"{', '.join(skip) or 'nothing'}.", "",
-             "| module | mutants | killed | survived | no test | score |", "|---|---:|---:|---:|---:|---:|"]
+             "| module | mutants | killed | of them crashed | survived | no test | score |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['module']} | {r['mutants']} | {r['killed']} | {r['survived']} | {r['no_tests']} "
-                     f"| {100 * r['killed'] / r['mutants']:.1f} % |")
+        lines.append(f"| {r['module']} | {r['mutants']} | {r['killed']} | {r['crashed']} | {r['survived']} "
+                     f"| {r['no_tests']} | {100 * r['killed'] / r['mutants']:.1f} % |")
     lines += ["", "Surviving mutants (`mutmut show NAME` in the scratch copy prints one; many are equivalent: "
               "they change nothing a caller can observe):", ""]
     lines += [f"- `{name}`" for name in survivors]
@@ -127,14 +130,21 @@ def main() -> int:
     parser.add_argument("--skip", nargs="*", default=SKIP, help=f"files or packages left out (default: {SKIP})")
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     parser.add_argument("--keep", type=Path, help="run in this folder and keep it (default: a temporary one)")
+    parser.add_argument("--report", type=Path, metavar="FOLDER",
+                        help="only write the report of a finished run kept in FOLDER (--keep)")
     args = parser.parse_args()
     _ensure_mutmut()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
                             text=True).stdout.strip()
     dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
                            capture_output=True, text=True).stdout.strip()
+    if args.report is not None:
+        meta = json.loads((args.report / "report.json").read_text())
+        text, data = _report(_statuses(args.report), meta["commit"], meta["skip"])
+        return _publish(text, data)
     work = args.keep or Path(tempfile.mkdtemp(prefix="uwstereo-mutation-"))
     work.mkdir(parents=True, exist_ok=True)
+    (work / "report.json").write_text(json.dumps({"commit": commit + ("+dirty" if dirty else ""), "skip": args.skip}))
     try:
         _scratch_copy(work, args.modules, args.skip)
         data = REPO.parent / "shared" / "data"
@@ -146,6 +156,10 @@ def main() -> int:
     finally:
         if args.keep is None:
             shutil.rmtree(work, ignore_errors=True)
+    return _publish(text, data)
+
+
+def _publish(text: str, data: dict) -> int:
     _write_atomic(DOC, text)
     _write_atomic(RESULTS, json.dumps(data, indent=1) + "\n")
     print(text.split("\n\n")[2])
