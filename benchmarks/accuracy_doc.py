@@ -84,6 +84,12 @@ SECTIONS = {
          "through the housings in air or the housings ignored in air; the port distances and tilts against "
          "the truth, the bar from its ends' exact projections and from refined clicks 1 px off, against the "
          "pinhole baseline (a) and the true rig.")),
+    "housing_facts": (
+        "Why the glass thickness and a dome's radius are known facts, not estimated",
+        ("The precision any calibration from board views could reach, from the exact model alone: one camera "
+         "of the example far flat port and of the example dome, 12 board poses at 1-2.5 m (each free), the "
+         "port's own parameters free, 0.1 px per coordinate, the intrinsics known; the covariance at the truth "
+         "with the glass thickness (and a dome's radius) fixed, as the calibration keeps them, or free.")),
     "air_housings": (
         "In-air calibration images with the housings on",
         ("The two sample projects (800x600 Cycles renders with truth): the flat ports' underwater boards and "
