@@ -98,27 +98,32 @@ def _report(by_module: dict[str, dict[str, str]], commit: str, skip: list[str]) 
             counts[status] += 1
         total = len(statuses)
         crashed = counts["timeout"] + counts["suspicious"] + counts["segfault"]
-        rows.append({"module": module, "mutants": total, "killed": counts["killed"] + crashed, "crashed": crashed,
-                     "survived": counts["survived"], "no_tests": counts["no tests"]})
+        rows.append({"module": module, "mutants": total - counts["not checked"], "not_run": counts["not checked"],
+                     "killed": counts["killed"] + crashed, "crashed": crashed, "survived": counts["survived"],
+                     "no_tests": counts["no tests"]})
         survivors += [k for k, s in sorted(statuses.items()) if s in ("survived", "no tests")]
     total = sum(r["mutants"] for r in rows)
     killed = sum(r["killed"] for r in rows)
+    not_run = sum(r["not_run"] for r in rows)
     score = killed / total if total else float("nan")
     lines = ["# Mutation score of the geometry and measurement core", "",
              f"_Written by `python scripts/mutation_score.py` on {datetime.date.today()} at commit {commit}._", "",
              f"**{killed} of {total} mutants killed: {100 * score:.1f} %** (mutmut 3.10; a mutant is killed when "
              f"a unit test fails, or when the tests cannot run it to the end: a time-out, a crash, or an error "
              f"before any test ran, counted under 'crashed'). Tests: {', '.join(UNIT_TESTS)}. Not mutated: "
-             f"{', '.join(skip) or 'nothing'}.", "",
-             "| module | mutants | killed | of them crashed | survived | no test | score |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+             f"{', '.join(skip) or 'nothing'}."
+             + (f" **{not_run} mutants were not run** (the run was stopped): the score is over those run." if not_run
+                else ""), "",
+             "| module | mutants run | killed | of them crashed | survived | no test | not run | score |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
+        score = f"{100 * r['killed'] / r['mutants']:.1f} %" if r["mutants"] else "-"
         lines.append(f"| {r['module']} | {r['mutants']} | {r['killed']} | {r['crashed']} | {r['survived']} "
-                     f"| {r['no_tests']} | {100 * r['killed'] / r['mutants']:.1f} % |")
+                     f"| {r['no_tests']} | {r['not_run']} | {score} |")
     lines += ["", "Surviving mutants (`mutmut show NAME` in the scratch copy prints one; many are equivalent: "
               "they change nothing a caller can observe):", ""]
     lines += [f"- `{name}`" for name in survivors]
-    data = {"commit": commit, "killed": killed, "total": total, "score": score, "modules": rows,
+    data = {"commit": commit, "killed": killed, "total": total, "not_run": not_run, "score": score, "modules": rows,
             "skipped": skip, "survivors": survivors}
     return "\n".join(lines) + "\n", data
 
