@@ -236,6 +236,9 @@ python benchmarks/calibration_accuracy.py --work DIR --render  # renders the boa
 python benchmarks/correction.py --work DIR --render          # renders its own board sets
 python benchmarks/measurement.py --work DIR                  # after calibration_accuracy (its rigs and renders)
 python benchmarks/reconstruction.py --work DIR               # after calibration_accuracy (its surface sets)
+python benchmarks/housing_accuracy.py --housing dome --work DIR       # renders its sets at 1600x1200, about an hour
+python benchmarks/housing_accuracy.py --housing thick_far --work DIR  # the same for the far flat port
+python benchmarks/housing_facts.py                           # seconds, no renders
 ```
 
 ## Exactness of the camera model
