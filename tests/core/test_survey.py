@@ -157,3 +157,27 @@ def test_a_survey_of_videos(tmp_path):
         d["videos"][0]["offset"] = 2
         (folder / "survey.json").write_text(json.dumps(d))
         load_survey(folder)
+
+
+def test_the_known_dask_cancel_noise_is_dropped_and_nothing_else():
+    """distributed 2026.11's sync() logs a NameError from its cancel callback when a Ctrl-C lands
+    before its future exists (seen once in CI's kill test); only that record is dropped."""
+    import logging
+    import sys
+
+    from uw_stereo_addon.survey.job import _DaskCancelNoise
+
+    def record_of(filename: str, name: str) -> logging.LogRecord:
+        scope = {}
+        exec(compile(f"def {name}():\n    return future\n", filename, "exec"), scope)
+        try:
+            scope[name]()
+        except NameError:
+            info = sys.exc_info()
+        return logging.LogRecord("tornado.application", logging.ERROR, __file__, 1, "Exception in callback", (), info)
+
+    noise = _DaskCancelNoise()
+    assert not noise.filter(record_of("/venv/lib/python3.11/site-packages/distributed/utils.py", "cancel"))
+    assert noise.filter(record_of("/venv/lib/python3.11/site-packages/distributed/utils.py", "other"))
+    assert noise.filter(record_of("/somewhere/else.py", "cancel"))
+    assert noise.filter(logging.LogRecord("tornado.application", logging.ERROR, __file__, 1, "plain", (), None))

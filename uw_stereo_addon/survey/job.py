@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import os
 import signal
 import threading
 import time
+import traceback
 from dataclasses import replace
 from pathlib import Path
 
@@ -110,7 +112,29 @@ def _claim(out: Path, survey: Survey, overwrite: bool) -> None:
     atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=1) + "\n", overwrite=True)
 
 
+class _DaskCancelNoise(logging.Filter):
+    """Drops tornado's log of one known distributed bug (2026.11): a Ctrl-C that lands in
+    ``distributed.utils.sync`` before its future exists makes the loop's ``cancel`` callback raise
+    NameError, logged with its traceback although the interrupt itself is handled cleanly."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        error = record.exc_info[1] if record.exc_info else None
+        if not isinstance(error, NameError) or error.__traceback__ is None:
+            return True
+        last = traceback.extract_tb(error.__traceback__)[-1]
+        return not (last.name == "cancel" and Path(last.filename).match("*/distributed/utils.py"))
+
+
 def _run_tasks(todo, out: Path, scheduler, workers, progress, t0: float) -> None:
+    noise = _DaskCancelNoise()
+    logging.getLogger("tornado.application").addFilter(noise)
+    try:
+        _run_on_dask(todo, out, scheduler, workers, progress, t0)
+    finally:
+        logging.getLogger("tornado.application").removeFilter(noise)
+
+
+def _run_on_dask(todo, out: Path, scheduler, workers, progress, t0: float) -> None:
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
