@@ -1,6 +1,6 @@
 """The per-pixel oracle: Cycles against the exact model at every pixel, with no feature detection.
 
-A plane ("UW Oracle Plane", a child of the rig's left frame) emits its own coordinates as colour:
+A plane ("UW Oracle Plane", placed in the rig's left frame) emits its own coordinates as colour:
 (r, g, b) = (0.5 + x / 4h, 0.5 + y / 4h, 0.5) for a point (x, y) of the plane (its local frame, m;
 h its half size), so x = 2h (r / b - 1): ratios, which no transmission factor changes. One sample
 per pixel through a Gaussian pixel filter a hundredth of a pixel wide, into float EXR with no view
@@ -23,16 +23,16 @@ from pathlib import Path
 
 import bpy
 import numpy as np
-from mathutils import Matrix
 
 from ..uw_stereo_addon import RefractiveCamera, StereoRig, UWStereoError
-from ..uw_stereo_addon.geometry.poses import rotation_from_axis_angle
+from ..uw_stereo_addon.geometry.poses import Pose, rotation_from_axis_angle
 from ..uw_stereo_addon.imaging.synthetic import distortion_canvas
 from .blender_camera import apply_render_settings, blender_intrinsics
 from .names import LEFT_FRAME, ORACLE_PLANE, camera, port
 from .node_trees import node_tree
 from .render import configure_cycles
 from .rig_builder import PORT_TRIANGLE, build_rig
+from .scene_builder import place_target
 
 #: the Gaussian pixel filter's width (px), Cycles' smallest: every sample lands within a few
 #: thousandths of a pixel of the centre (a box filter ignores its width: 0.0008 px RMS off)
@@ -64,9 +64,10 @@ def _coordinate_material(half_size_m: float) -> bpy.types.Material:
 
 def build_plane(half_size_m: float = 2.0) -> bpy.types.Object:
     """The oracle plane (a triangle around the square of half size ``half_size_m`` m in its local xy,
-    z its normal), a child of "UW Left Frame", replacing an earlier one."""
-    parent = bpy.data.objects.get(LEFT_FRAME)
-    if parent is None:
+    z its normal) in the rig's collection, replacing an earlier one; place it with
+    scene_builder.place_target."""
+    frame = bpy.data.objects.get(LEFT_FRAME)
+    if frame is None:
         raise UWStereoError(f"no '{LEFT_FRAME}' in this file: build the rig first")
     old = bpy.data.objects.get(ORACLE_PLANE)
     if old is not None:
@@ -78,16 +79,9 @@ def build_plane(half_size_m: float = 2.0) -> bpy.types.Object:
     mesh.materials.clear()
     mesh.materials.append(_coordinate_material(h))
     obj = bpy.data.objects.new(ORACLE_PLANE, mesh)
-    parent.users_collection[0].objects.link(obj)
-    obj.parent = parent
+    frame.users_collection[0].objects.link(obj)
     obj["uw_half_size_m"] = h
     return obj
-
-
-def place_plane(obj, left_from_plane: np.ndarray) -> None:
-    """Put the plane at ``left_from_plane`` (4x4, the left camera's OpenCV frame from the plane's)."""
-    obj.matrix_parent_inverse = Matrix.Identity(4)
-    obj.matrix_basis = Matrix([list(map(float, row)) for row in left_from_plane])
 
 
 def render_plane(scene, side: str, pinhole, *, samples: int = 1) -> tuple[tuple, np.ndarray]:
@@ -216,8 +210,8 @@ def check_rig(scene, built: StereoRig, truth: StereoRig, left_from_plane: np.nda
     (``built`` itself for the plain check; another rig shows what a housing built wrong costs).
     Returns {side: :func:`summary` with ``seconds``, the render time}."""
     build_rig(scene, built, replace=True)
-    plane = build_plane(half_size_m)
-    place_plane(plane, left_from_plane)
+    bpy.context.view_layer.update()  # the frames' world matrices, which place_target builds on
+    place_target(build_plane(half_size_m), Pose(R=left_from_plane[:3, :3], t=left_from_plane[:3, 3]))
     right_from_left = np.eye(4)
     right_from_left[:3, :3], right_from_left[:3, 3] = truth.R, truth.T
     figures = {}

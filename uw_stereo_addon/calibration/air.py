@@ -184,5 +184,5 @@ def calibrate_camera(views, image_size, z0: float, dist_coeffs: int, flags: int,
         R = rotation_from_axis_angle(rvec)
         poses[v.name] = Pose(R, tvec.ravel() - R[:, 2] * z0)  # back from the plane z = 0 to the target frame
     return CameraCalibration(camera=PinholeCamera(K=K, image_size=image_size, dist=dist.ravel()[:dist_coeffs]),
-                   rms_px=float(rms), std=dict(zip(PARAMETERS[:4 + dist_coeffs], std.ravel().tolist())),
-                   view_rms_px={v.name: float(e) for v, e in zip(views, per_view.ravel())}, poses=poses)
+                             rms_px=float(rms), std=dict(zip(PARAMETERS[:4 + dist_coeffs], std.ravel().tolist())),
+                             view_rms_px={v.name: float(e) for v, e in zip(views, per_view.ravel())}, poses=poses)

@@ -97,8 +97,8 @@ class StereoRig:
 
     def with_housings(self, change, name: str | None = None) -> "StereoRig":
         """The same rig with its shared interface, or else each camera's port, replaced by
-        ``change(part)`` (a port or interface -> another; a camera in air stays in air, and ports
-        derived from an interface are derived again). ``name`` goes into the metadata."""
+        ``change(part)`` (a port or interface -> another, or None for none; a camera in air stays in
+        air, and ports derived from an interface are derived again). ``name`` goes into the metadata."""
         shared = self.interface is not None
 
         def port(cam):
@@ -113,11 +113,8 @@ class StereoRig:
         """The same rig in air: its housings (or shared interface) with air outside (n_water 1.0), as
         for in-air calibration images taken with the housings on, or the bare cameras
         (``with_housings`` False). ``name`` goes into the metadata."""
-        if with_housings:
-            return self.with_housings(lambda part: dataclasses.replace(part, n_water=1.0), name)
-        return StereoRig(left=RefractiveCamera(pinhole=self.left.pinhole),
-                         right=RefractiveCamera(pinhole=self.right.pinhole),
-                         R=self.R, T=self.T, metadata={"name": name} if name else {})
+        return self.with_housings((lambda part: dataclasses.replace(part, n_water=1.0)) if with_housings
+                                  else (lambda part: None), name)
 
     def equals(self, other: "StereoRig") -> bool:
         """Exact equality of every parameter (metadata included)."""
