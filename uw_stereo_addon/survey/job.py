@@ -140,9 +140,11 @@ def _run_on_dask(todo, out: Path, scheduler, workers, progress, t0: float) -> No
     cluster = None
     if scheduler is None:
         n = workers or os.cpu_count() or 1
+        # the workers log only CRITICAL: a pair that fails comes back through its future (and is reported
+        # per pair), while their ERROR logs are the connection tracebacks of a job being stopped
         with _signals_held() as held:  # a cluster half started cannot be closed cleanly: start it whole
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit=WORKER_MEMORY,
-                                   dashboard_address=None, silence_logs=40)
+                                   dashboard_address=None, silence_logs=logging.CRITICAL)
         if held:
             cluster.close()
             raise KeyboardInterrupt
