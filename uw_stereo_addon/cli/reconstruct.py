@@ -17,13 +17,23 @@ def cmd_reconstruct(args) -> int:
 
     rig = StereoRig.load_json(args.rig)
     surface = reconstruct_files(rig, args.left, args.right, args.range, step_px=args.step, block_px=args.block,
-                                max_gap_m=args.max_gap_mm * 1e-3)
+                                max_gap_m=args.max_gap_mm * 1e-3, refine=not args.no_refine)
     write_ply(args.out, surface.points, surface.grey, surface.faces, overwrite=args.overwrite)
     z = surface.points[:, 2]
     print(f"{len(surface.points)} points, {len(surface.faces)} triangles at {z.min():.2f}-{z.max():.2f} m "
           f"(disparities {surface.disparities[0]}-{surface.disparities[1]} px searched); ray gap median "
-          f"{np.median(surface.gap_m) * 1e3:.2f} mm; wrote {args.out}")
+          f"{np.median(surface.gap_m) * 1e3:.2f} mm{_sigma_note(surface.sigma_m)}; wrote {args.out}")
     return 0
+
+
+def _sigma_note(sigma_m) -> str:
+    """'; 98.7 % refined, sigma median 0.12 mm' (nothing when no point was refined)."""
+    import numpy as np
+
+    refined = np.isfinite(sigma_m)
+    if not refined.any():
+        return ""
+    return f"; {100 * refined.mean():.1f} % refined, sigma median {np.median(sigma_m[refined]) * 1e3:.2f} mm"
 
 
 def cmd_sfm(args) -> int:
@@ -54,8 +64,11 @@ def add_reconstruct(sub) -> None:
     matching.add_argument("--step", type=int, default=2, help="a point every STEP rectified pixels (default 2)")
     matching.add_argument("--block", type=int, default=5, help="matching block size, odd (px, default 5)")
     matching.add_argument("--max-gap-mm", type=float, default=2.0, help="drop points whose rays pass farther apart")
+    matching.add_argument("--no-refine", action="store_true",
+                          help="keep the matcher's points (faster; by default each point is refined in the original "
+                               "images through the exact projection: about 5x more accurate)")
     options.command(sub, "reconstruct", "dense surface of one pair (semi-global matching on the rectified "
-                                        "pair, exact refractive triangulation) -> PLY mesh",
+                                        "pair, exact refractive triangulation, photometric refinement) -> PLY mesh",
                     cmd_reconstruct, options.rig(),
                     options.left_right("left ORIGINAL image", "right ORIGINAL image", required=True),
                     options.depth_range("distance range of the scene (m): sets the disparity search; narrower is "

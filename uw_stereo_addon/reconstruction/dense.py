@@ -1,7 +1,9 @@
 """Dense reconstruction of a stereo pair through its housings: semi-global matching (OpenCV SGBM)
 on the rectified pair, every match mapped back to its ORIGINAL pixels exactly and triangulated with
 the exact refractive rays (so the rectification's residual only costs matches, never accuracy); a
-triangle mesh over the matched grid; binary PLY files.
+triangle mesh over the matched grid; then (by default) every point refined photometrically in the
+ORIGINAL images through the exact projection (:mod:`.refinement`), which removes SGBM's
+pixel-locking and gives each point its sigma; binary PLY files.
 
 Frames and units: points in metres in the LEFT camera frame (OpenCV: x right, y down, z forward).
 """
@@ -14,6 +16,7 @@ import numpy as np
 
 from ..errors import UWStereoError
 from ..rectification.correction import Rectification
+from .refinement import refine_surface
 from .triangulation import triangulate
 
 #: the largest SGBM block accepted (px): beyond it the block spans whole objects
@@ -28,7 +31,8 @@ class ReconstructionError(UWStereoError, ValueError):
 class DenseSurface:
     """``points`` (N, 3) m (left camera frame), ``faces`` (F, 3) vertex indices, ``grey`` (N,) uint8
     (the left image), ``pixels_left`` (N, 2) ORIGINAL pixels, ``gap_m`` (N,) rays' closest
-    approach, ``disparities`` (min, max) px searched."""
+    approach of the SGBM match, ``disparities`` (min, max) px searched, ``sigma_m`` (N,) each
+    point's 1-sigma along the surface normal from the image noise (NaN where it was not refined)."""
 
     points: np.ndarray
     faces: np.ndarray
@@ -36,6 +40,7 @@ class DenseSurface:
     pixels_left: np.ndarray
     gap_m: np.ndarray
     disparities: tuple
+    sigma_m: np.ndarray
 
 
 def disparity_search(rectification: Rectification, margin_px: float = 8.0) -> tuple[int, int]:
@@ -84,7 +89,7 @@ def grid_faces(index: np.ndarray, depth: np.ndarray, max_jump: float) -> np.ndar
 
 def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray, right_image: np.ndarray, *,
                      step_px: int = 2, block_px: int = 5, max_gap_m: float = 0.002, max_jump: float = 0.05,
-                     min_contrast: float = 3.0) -> DenseSurface:
+                     min_contrast: float = 3.0, refine: bool = True) -> DenseSurface:
     """The dense surface of one ORIGINAL image pair (grey or BGR, the calibrated size).
 
     ``maps``: the :class:`..rectification.images.StereoMaps` of ``rectification``; ``step_px``: a point
@@ -92,7 +97,9 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     apart than ``max_gap_m`` or that lie outside the rectification's distance range (+-25 %) are
     dropped, and so are points whose patch (2 blocks wide) has a grey-level standard deviation below
     ``min_contrast`` in either image (nothing to match there); ``max_jump``: faces only where
-    neighbouring depths differ by less than this fraction."""
+    neighbouring depths differ by less than this fraction; ``refine``: refine every point in the
+    original images (:func:`.refinement.refine_surface`; about 0.1-0.2 mm median error at 1-2.5 m
+    on the renders, against about 1 mm without, at several times the time)."""
     import cv2
 
     if step_px < 1 or block_px < 1 or block_px % 2 == 0:
@@ -146,7 +153,10 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     depth[sel] = X[:, 2]
     faces = grid_faces(index.reshape(ys.shape), depth.reshape(ys.shape), max_jump)
     grey = left[ys.ravel()[sel], xs.ravel()[sel]]
-    return DenseSurface(X, faces, grey, ql, gap, (lo, lo + num))
+    sigma = np.full(len(X), np.nan)
+    if refine:
+        X, sigma = refine_surface(rectification.rig, _grey(left_image), _grey(right_image), ql, X, faces)
+    return DenseSurface(X, faces, grey, ql, gap, (lo, lo + num), sigma)
 
 
 

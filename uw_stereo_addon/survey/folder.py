@@ -46,6 +46,7 @@ class PairTask:
     right_detections: tuple = ()  # and in its right image (project.seeds.locate told them apart)
     refine: str = "match"
     detector_sigma_px: float = 1.0
+    refine_surface: bool = False
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,7 @@ class Survey:
     detector_sigma_px: float = 1.0
     quality: QualityRules = field(default_factory=QualityRules)
     videos: tuple = ()  # VideoSource values
+    refine_surfaces: bool = False  # refine every dense point photometrically (several times the pair's time)
 
     def tasks(self, frames: dict | None = None) -> list[PairTask]:
         """Every pair of every set, then of every video's frames (``frames`` {video name: its
@@ -100,13 +102,15 @@ class Survey:
                                   f"calibration is for {self.rig.left.image_size[0]}x{self.rig.left.image_size[1]} px")
             for pair, stem, left, right in zip(s.names, output_stems(s), s.left_paths, s.right_paths):
                 out.append(PairTask(name, pair, stem, str(left), str(right), rig_json, self.range_m, self.step_px,
-                                    *by_pair.get((name, pair), ((), ())), self.refine, self.detector_sigma_px))
+                                    *by_pair.get((name, pair), ((), ())), self.refine, self.detector_sigma_px,
+                                    self.refine_surfaces))
         return out
 
     def fingerprint(self) -> str:
         """A digest of everything the outputs depend on (a rerun continues only the same survey)."""
         settings = {"rig": self.rig.to_dict(), "sets": {k: str(v.resolve()) for k, v in self.sets.items()},
                     "range_m": list(self.range_m), "step_px": self.step_px, "refine": self.refine,
+                    "refine_surfaces": self.refine_surfaces,
                     "detector_sigma_px": self.detector_sigma_px,
                     "detections": hashlib.sha1(self.detections.read_bytes()).hexdigest() if self.detections else None,
                     "videos": [[v.name, str(v.left.resolve()), v.left.stat().st_size, str(v.right.resolve()),
@@ -127,7 +131,8 @@ def load_survey(folder) -> Survey:
     if d.get("kind", SURVEY_KIND) != SURVEY_KIND or d.get("schema_version", SURVEY_SCHEMA) != SURVEY_SCHEMA:
         raise SurveyError(f"{path}: a {d.get('kind')!r} file of schema {d.get('schema_version')!r}, not a uw-stereo "
                           f"survey ({SURVEY_KIND!r}, schema {SURVEY_SCHEMA})")
-    known = {"kind", "schema_version", "name", "rig", "sets", "videos", "range_m", "step_px", "detections", "quality"}
+    known = {"kind", "schema_version", "name", "rig", "sets", "videos", "range_m", "step_px", "refine_surfaces",
+             "detections", "quality"}
     unknown = sorted(set(d) - known)
     if unknown:
         raise SurveyError(f"{path}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
@@ -151,6 +156,9 @@ def load_survey(folder) -> Survey:
     step = d.get("step_px", 4)
     if isinstance(step, bool) or not isinstance(step, int) or not 1 <= step <= 64:
         raise SurveyError(f"{path}: step_px must be a whole number of pixels from 1 to 64, got {step!r}")
+    refine_surfaces = d.get("refine_surfaces", False)
+    if not isinstance(refine_surfaces, bool):
+        raise SurveyError(f"{path}: refine_surfaces must be true or false, got {refine_surfaces!r}")
     det = d.get("detections")
     det_file, refine, sigma = None, "match", 1.0
     if det is not None:
@@ -174,7 +182,8 @@ def load_survey(folder) -> Survey:
         raise SurveyError(f"{path}: {e}") from None
     survey = Survey(folder=folder, name=str(d.get("name") or folder.name), rig=rig,
                     sets={name: folder / name for name in sets}, range_m=(near, far), step_px=step,
-                    detections=det_file, refine=refine, detector_sigma_px=sigma, quality=rules, videos=videos)
+                    detections=det_file, refine=refine, detector_sigma_px=sigma, quality=rules, videos=videos,
+                    refine_surfaces=refine_surfaces)
     return survey
 
 
