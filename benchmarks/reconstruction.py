@@ -6,10 +6,12 @@
   benchmarks/calibration_accuracy.py, 1.2-2.5 m, analytic height field): with the JOINT calibration
   of that benchmark (what a user gets) and with the true rig.
 
-Per set: the points' error along the surface normal (target frame z against the known surface),
-median of the absolute error, the spread around each pair's own offset (median absolute
-deviation), the 95th percentile, points per pair, and the time of a pair as a ratio to a bare
-cv2.StereoSGBM on the same rectified pair measured in the same run. The multi-pair model (sfm.py,
+Per set, for the matcher's surface alone and refined (reconstruction/refinement.py, the default):
+the points' error along the surface normal (target frame z against the known surface), median of
+the absolute error, the spread around each pair's own offset (median absolute deviation), the 95th
+percentile, points per pair, the refined sigmas' honesty (the spread of error / sigma, 1.4826 x its
+MAD: 1 is honest; SIGMA_SCALE was tuned on the sample plate, the first row), and the time of a pair
+as a ratio to a bare cv2.StereoSGBM on the same rectified pair measured in the same run. The multi-pair model (sfm.py,
 all pairs of a set): the same error for its points in the reference pair's frame, and how far each
 pair's position lands from the truth.
 
@@ -41,16 +43,19 @@ from uw_stereo_addon.rectification.correction import rectify  # noqa: E402
 from uw_stereo_addon.rectification.images import StereoMaps  # noqa: E402
 
 
-def surface_error(target, X: np.ndarray) -> np.ndarray:
-    """Target-frame z of the points minus the true surface's, where the surface is known (m)."""
+def surface_error(target, X: np.ndarray, sigma: np.ndarray | None = None):
+    """Target-frame z of the points minus the true surface's, where the surface is known (m); with
+    ``sigma`` (N,), also the sigmas of those points: (errors, sigmas)."""
     if isinstance(target, Specimens):
         w, h = target.plate_m
         free = np.all([np.hypot(X[:, 0] - x, X[:, 1] - y) > r + 0.01 for x, y, _, r in target.cones + target.domes],
                       axis=0)
         on = free & (X[:, 0] > 0.01) & (X[:, 0] < w - 0.01) & (X[:, 1] > 0.01) & (X[:, 1] < h - 0.01)
-        return X[on, 2]
-    on = np.all((X[:, :2] > 0.01) & (X[:, :2] < target.size_m - 0.01), axis=1)
-    return X[on, 2] - target.height(X[on, 0], X[on, 1])
+        e = X[on, 2]
+    else:
+        on = np.all((X[:, :2] > 0.01) & (X[:, :2] < target.size_m - 0.01), axis=1)
+        e = X[on, 2] - target.height(X[on, 0], X[on, 1])
+    return e if sigma is None else (e, sigma[on])
 
 
 def bare_sgbm_seconds(rectification, maps, left, right) -> float:
@@ -66,27 +71,35 @@ def bare_sgbm_seconds(rectification, maps, left, right) -> float:
     return time.perf_counter() - t0
 
 
-def evaluate(folder: Path, rig: StereoRig, target, depth_range, label: str) -> dict:
+def evaluate(folder: Path, rig: StereoRig, target, depth_range, label: str) -> list[dict]:
+    """The rows of one set: the matcher alone, then refined."""
     gt = json.loads((folder / "ground_truth.json").read_text())
     rectification = rectify(rig, depth_range)
     maps = StereoMaps(rectification)
-    errors, offsets, counts, ratios = [], [], [], []
-    for image in gt["images"]:
-        left, right = load_grey(folder / "left" / image["name"]), load_grey(folder / "right" / image["name"])
-        t0 = time.perf_counter()
-        s = reconstruct_pair(rectification, maps, left, right)
-        ratios.append((time.perf_counter() - t0) / bare_sgbm_seconds(rectification, maps, left, right))
-        R, t = np.array(image["left_from_target"]["R"]), np.array(image["left_from_target"]["t_m"])
-        e = surface_error(target, (s.points - t) @ R) * 1e3
-        errors.append(e)
-        offsets.append(float(np.median(e)))
-        counts.append(len(s.points))
-    allerr = np.concatenate(errors)
-    spread = np.concatenate([e - np.median(e) for e in errors])
-    return {"set": label, "pairs": len(errors), "points_per_pair": float(np.mean(counts)),
-            "median_abs_mm": float(np.median(np.abs(allerr))), "p95_abs_mm": float(np.percentile(np.abs(allerr), 95)),
-            "pair_offsets_mm": offsets, "spread_mad_mm": float(np.median(np.abs(spread))),
-            "time_vs_bare_sgbm": float(np.median(ratios))}
+    rows = []
+    for refine in (False, True):
+        errors, offsets, counts, ratios, standardised = [], [], [], [], []
+        for image in gt["images"]:
+            left, right = load_grey(folder / "left" / image["name"]), load_grey(folder / "right" / image["name"])
+            t0 = time.perf_counter()
+            s = reconstruct_pair(rectification, maps, left, right, refine=refine)
+            ratios.append((time.perf_counter() - t0) / bare_sgbm_seconds(rectification, maps, left, right))
+            R, t = np.array(image["left_from_target"]["R"]), np.array(image["left_from_target"]["t_m"])
+            e, sigma = surface_error(target, (s.points - t) @ R, s.sigma_m)
+            errors.append(e * 1e3)
+            offsets.append(float(np.median(e * 1e3)))
+            counts.append(len(s.points))
+            standardised.append((e / sigma)[np.isfinite(sigma)])
+        allerr = np.concatenate(errors)
+        spread = np.concatenate([e - np.median(e) for e in errors])
+        z = np.concatenate(standardised)
+        rows.append({"set": label, "refined": refine, "pairs": len(errors), "points_per_pair": float(np.mean(counts)),
+                     "median_abs_mm": float(np.median(np.abs(allerr))),
+                     "p95_abs_mm": float(np.percentile(np.abs(allerr), 95)), "pair_offsets_mm": offsets,
+                     "spread_mad_mm": float(np.median(np.abs(spread))),
+                     "sigma_honesty": float(1.4826 * np.median(np.abs(z - np.median(z)))) if len(z) else None,
+                     "time_vs_bare_sgbm": float(np.median(ratios))})
+    return rows
 
 
 def evaluate_sfm(folder: Path, rig: StereoRig, target, depth_range, label: str) -> dict:
@@ -116,7 +129,7 @@ def main():
     args = parser.parse_args()
     sample = REPO / "sample_projects" / "flat_port_pair" / "specimens"
     truth = StereoRig.from_dict(json.loads((sample / "ground_truth.json").read_text())["rig"])
-    results = [evaluate(sample, truth, Specimens(), (0.6, 1.2), "sample specimen plate, 800x600, true rig")]
+    results = evaluate(sample, truth, Specimens(), (0.6, 1.2), "sample specimen plate, 800x600, true rig")
     models = [evaluate_sfm(sample, truth, Specimens(), (0.6, 1.2), "sample specimen plate, 800x600, true rig")]
     if args.work:
         work = Path(args.work)
@@ -124,17 +137,22 @@ def main():
             folder = work / f"{housing}_scene"
             true_rig = StereoRig.from_dict(json.loads((folder / "ground_truth.json").read_text())["rig"])
             target = Surface(size_m=0.5)
-            for name, rig in (("joint calibration", StereoRig.load_json(work / f"{housing}_joint_rig.json")),
-                              ("true rig", true_rig)):
-                results.append(evaluate(folder, rig, target, (1.0, 3.0), f"{housing} surface, 1600x1200, {name}"))
-            rig = StereoRig.load_json(work / f"{housing}_joint_rig.json")
-            models.append(evaluate_sfm(folder, rig, target, (1.0, 3.0), f"{housing} surface, 1600x1200, joint calibration"))
-    lines = ["| set | pairs | points / pair | error median abs (mm) | 95 % (mm) | per-pair offsets (mm) "
-             "| spread around the offset, MAD (mm) | time / bare SGBM |", "|---|---:|---:|---:|---:|---|---:|---:|"]
+            joint = work / f"{housing}_joint_rig.json"  # benchmarks/calibration_accuracy.py's, where it ran
+            rigs = ([("joint calibration", StereoRig.load_json(joint))] if joint.is_file() else []) + [("true rig", true_rig)]
+            for name, rig in rigs:
+                results += evaluate(folder, rig, target, (1.0, 3.0), f"{housing} surface, 1600x1200, {name}")
+            if joint.is_file():
+                models.append(evaluate_sfm(folder, rigs[0][1], target, (1.0, 3.0),
+                                           f"{housing} surface, 1600x1200, joint calibration"))
+    lines = ["| set | surface | pairs | points / pair | error median abs (mm) | 95 % (mm) | per-pair offsets (mm) "
+             "| spread around the offset, MAD (mm) | sigma honesty | time / bare SGBM |",
+             "|---|---|---:|---:|---:|---:|---|---:|---:|---:|"]
     for r in results:
         offs = ", ".join(f"{v:+.2f}" for v in r["pair_offsets_mm"])
-        lines.append(f"| {r['set']} | {r['pairs']} | {r['points_per_pair']:.0f} | {r['median_abs_mm']:.2f} "
-                     f"| {r['p95_abs_mm']:.2f} | {offs} | {r['spread_mad_mm']:.2f} | {r['time_vs_bare_sgbm']:.1f}x |")
+        honesty = f"{r['sigma_honesty']:.2f}" if r["sigma_honesty"] is not None else "-"
+        lines.append(f"| {r['set']} | {'refined' if r['refined'] else 'matcher alone'} | {r['pairs']} "
+                     f"| {r['points_per_pair']:.0f} | {r['median_abs_mm']:.3f} | {r['p95_abs_mm']:.2f} | {offs} "
+                     f"| {r['spread_mad_mm']:.3f} | {honesty} | {r['time_vs_bare_sgbm']:.1f}x |")
     lines += ["", "| set (all pairs in one model) | pairs registered | points | error median abs (mm) | 95 % (mm) "
               "| pair position error, max (mm) | COLMAP RMS (px) | time (s) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for m in models:

@@ -14,7 +14,7 @@ from ..uw_stereo_addon.io.ply import read_ply
 from . import names
 from .cli_job import CliJobOperator
 from .errors import reports_errors
-from .meshes import new_mesh
+from .meshes import add_sigma, new_mesh
 from .names import LEFT_FRAME, RECONSTRUCTION
 
 
@@ -30,11 +30,12 @@ def _output(s, relative: Path) -> Path:
     return (Path(bpy.path.abspath(s.reconstruct_dir)) / relative).resolve()
 
 
-def add_surface(scene, name: str, path: Path, vertices, faces, *, parent_name: str = RECONSTRUCTION):
+def add_surface(scene, name: str, path: Path, vertices, faces, *, parent_name: str = RECONSTRUCTION, sigma=None):
     """The surface as the mesh object ``name`` in the left camera's frame, in a collection of its
     own (also ``name``) inside ``parent_name`` (RECONSTRUCTION; a survey's: SURVEY), and the only
-    surface of that parent shown (:func:`show_surface`). An object of that name, the same pair's
-    older surface, is replaced."""
+    surface of that parent shown (:func:`show_surface`); with its vertices' ``sigma`` (m, NaN: none)
+    as attributes (:func:`meshes.add_sigma`). An object of that name, the same pair's older
+    surface, is replaced."""
     old = bpy.data.objects.get(name)
     if old is not None:
         old_mesh = old.data
@@ -43,6 +44,8 @@ def add_surface(scene, name: str, path: Path, vertices, faces, *, parent_name: s
             bpy.data.meshes.remove(old_mesh)
     mesh = new_mesh(name, vertices, faces)
     mesh.validate()
+    if sigma is not None:
+        add_sigma(mesh, sigma)
     obj = bpy.data.objects.new(name, mesh)
     parent = bpy.data.collections.get(parent_name)
     if parent is None:
@@ -131,9 +134,10 @@ class UWSTEREO_OT_reconstruct(CliJobOperator, bpy.types.Operator):
     @reports_errors(also=(OSError,), prefix="the reconstruction ran but its surface cannot be read: ")
     def done(self, context, lines):
         path, name = self._path, self._name
-        vertices, faces = read_ply(path)
-        add_surface(context.scene, name, path, vertices, faces)
-        self.report({'INFO'}, f"{name}: {len(vertices)} points, {len(faces)} triangles ({path})")
+        vertices, faces, sigma = read_ply(path, sigma=True)
+        add_surface(context.scene, name, path, vertices, faces, sigma=sigma)
+        self.report({'INFO'}, f"{name}: {len(vertices)} points, {len(faces)} triangles ({path})"
+                    + ("" if sigma is None else "; its sigmas are the colour attribute sigma_colour"))
         return {'FINISHED'}
 
 

@@ -36,10 +36,20 @@ def test_reconstruct_the_active_pair(addon, tmp_path):
     assert set(Path(tempfile.gettempdir()).glob("uw_stereo_*")) == scratch  # the private rig copy is gone
     obj = bpy.data.objects[SURFACE]
     assert obj.parent is not None and obj.parent.name == names.LEFT_FRAME
-    vertices, faces = read_ply(tmp_path / "surfaces" / "specimens" / "0000.ply")
+    vertices, faces, sigma = read_ply(tmp_path / "surfaces" / "specimens" / "0000.ply", sigma=True)
     co = np.array([v.co for v in obj.data.vertices])
     assert len(co) == len(vertices) > 5000 and len(obj.data.polygons) == len(faces)
     assert np.allclose(co, vertices, atol=1e-6)
+    # the refined surface's sigmas: a float attribute and the active colour attribute (the ramp)
+    shown = np.zeros(len(co), np.float32)
+    obj.data.attributes["sigma_mm"].data.foreach_get("value", shown)
+    assert np.isfinite(sigma).mean() > 0.97
+    assert np.allclose(shown, sigma * 1e3, atol=1e-4, equal_nan=True)
+    colours = np.zeros(4 * len(co), np.float32)
+    obj.data.color_attributes.active_color.data.foreach_get("color", colours)
+    rgb = colours.reshape(-1, 4)[:, :3]
+    assert obj.data.color_attributes.active_color.name == "sigma_colour"
+    assert np.allclose(rgb[~np.isfinite(sigma)], 0.3) and np.ptp(rgb[np.isfinite(sigma)], axis=0).max() > 0.05
     # again: refused at once without Replace Existing (the file exists), then replaced with it
     try:
         bpy.ops.uw_stereo.reconstruct()

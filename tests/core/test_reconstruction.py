@@ -11,7 +11,7 @@ from uw_stereo_addon.geometry.rig import StereoRig
 from uw_stereo_addon.imaging.imagesets import load_grey
 from uw_stereo_addon.imaging.specimens import Specimens
 from uw_stereo_addon.io.ply import PlyError, read_ply, write_ply
-from uw_stereo_addon.reconstruction.dense import ReconstructionError, grid_faces, reconstruct_pair
+from uw_stereo_addon.reconstruction.dense import ReconstructionError, grid_faces, reconstruct_pair, write_surface
 from uw_stereo_addon.rectification.correction import rectify
 from uw_stereo_addon.rectification.images import StereoMaps
 
@@ -49,6 +49,17 @@ def test_ply_round_trip_and_no_silent_overwrite(surface, tmp_path):
     assert np.allclose(v, s.points, atol=1e-6) and np.array_equal(f, s.faces)
     with pytest.raises(Exception, match="already exists"):
         write_ply(path, s.points, s.grey, s.faces)
+    assert read_ply(path, sigma=True)[2] is None  # written without sigmas
+    refined = write_surface(tmp_path / "refined.ply", s)  # the refined surface: with its sigmas (NaN: none)
+    v, f, sigma = read_ply(refined, sigma=True)
+    assert np.allclose(v, s.points, atol=1e-6) and np.allclose(sigma, s.sigma_m, rtol=1e-6, equal_nan=True)
+    assert np.isfinite(sigma).mean() > 0.97 and np.nanmedian(sigma) < 0.2e-3
+    body = bytearray(refined.read_bytes())
+    start = body.index(b"end_header\n") + len(b"end_header\n")
+    body[start + 15:start + 19] = np.float32(-1.0).tobytes()  # the first vertex's sigma
+    (tmp_path / "negative.ply").write_bytes(bytes(body))
+    with pytest.raises(PlyError, match="negative sigma"):
+        read_ply(tmp_path / "negative.ply", sigma=True)
     (tmp_path / "bad.ply").write_bytes(b"not a ply")
     with pytest.raises(PlyError, match="not a PLY"):
         read_ply(tmp_path / "bad.ply")

@@ -12,13 +12,12 @@ def cmd_reconstruct(args) -> int:
     import numpy as np
 
     from ..geometry.rig import StereoRig
-    from ..io.ply import write_ply
-    from ..reconstruction.dense import reconstruct_files
+    from ..reconstruction.dense import reconstruct_files, write_surface
 
     rig = StereoRig.load_json(args.rig)
     surface = reconstruct_files(rig, args.left, args.right, args.range, step_px=args.step, block_px=args.block,
                                 max_gap_m=args.max_gap_mm * 1e-3, refine=not args.no_refine)
-    write_ply(args.out, surface.points, surface.grey, surface.faces, overwrite=args.overwrite)
+    write_surface(args.out, surface, overwrite=args.overwrite)
     z = surface.points[:, 2]
     print(f"{len(surface.points)} points, {len(surface.faces)} triangles at {z.min():.2f}-{z.max():.2f} m "
           f"(disparities {surface.disparities[0]}-{surface.disparities[1]} px searched); ray gap median "

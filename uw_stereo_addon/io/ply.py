@@ -1,5 +1,6 @@
 """Binary PLY files of surfaces and point clouds (docs/file-formats.md): vertices in metres with a
-grey value, triangles; written atomically, read strictly.
+grey value and, for refined surfaces, each vertex's sigma (m); triangles; written atomically, read
+strictly.
 """
 
 from __future__ import annotations
@@ -18,20 +19,32 @@ class PlyError(UWStereoError, ValueError):
 
 PLY_PROPERTIES = ["property float x", "property float y", "property float z", "property uchar red",
                   "property uchar green", "property uchar blue", "property list uchar int vertex_indices"]
+#: the optional vertex property after the colour: the point's 1-sigma along the surface normal (m,
+#: NaN where it has none)
+SIGMA_PROPERTY = "property float sigma"
+WITH_SIGMA = PLY_PROPERTIES[:6] + [SIGMA_PROPERTY, PLY_PROPERTIES[6]]
+
+
+def _vertex_dtype(with_sigma: bool) -> list:
+    return [("xyz", "<f4", 3), ("rgb", "u1", 3)] + ([("sigma", "<f4")] if with_sigma else [])
 
 
 def write_ply(path, points: np.ndarray, grey: np.ndarray, faces: np.ndarray | None = None, *,
-              overwrite: bool = False) -> Path:
+              sigma: np.ndarray | None = None, overwrite: bool = False) -> Path:
     """Binary little-endian PLY: vertices x, y, z (float32, m, left camera frame) with the grey
-    value (N,) as red, green and blue, and triangles (F, 3) (none: a point cloud); written atomically."""
+    value (N,) as red, green and blue and, when given, ``sigma`` (N,) m (NaN: none), and triangles
+    (F, 3) (none: a point cloud); written atomically."""
     faces = np.zeros((0, 3), np.int64) if faces is None else faces
     n, f = len(points), len(faces)
-    vertex_props, face_props = "\n".join(PLY_PROPERTIES[:6]), PLY_PROPERTIES[6]
+    properties = PLY_PROPERTIES if sigma is None else WITH_SIGMA
+    vertex_props, face_props = "\n".join(properties[:-1]), properties[-1]
     header = ("ply\nformat binary_little_endian 1.0\ncomment uw-stereo surface, metres, left camera frame\n"
               f"element vertex {n}\n{vertex_props}\nelement face {f}\n{face_props}\nend_header\n").encode("ascii")
-    vertex = np.zeros(n, dtype=[("xyz", "<f4", 3), ("rgb", "u1", 3)])
+    vertex = np.zeros(n, dtype=_vertex_dtype(sigma is not None))
     vertex["xyz"] = points
     vertex["rgb"] = np.repeat(np.asarray(grey)[:, None], 3, axis=1)
+    if sigma is not None:
+        vertex["sigma"] = sigma
     face = np.zeros(f, dtype=[("n", "u1"), ("v", "<i4", 3)])
     face["n"], face["v"] = 3, faces
     with atomic_output_path(path, overwrite=overwrite) as tmp:
@@ -42,8 +55,9 @@ def write_ply(path, points: np.ndarray, grey: np.ndarray, faces: np.ndarray | No
     return Path(path)
 
 
-def read_ply(path) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices (N, 3), triangles (F, 3)) of a PLY written by :func:`write_ply`."""
+def read_ply(path, *, sigma: bool = False) -> tuple:
+    """(vertices (N, 3), triangles (F, 3)) of a PLY written by :func:`write_ply`; with ``sigma``,
+    also the vertices' sigmas (N,) m (None when the file has none)."""
     data = Path(path).read_bytes()
     end = data.find(b"end_header\n")
     if not data.startswith(b"ply\n") or end < 0:
@@ -55,18 +69,25 @@ def read_ply(path) -> tuple[np.ndarray, np.ndarray]:
         counts = {}
     properties = [line for line in header if line.startswith("property")]
     if (set(counts) != {"vertex", "face"} or "format binary_little_endian 1.0" not in header
-            or properties != PLY_PROPERTIES or min(counts.values()) < 0):
-        raise PlyError(f"{path}: not a uw-stereo PLY (binary x y z float, red green blue uchar, triangles)")
+            or properties not in (PLY_PROPERTIES, WITH_SIGMA) or min(counts.values()) < 0):
+        raise PlyError(f"{path}: not a uw-stereo PLY (binary x y z float, red green blue uchar, [sigma float,] "
+                       f"triangles)")
+    dtype = np.dtype(_vertex_dtype(properties == WITH_SIGMA))
     body = data[end + len(b"end_header\n"):]
-    if len(body) != 15 * counts["vertex"] + 13 * counts["face"]:
+    if len(body) != dtype.itemsize * counts["vertex"] + 13 * counts["face"]:
         raise PlyError(f"{path}: truncated or padded ({len(body)} bytes of data for {counts['vertex']} "
                                   f"vertices and {counts['face']} triangles)")
-    vertex = np.frombuffer(body, dtype=[("xyz", "<f4", 3), ("rgb", "u1", 3)], count=counts["vertex"])
+    vertex = np.frombuffer(body, dtype=dtype, count=counts["vertex"])
     face = np.frombuffer(body, dtype=[("n", "u1"), ("v", "<i4", 3)], count=counts["face"], offset=vertex.nbytes)
     if np.any(face["n"] != 3) or np.any((face["v"] < 0) | (face["v"] >= counts["vertex"])):
         raise PlyError(f"{path}: a face is not a triangle of the file's {counts['vertex']} vertices")
     if not np.all(np.isfinite(vertex["xyz"])):
         bad = int(np.flatnonzero(~np.all(np.isfinite(vertex["xyz"]), axis=1))[0])
         raise PlyError(f"{path}: vertex {bad} holds NaN or infinite coordinates")
-    return vertex["xyz"].astype(float), face["v"].astype(np.int64)
+    if not sigma:
+        return vertex["xyz"].astype(float), face["v"].astype(np.int64)
+    sigmas = vertex["sigma"].astype(float) if "sigma" in dtype.names else None
+    if sigmas is not None and np.any(sigmas < 0):
+        raise PlyError(f"{path}: a vertex has a negative sigma")
+    return vertex["xyz"].astype(float), face["v"].astype(np.int64), sigmas
 

@@ -91,8 +91,7 @@ def _run(project: Project, out: Path, air_set, water_set, clicked, truth, truth_
 def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_range, *,
                     overwrite: bool = False) -> list[dict]:
     """The dense surface of every pair of ``stereo_set`` as ``out``/<pair>.ply; one summary per pair."""
-    from ..io.ply import write_ply
-    from ..reconstruction.dense import reconstruct_pair
+    from ..reconstruction.dense import reconstruct_pair, write_surface
     from ..rectification.correction import rectify
     from ..rectification.images import StereoMaps
 
@@ -106,7 +105,7 @@ def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_
             s = reconstruct_pair(rectification, maps, load_grey(left), load_grey(right))
         except UWStereoError as e:
             raise ProjectError(f"surface {set_name}/{name}: {e}") from None
-        path = write_ply(out / (stem + ".ply"), s.points, s.grey, s.faces, overwrite=overwrite)
+        path = write_surface(out / (stem + ".ply"), s, overwrite=overwrite)
         summaries.append({"set": set_name, "pair": name, "path": str(path), "points": len(s.points),
                           "triangles": len(s.faces), "near_m": float(s.points[:, 2].min()),
                           "far_m": float(s.points[:, 2].max()), "gap_median_mm": float(np.median(s.gap_m) * 1e3)})

@@ -161,6 +161,15 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
 
 
 
+def write_surface(path, surface: DenseSurface, *, overwrite: bool = False):
+    """``surface`` as a binary PLY mesh (io/ply.py), with the vertices' sigmas where it was refined."""
+    from ..io.ply import write_ply
+
+    refined = bool(np.isfinite(surface.sigma_m).any())
+    return write_ply(path, surface.points, surface.grey, surface.faces, sigma=surface.sigma_m if refined else None,
+                     overwrite=overwrite)
+
+
 def reconstruct_files(rig, left_path, right_path, depth_range_m, **settings) -> DenseSurface:
     """:func:`reconstruct_pair` of two ORIGINAL image files of the calibrated ``rig`` (a
     :class:`StereoRig`) for a scene within ``depth_range_m`` (near, far) m, rectified for that range;

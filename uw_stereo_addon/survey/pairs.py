@@ -41,11 +41,10 @@ def process_pair(task: PairTask, out) -> dict:
     from ..geometry.rig import StereoRig
     from ..imaging.imagesets import load_grey, single_pair
     from ..io.files import atomic_write_text, prepare_output_folder
-    from ..io.ply import write_ply
     from ..project.config import DEFAULT_PIXEL_SIGMA_PX
     from ..project.results import measure_clicks, records
     from ..project.seeds import clicked_in_pair
-    from ..reconstruction.dense import reconstruct_pair
+    from ..reconstruction.dense import reconstruct_pair, write_surface
 
     import cv2
 
@@ -58,7 +57,7 @@ def process_pair(task: PairTask, out) -> dict:
         rectification, maps = _maps(task, rig)
         left, right = load_grey(task.left), load_grey(task.right)
         surface = reconstruct_pair(rectification, maps, left, right, step_px=task.step_px, refine=task.refine_surface)
-        write_ply(ply, surface.points, surface.grey, surface.faces, overwrite=True)  # a killed run's leftover
+        write_surface(ply, surface, overwrite=True)  # a killed run's leftover
         z = surface.points[:, 2]
         summary.update(points=len(surface.points), triangles=len(surface.faces), near_m=float(z.min()),
                        far_m=float(z.max()), gap_median_mm=float(np.median(surface.gap_m) * 1e3))
