@@ -12,15 +12,18 @@ def cmd_reconstruct(args) -> int:
     import numpy as np
 
     from ..geometry.rig import StereoRig
-    from ..reconstruction.dense import reconstruct_files, write_surface
+    from ..reconstruction.dense import reconstruct_files, vertical_residual_px, write_surface
 
     rig = StereoRig.load_json(args.rig)
-    surface = reconstruct_files(rig, args.left, args.right, args.range, step_px=args.step, block_px=args.block,
-                                max_gap_m=args.max_gap_mm * 1e-3, refine=not args.no_refine)
+    surface, rectification = reconstruct_files(rig, args.left, args.right, args.range, step_px=args.step,
+                                               block_px=args.block, max_gap_m=args.max_gap_mm * 1e-3,
+                                               refine=not args.no_refine)
     write_surface(args.out, surface, overwrite=args.overwrite)
     z = surface.points[:, 2]
     print(f"{len(surface.points)} points, {len(surface.faces)} triangles at {z.min():.2f}-{z.max():.2f} m "
-          f"(disparities {surface.disparities[0]}-{surface.disparities[1]} px searched); ray gap median "
+          f"(rectified for {rectification.depth_range_m[0]:.2f}-{rectification.depth_range_m[1]:.2f} m, its rows "
+          f"{np.median(vertical_residual_px(rectification, surface.points)):.3f} px apart in the median; disparities "
+          f"{surface.disparities[0]}-{surface.disparities[1]} px searched); ray gap median "
           f"{np.median(surface.gap_m) * 1e3:.2f} mm{_sigma_note(surface.sigma_m)}; wrote {args.out}")
     return 0
 

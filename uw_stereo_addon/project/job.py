@@ -81,7 +81,10 @@ def _run(project: Project, out: Path, air_set, water_set, clicked, truth, truth_
         surfaces += reconstruct_set(rig, name, read_stereo_set(project.scenes[name]), out / "surfaces" / name,
                                     depth_range)
     lines += [f"surface {s['set']}/{s['pair']}: {s['points']} points, {s['triangles']} triangles at "
-              f"{s['near_m']:.2f}-{s['far_m']:.2f} m, ray gap median {s['gap_median_mm']:.2f} mm" for s in surfaces]
+              f"{s['near_m']:.2f}-{s['far_m']:.2f} m, ray gap median {s['gap_median_mm']:.2f} mm"
+              + (f", sigma median {s['sigma_median_mm']:.2f} mm" if s["sigma_median_mm"] is not None else "")
+              + f", rectified for {s['rectified_for_m'][0]:.2f}-{s['rectified_for_m'][1]:.2f} m (rows "
+              f"{s['vertical_residual_px']:.3f} px apart)" for s in surfaces]
     table = "\n".join(lines) + "\n\n" + results_table(results, project.quality)
     atomic_write_text(out / "summary.md", f"# {project.name}\n\n{table}\n")
     write_run_html(out / "report.html", project.name, lines, results, out / "calibration", rules=project.quality)
@@ -90,8 +93,9 @@ def _run(project: Project, out: Path, air_set, water_set, clicked, truth, truth_
 
 def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_range, *,
                     overwrite: bool = False) -> list[dict]:
-    """The dense surface of every pair of ``stereo_set`` as ``out``/<pair>.ply; one summary per pair."""
-    from ..reconstruction.dense import reconstruct_pair, write_surface
+    """The dense surface of every pair of ``stereo_set`` as ``out``/<pair>.ply, each rectified for its
+    own distance range and refined (reconstruction/dense.py); one summary per pair."""
+    from ..reconstruction.dense import reconstruct_adaptive, vertical_residual_px, write_surface
     from ..rectification.correction import rectify
     from ..rectification.images import StereoMaps
 
@@ -102,11 +106,16 @@ def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_
     stems = output_stems(stereo_set)
     for name, stem, left, right in zip(stereo_set.names, stems, stereo_set.left_paths, stereo_set.right_paths):
         try:
-            s = reconstruct_pair(rectification, maps, load_grey(left), load_grey(right))
+            s, own = reconstruct_adaptive(rig, load_grey(left), load_grey(right), depth_range,
+                                          first=(rectification, maps))
         except UWStereoError as e:
             raise ProjectError(f"surface {set_name}/{name}: {e}") from None
         path = write_surface(out / (stem + ".ply"), s, overwrite=overwrite)
         summaries.append({"set": set_name, "pair": name, "path": str(path), "points": len(s.points),
                           "triangles": len(s.faces), "near_m": float(s.points[:, 2].min()),
-                          "far_m": float(s.points[:, 2].max()), "gap_median_mm": float(np.median(s.gap_m) * 1e3)})
+                          "far_m": float(s.points[:, 2].max()), "gap_median_mm": float(np.median(s.gap_m) * 1e3),
+                          "rectified_for_m": list(own.depth_range_m),
+                          "vertical_residual_px": float(np.median(vertical_residual_px(own, s.points))),
+                          "sigma_median_mm": (float(np.nanmedian(s.sigma_m) * 1e3) if np.isfinite(s.sigma_m).any()
+                                              else None)})
     return summaries

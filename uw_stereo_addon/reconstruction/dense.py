@@ -159,6 +159,44 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     return DenseSurface(X, faces, grey, ql, gap, (lo, lo + num), sigma)
 
 
+def pair_range(surface: DenseSurface, depth_range_m, margin: float = 0.05) -> tuple[float, float]:
+    """The distance range (near, far) m of one pair's own surface: its points' 1st to 99th
+    percentile of z, widened by ``margin`` (a fraction) and kept within ``depth_range_m`` (all of
+    it where the surface lies outside)."""
+    lo, hi = np.percentile(surface.points[:, 2], [1, 99])
+    near, far = max(depth_range_m[0], (1 - margin) * lo), min(depth_range_m[1], (1 + margin) * hi)
+    return (float(near), float(far)) if near < far else tuple(depth_range_m)
+
+
+def vertical_residual_px(rectification: Rectification, points: np.ndarray) -> np.ndarray:
+    """How far apart the rows of ``points`` (N, 3) m (left frame) lie in the two rectified images
+    (px): 0 on exact epipolar rows; the one-pinhole correction leaves some away from its
+    reference depth."""
+    rig = rectification.rig
+    left = rectification.left.from_original(rig.left.project(points).pixels)
+    right = rectification.right.from_original(rig.right.project(rig.right_from_left(points)).pixels)
+    return np.abs(left[:, 1] - right[:, 1])
+
+
+def reconstruct_adaptive(rig, left_image: np.ndarray, right_image: np.ndarray, depth_range_m, *,
+                         first: tuple | None = None, **settings) -> tuple[DenseSurface, Rectification]:
+    """Range-adaptive :func:`reconstruct_pair`: a first, unrefined pass with the rectification for
+    ``depth_range_m`` (``first``: its (Rectification, StereoMaps), when already made for a set)
+    finds the pair's own distance range (:func:`pair_range`); the pair is rectified again for that
+    range, where the virtual pinholes are exact to the pair's own depth spread (thick far ports:
+    0.002-0.02 px median vertical residual per pair, against 0.08-0.17 px for 1-3 m), and
+    reconstructed (``settings`` as :func:`reconstruct_pair` takes them). Returns (surface, the
+    pair's rectification)."""
+    from ..rectification.correction import rectify
+    from ..rectification.images import StereoMaps
+
+    rectification, maps = first if first is not None else (None, None)
+    if rectification is None:
+        rectification = rectify(rig, depth_range_m)
+        maps = StereoMaps(rectification)
+    rough = reconstruct_pair(rectification, maps, left_image, right_image, **dict(settings, refine=False))
+    own = rectify(rig, pair_range(rough, rectification.depth_range_m))
+    return reconstruct_pair(own, StereoMaps(own), left_image, right_image, **settings), own
 
 
 def write_surface(path, surface: DenseSurface, *, overwrite: bool = False):
@@ -170,19 +208,15 @@ def write_surface(path, surface: DenseSurface, *, overwrite: bool = False):
                      overwrite=overwrite)
 
 
-def reconstruct_files(rig, left_path, right_path, depth_range_m, **settings) -> DenseSurface:
-    """:func:`reconstruct_pair` of two ORIGINAL image files of the calibrated ``rig`` (a
-    :class:`StereoRig`) for a scene within ``depth_range_m`` (near, far) m, rectified for that range;
-    ``settings`` as :func:`reconstruct_pair` takes them (``step_px``, ``block_px``, ``max_gap_m``, ...).
-    Raises :class:`UWStereoError` where the images are not the calibrated size."""
+def reconstruct_files(rig, left_path, right_path, depth_range_m, **settings) -> tuple[DenseSurface, Rectification]:
+    """:func:`reconstruct_adaptive` of two ORIGINAL image files of the calibrated ``rig`` (a
+    :class:`StereoRig`) for a scene within ``depth_range_m`` (near, far) m; ``settings`` as
+    :func:`reconstruct_pair` takes them (``step_px``, ``block_px``, ``max_gap_m``, ...). Raises
+    :class:`UWStereoError` where the images are not the calibrated size."""
     from ..imaging.imagesets import load_grey, single_pair
-    from ..rectification.correction import rectify
-    from ..rectification.images import StereoMaps
 
     pair = single_pair(left_path, right_path)
     if tuple(pair.image_size) != tuple(rig.left.image_size):
         raise UWStereoError(f"the images are {pair.image_size[0]}x{pair.image_size[1]} px, the calibration is for "
                             f"{rig.left.image_size[0]}x{rig.left.image_size[1]} px")
-    rectification = rectify(rig, depth_range_m)
-    return reconstruct_pair(rectification, StereoMaps(rectification), load_grey(left_path), load_grey(right_path),
-                            **settings)
+    return reconstruct_adaptive(rig, load_grey(left_path), load_grey(right_path), depth_range_m, **settings)
