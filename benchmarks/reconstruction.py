@@ -37,7 +37,12 @@ from accuracy_doc import publish  # noqa: E402
 from uw_stereo_addon.geometry.rig import StereoRig  # noqa: E402
 from uw_stereo_addon.imaging.imagesets import load_grey, read_stereo_set  # noqa: E402
 from uw_stereo_addon.imaging.specimens import Specimens, Surface  # noqa: E402
-from uw_stereo_addon.reconstruction.dense import disparity_search, reconstruct_pair  # noqa: E402
+from uw_stereo_addon.reconstruction.dense import (  # noqa: E402
+    disparity_search,
+    reconstruct_adaptive,
+    reconstruct_pair,
+    vertical_residual_px,
+)
 from uw_stereo_addon.reconstruction.sfm import reconstruct_set  # noqa: E402
 from uw_stereo_addon.rectification.correction import rectify  # noqa: E402
 from uw_stereo_addon.rectification.images import StereoMaps  # noqa: E402
@@ -56,6 +61,19 @@ def surface_error(target, X: np.ndarray, sigma: np.ndarray | None = None):
         on = np.all((X[:, :2] > 0.01) & (X[:, :2] < target.size_m - 0.01), axis=1)
         e = X[on, 2] - target.height(X[on, 0], X[on, 1])
     return e if sigma is None else (e, sigma[on])
+
+
+def true_points(target, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Points (N, 3) m of the known surface in the left camera frame (a 60 x 60 grid; the plate's
+    free area for the specimen plate)."""
+    if isinstance(target, Specimens):
+        w, h = target.plate_m
+        u, v = (a.ravel() for a in np.meshgrid(np.linspace(0.02, w - 0.02, 60), np.linspace(0.02, h - 0.02, 60)))
+        P = np.stack([u, v, np.zeros_like(u)], -1)
+    else:
+        u, v = (a.ravel() for a in np.meshgrid(*2 * [np.linspace(0.01, target.size_m - 0.01, 60)]))
+        P = np.stack([u, v, target.height(u, v)], -1)
+    return P @ R.T + t
 
 
 def bare_sgbm_seconds(rectification, maps, left, right) -> float:
@@ -78,13 +96,17 @@ def evaluate(folder: Path, rig: StereoRig, target, depth_range, label: str) -> l
     maps = StereoMaps(rectification)
     rows = []
     for refine in (False, True):
-        errors, offsets, counts, ratios, standardised = [], [], [], [], []
+        errors, offsets, counts, ratios, standardised, rows_apart = [], [], [], [], [], []
         for image in gt["images"]:
             left, right = load_grey(folder / "left" / image["name"]), load_grey(folder / "right" / image["name"])
             t0 = time.perf_counter()
-            s = reconstruct_pair(rectification, maps, left, right, refine=refine)
+            if refine:  # what run and reconstruct do: rectified for the pair's own range, refined
+                s, own = reconstruct_adaptive(rig, left, right, depth_range, first=(rectification, maps))
+            else:  # the matcher alone, rectified for the set's range (a survey's fast path)
+                s, own = reconstruct_pair(rectification, maps, left, right, refine=False), rectification
             ratios.append((time.perf_counter() - t0) / bare_sgbm_seconds(rectification, maps, left, right))
             R, t = np.array(image["left_from_target"]["R"]), np.array(image["left_from_target"]["t_m"])
+            rows_apart.append(float(np.median(vertical_residual_px(own, true_points(target, R, t)))))
             e, sigma = surface_error(target, (s.points - t) @ R, s.sigma_m)
             errors.append(e * 1e3)
             offsets.append(float(np.median(e * 1e3)))
@@ -98,6 +120,7 @@ def evaluate(folder: Path, rig: StereoRig, target, depth_range, label: str) -> l
                      "p95_abs_mm": float(np.percentile(np.abs(allerr), 95)), "pair_offsets_mm": offsets,
                      "spread_mad_mm": float(np.median(np.abs(spread))),
                      "sigma_honesty": float(1.4826 * np.median(np.abs(z - np.median(z)))) if len(z) else None,
+                     "rows_apart_px": rows_apart,
                      "time_vs_bare_sgbm": float(np.median(ratios))})
     return rows
 
@@ -138,21 +161,24 @@ def main():
             true_rig = StereoRig.from_dict(json.loads((folder / "ground_truth.json").read_text())["rig"])
             target = Surface(size_m=0.5)
             joint = work / f"{housing}_joint_rig.json"  # benchmarks/calibration_accuracy.py's, where it ran
-            rigs = ([("joint calibration", StereoRig.load_json(joint))] if joint.is_file() else []) + [("true rig", true_rig)]
+            rigs = [("joint calibration", StereoRig.load_json(joint))] if joint.is_file() else []
+            rigs.append(("true rig", true_rig))
             for name, rig in rigs:
                 results += evaluate(folder, rig, target, (1.0, 3.0), f"{housing} surface, 1600x1200, {name}")
             if joint.is_file():
                 models.append(evaluate_sfm(folder, rigs[0][1], target, (1.0, 3.0),
                                            f"{housing} surface, 1600x1200, joint calibration"))
     lines = ["| set | surface | pairs | points / pair | error median abs (mm) | 95 % (mm) | per-pair offsets (mm) "
-             "| spread around the offset, MAD (mm) | sigma honesty | time / bare SGBM |",
-             "|---|---|---:|---:|---:|---:|---|---:|---:|---:|"]
+             "| spread around the offset, MAD (mm) | sigma honesty | rows apart, median per pair (px) "
+             "| time / bare SGBM |",
+             "|---|---|---:|---:|---:|---:|---|---:|---:|---|---:|"]
     for r in results:
         offs = ", ".join(f"{v:+.2f}" for v in r["pair_offsets_mm"])
         honesty = f"{r['sigma_honesty']:.2f}" if r["sigma_honesty"] is not None else "-"
+        apart = f"{min(r['rows_apart_px']):.3f}-{max(r['rows_apart_px']):.3f}"
         lines.append(f"| {r['set']} | {'refined' if r['refined'] else 'matcher alone'} | {r['pairs']} "
                      f"| {r['points_per_pair']:.0f} | {r['median_abs_mm']:.3f} | {r['p95_abs_mm']:.2f} | {offs} "
-                     f"| {r['spread_mad_mm']:.3f} | {honesty} | {r['time_vs_bare_sgbm']:.1f}x |")
+                     f"| {r['spread_mad_mm']:.3f} | {honesty} | {apart} | {r['time_vs_bare_sgbm']:.1f}x |")
     lines += ["", "| set (all pairs in one model) | pairs registered | points | error median abs (mm) | 95 % (mm) "
               "| pair position error, max (mm) | COLMAP RMS (px) | time (s) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for m in models:

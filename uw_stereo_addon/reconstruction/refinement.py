@@ -65,24 +65,29 @@ class Refinement:
     valid: np.ndarray
 
 
-def _sample(channels: np.ndarray, px: np.ndarray) -> np.ndarray:
-    """Bilinear values of an image's ``channels`` (H, W, C) at ``px`` (..., 2) -> (..., C); NaN
-    outside the image (positions are exact to any sub-pixel: no lookup table)."""
-    h, w, c = channels.shape
-    x, y = px[..., 0], px[..., 1]
-    inside = np.isfinite(x) & np.isfinite(y) & (x >= 0) & (y >= 0) & (x <= w - 1) & (y <= h - 1)
-    x = np.where(inside, x, 0.0)
-    y = np.where(inside, y, 0.0)
-    x0 = np.minimum(x.astype(np.int64), w - 2)
-    y0 = np.minimum(y.astype(np.int64), h - 2)
-    fx, fy = (x - x0).astype(np.float32)[..., None], (y - y0).astype(np.float32)[..., None]
-    flat = channels.reshape(-1, c)
-    i = y0 * w + x0
-    top = flat[i] + (flat[i + 1] - flat[i]) * fx
-    bottom = flat[i + w] + (flat[i + w + 1] - flat[i + w]) * fx
-    v = top + (bottom - top) * fy
-    v[~inside] = np.nan
-    return v
+class _Bilinear:
+    """Bilinear values of an image's ``channels`` (H, W, C) at any sub-pixel position (no lookup
+    table: cv2.remap quantises positions to 1/32 px, which would lock the fits to that grid)."""
+
+    def __init__(self, channels: np.ndarray):
+        self.image = np.ascontiguousarray(channels, np.float32)
+        self.h, self.w, c = self.image.shape
+        self.flat = self.image.reshape(-1, c)
+
+    def __call__(self, px: np.ndarray) -> np.ndarray:
+        """Values (..., C) at ``px`` (..., 2) (x, y); NaN outside the image."""
+        h, w, flat = self.h, self.w, self.flat
+        x, y = px[..., 0], px[..., 1]
+        inside = np.isfinite(x) & np.isfinite(y) & (x >= 0) & (y >= 0) & (x <= w - 1) & (y <= h - 1)
+        x, y = np.where(inside, x, 0.0), np.where(inside, y, 0.0)
+        x0, y0 = np.minimum(x.astype(np.int64), w - 2), np.minimum(y.astype(np.int64), h - 2)
+        fx, fy = (x - x0).astype(np.float32)[..., None], (y - y0).astype(np.float32)[..., None]
+        i = y0 * w + x0
+        top = flat[i] + (flat[i + 1] - flat[i]) * fx
+        bottom = flat[i + w] + (flat[i + w + 1] - flat[i + w]) * fx
+        v = top + (bottom - top) * fy
+        v[~inside] = np.nan
+        return v
 
 
 def _lagrange_weights(offsets: np.ndarray, half: float) -> np.ndarray:
@@ -96,11 +101,10 @@ def _lagrange_weights(offsets: np.ndarray, half: float) -> np.ndarray:
     return np.einsum("pi,pj->pij", bv, bu).reshape(len(offsets), 9)
 
 
-def _normalised(values: np.ndarray, weights: np.ndarray):
-    """Per row: (values - mean) / std with the patch window ``weights`` (P,), the std."""
-    mean = values @ weights
-    centred = values - mean[:, None]
-    std = np.sqrt((centred**2) @ weights)
+def _normalised(values: np.ndarray):
+    """Per row (a patch): (values - mean) / std, and the std."""
+    centred = values - values.mean(axis=1, keepdims=True)
+    std = np.sqrt((centred * centred).mean(axis=1))
     return centred / np.where(std > 1e-12, std, np.nan)[:, None], std
 
 
@@ -137,13 +141,12 @@ def refine_surface(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarr
 
 
 def refine_points(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarray, left_px, points, normals=None, *,
-                  half_px: int = HALF_PX, iterations: int = 8, blur_px: float = 0.0) -> Refinement:
+                  half_px: int = HALF_PX, iterations: int = 8) -> Refinement:
     """Refine dense points ``points`` (N, 3) m (left frame) seen at ORIGINAL left pixels ``left_px``
     (N, 2) against the ORIGINAL grey images: each is the centre of a plane patch of (2 half_px + 1)^2
     left pixels with the given unit ``normals`` (N, 3) (e.g. :func:`vertex_normals` of the dense
-    mesh; default, or NaN: facing the left camera), moved along its left ray.
-
-    ``blur_px``: a Gaussian smoothing of both images first (0: none). Returns :class:`Refinement`."""
+    mesh; default, or NaN: facing the left camera), moved along its left ray, by at most
+    ``iterations`` Gauss-Newton steps. Returns :class:`Refinement`."""
     import cv2
 
     q = check_last_dim(left_px, 2, "left_px").reshape(-1, 2).astype(float)
@@ -151,14 +154,13 @@ def refine_points(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarra
     N0 = np.full_like(X0, np.nan) if normals is None else check_last_dim(normals, 3, "normals").reshape(-1, 3)
     if not len(q) == len(X0) == len(N0):
         raise ShapeError(f"left_px, points and normals: expected one per point, got {len(q)}, {len(X0)} and {len(N0)}")
-    L, R = (np.asarray(im, np.float32) for im in (left_image, right_image))
-    if blur_px > 0:
-        L, R = (cv2.GaussianBlur(im, (0, 0), blur_px) for im in (L, R))
+    R = np.asarray(right_image, np.float32)
+    left = _Bilinear(np.asarray(left_image, np.float32)[..., None])
     gy, gx = np.gradient(R)
-    right = np.stack([R, gx, gy], -1).astype(np.float32)  # the right image and its gradient, sampled together
+    right = _Bilinear(np.stack([R, gx, gy], -1))  # the right image and its gradient, sampled together
+
     def block(i):
-        return _refine_block(rig, L[..., None], right, q[i:i + BLOCK], X0[i:i + BLOCK], N0[i:i + BLOCK], half_px,
-                             iterations)
+        return _refine_block(rig, left, right, q[i:i + BLOCK], X0[i:i + BLOCK], N0[i:i + BLOCK], half_px, iterations)
 
     # as many threads as OpenCV's (the cores; 1 in a survey's worker): numpy lets go of the GIL in its array work
     with ThreadPoolExecutor(max_workers=max(cv2.getNumThreads(), 1)) as pool:
@@ -168,17 +170,16 @@ def refine_points(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarra
     return Refinement(*(np.concatenate(field) for field in zip(*parts)))
 
 
-def _refine_block(rig, L, right, q, X0, N0, half_px, iterations) -> tuple:
+def _refine_block(rig, left, right, q, X0, N0, half_px, iterations) -> tuple:
     """:func:`refine_points` of one block of points (the fields of :class:`Refinement`)."""
     g = np.arange(-half_px, half_px + 1, dtype=float)
     offsets = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)  # v outer, u inner
     P = len(offsets)
-    window = np.full(P, 1.0 / P)
     W = _lagrange_weights(offsets, float(half_px))
     nodes = np.array([[u, v] for v in (-half_px, 0, half_px) for u in (-half_px, 0, half_px)], float)
     rays = rig.left.backproject(q[:, None, :] + nodes[None])  # (N, 9): the patch's control rays
     O, D = rays.origins, rays.directions
-    a, _ = _normalised(_sample(L, q[:, None, :] + offsets[None])[..., 0], window)
+    a, _ = _normalised(left(q[:, None, :] + offsets[None])[..., 0])
     normal = np.where(np.all(np.isfinite(N0), axis=1)[:, None], N0, -D[:, 4])
     # the control points on the plane through the centre ray's point at depth lam along it:
     # X_c = O_c + (base_c + lam * slope_c) D_c, linear in lam
@@ -195,8 +196,8 @@ def _refine_block(rig, L, right, q, X0, N0, half_px, iterations) -> tuple:
         """Residuals (M, P), the normalised right patch, its std, the right gradients (M, P, 2) and
         the controls' right pixels (M, 9, 2)."""
         controls = right_controls(idx, depth)
-        sampled = _sample(right, np.matmul(W, controls))
-        b, std = _normalised(sampled[..., 0], window)
+        sampled = right(np.matmul(W, controls))
+        b, std = _normalised(sampled[..., 0])
         return a[idx] - b, b, std, sampled[..., 1:], controls
 
     n = len(q)
@@ -207,16 +208,20 @@ def _refine_block(rig, L, right, q, X0, N0, half_px, iterations) -> tuple:
     damping = np.full(n, DAMPING)
     hessian = np.full(n, np.nan)
     active = np.flatnonzero(np.isfinite(cost))
+    # how each patch pixel moves in the right image per metre of depth, at the start: a step moves
+    # it by a fraction of a pixel, over which this motion changes by far less than the fit needs
+    h = DEPTH_STEP * lam[active]
+    motion = np.full((n, P, 2), np.nan, np.float32)
+    motion[active] = np.matmul(W, (right_controls(active, lam[active] + h) - controls[active]) / h[:, None, None])
     for _ in range(iterations):
         if len(active) == 0:
             break
         d = lam[active]
-        h = DEPTH_STEP * d
-        dpos = np.matmul(W, (right_controls(active, d + h) - controls[active]) / h[:, None, None])
+        dpos = motion[active]
         J = np.sum(grad[active] * dpos, axis=-1)  # d(right intensity)/d(depth), (M, P)
-        J -= (J @ window)[:, None]
+        J -= J.mean(axis=1, keepdims=True)
         bb = b[active]
-        J = -(J - bb * ((bb * J) @ window)[:, None]) / std[active, None]  # of the residual a - b
+        J = -(J - bb * (bb * J).mean(axis=1, keepdims=True)) / std[active, None]  # of the residual a - b
         H = np.sum(J * J, axis=1)
         hessian[active] = H
         with np.errstate(invalid="ignore", divide="ignore"):  # H = 0: a patch with no texture
