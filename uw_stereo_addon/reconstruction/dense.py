@@ -21,6 +21,8 @@ from .triangulation import triangulate
 
 #: the largest SGBM block accepted (px): beyond it the block spans whole objects
 MAX_BLOCK_PX = 31
+#: the point spacing (rectified px) of the first pass of a range-adaptive reconstruction
+ROUGH_STEP_PX = 8
 
 
 class ReconstructionError(UWStereoError, ValueError):
@@ -194,7 +196,10 @@ def reconstruct_adaptive(rig, left_image: np.ndarray, right_image: np.ndarray, d
     if rectification is None:
         rectification = rectify(rig, depth_range_m)
         maps = StereoMaps(rectification)
-    rough = reconstruct_pair(rectification, maps, left_image, right_image, **dict(settings, refine=False))
+    # the range needs few points: every ROUGH_STEP_PX-th, unrefined
+    rough_step = max(settings.get("step_px", 2), ROUGH_STEP_PX)
+    rough = reconstruct_pair(rectification, maps, left_image, right_image,
+                             **dict(settings, refine=False, step_px=rough_step))
     own = rectify(rig, pair_range(rough, rectification.depth_range_m))
     return reconstruct_pair(own, StereoMaps(own), left_image, right_image, **settings), own
 
