@@ -18,7 +18,15 @@ def cmd_reconstruct(args) -> int:
     surface, rectification = reconstruct_files(rig, args.left, args.right, args.range, step_px=args.step,
                                                block_px=args.block, max_gap_m=args.max_gap_mm * 1e-3,
                                                refine=not args.no_refine)
-    write_surface(args.out, surface, overwrite=args.overwrite)
+    if args.watertight:
+        from ..io.ply import write_ply
+        from ..reconstruction.meshing import watertight
+
+        points, faces, grey = watertight(surface)
+        write_ply(args.out, points, grey, faces, overwrite=args.overwrite)
+        print(f"watertight (Poisson) mesh: {len(points)} vertices, {len(faces)} triangles")
+    else:
+        write_surface(args.out, surface, overwrite=args.overwrite)
     z = surface.points[:, 2]
     print(f"{len(surface.points)} points, {len(surface.faces)} triangles at {z.min():.2f}-{z.max():.2f} m "
           f"(rectified for {rectification.depth_range_m[0]:.2f}-{rectification.depth_range_m[1]:.2f} m, its rows "
@@ -69,6 +77,9 @@ def add_reconstruct(sub) -> None:
     matching.add_argument("--no-refine", action="store_true",
                           help="keep the matcher's points (faster; by default each point is refined in the original "
                                "images through the exact projection: about 5x more accurate)")
+    matching.add_argument("--watertight", action="store_true",
+                          help="write a watertight mesh instead (screened Poisson over the points and their normals: "
+                               "holes filled where the surface continues; no per-vertex sigma)")
     options.command(sub, "reconstruct", "dense surface of one pair (semi-global matching on the rectified "
                                         "pair, exact refractive triangulation, photometric refinement) -> PLY mesh",
                     cmd_reconstruct, options.rig(),
