@@ -8,8 +8,10 @@ product or its tests) in a scratch copy of the checkout's tracked files, so the 
 touched, with the unit tests in UNIT_TESTS (and the real datasets of ../shared/data, as
 scripts/test.sh sets them). Writes docs/mutation-score.md (the score per module and every surviving
 mutant, named as ``mutmut show`` names them) and benchmarks/results/mutation_score.json. Not part
-of CI: about 20 minutes on 2 cores without SKIP; measurement/photometric.py (the height fits,
-whose tests take some 20 s per mutant) adds about an hour.
+of CI: about 3 hours on 2 cores without SKIP (camera.py's mutants run most of the tests each);
+measurement/photometric.py (the height fits, whose tests take some 20 s per mutant) adds about an
+hour. ``--keep FOLDER`` on a folder of an earlier run continues it: mutmut keeps the results of
+unchanged functions and tests again those that changed or that changed tests cover.
 """
 
 from __future__ import annotations
@@ -97,33 +99,44 @@ def _report(by_module: dict[str, dict[str, str]], commit: str, skip: list[str]) 
         for status in statuses.values():
             counts[status] += 1
         total = len(statuses)
-        crashed = counts["timeout"] + counts["suspicious"] + counts["segfault"]
-        rows.append({"module": module, "mutants": total - counts["not checked"], "not_run": counts["not checked"],
+        crashed = counts["timeout"] + counts["segfault"]
+        # 'suspicious': mutmut's in-process pytest call refused the mutant's test selection (exit 4, a
+        # usage error, also without the mutant active): its tests never ran
+        unrunnable = counts["suspicious"]
+        rows.append({"module": module, "mutants": total - counts["not checked"] - unrunnable,
+                     "not_run": counts["not checked"], "unrunnable": unrunnable,
                      "killed": counts["killed"] + crashed, "crashed": crashed, "survived": counts["survived"],
                      "no_tests": counts["no tests"]})
         survivors += [k for k, s in sorted(statuses.items()) if s in ("survived", "no tests")]
     total = sum(r["mutants"] for r in rows)
     killed = sum(r["killed"] for r in rows)
     not_run = sum(r["not_run"] for r in rows)
+    unrunnable = sum(r["unrunnable"] for r in rows)
     score = killed / total if total else float("nan")
     lines = ["# Mutation score of the geometry and measurement core", "",
              f"_Written by `python scripts/mutation_score.py` on {datetime.date.today()} at commit {commit}._", "",
              f"**{killed} of {total} mutants killed: {100 * score:.1f} %** (mutmut 3.10; a mutant is killed when "
-             f"a unit test fails, or when the tests cannot run it to the end: a time-out, a crash, or an error "
-             f"before any test ran, counted under 'crashed'). Tests: {', '.join(UNIT_TESTS)}. Not mutated: "
-             f"{', '.join(skip) or 'nothing'}."
+             f"a unit test fails, or when it makes the tests time out or crash the interpreter, counted under "
+             f"'crashed'). Tests: {', '.join(UNIT_TESTS)}. Not mutated: {', '.join(skip) or 'nothing'}."
+             + (f" **{unrunnable} mutants could not be run** ('suspicious' to mutmut: its in-process pytest call "
+                f"refused their test selection as a usage error, exit 4; rerun alone, one of them failed the same "
+                f"way before any mutant was active, so the selection, not the mutant, is at fault: probably test "
+                f"ids that mutmut's cache kept from test files changed between the runs a continued run joins): "
+                f"they are left out of the score, neither killed nor survived." if unrunnable else "")
              + (f" **{not_run} mutants were not run** (the run was stopped): the score is over those run." if not_run
                 else ""), "",
-             "| module | mutants run | killed | of them crashed | survived | no test | not run | score |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| module | mutants run | killed | of them crashed | survived | no test | could not be run | not run "
+             "| score |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         score = f"{100 * r['killed'] / r['mutants']:.1f} %" if r["mutants"] else "-"
         lines.append(f"| {r['module']} | {r['mutants']} | {r['killed']} | {r['crashed']} | {r['survived']} "
-                     f"| {r['no_tests']} | {r['not_run']} | {score} |")
+                     f"| {r['no_tests']} | {r['unrunnable']} | {r['not_run']} | {score} |")
     lines += ["", "Surviving mutants (`mutmut show NAME` in the scratch copy prints one; many are equivalent: "
               "they change nothing a caller can observe):", ""]
     lines += [f"- `{name}`" for name in survivors]
-    data = {"commit": commit, "killed": killed, "total": total, "not_run": not_run, "score": score, "modules": rows,
+    data = {"commit": commit, "killed": killed, "total": total, "not_run": not_run, "unrunnable": unrunnable,
+            "score": score, "modules": rows,
             "skipped": skip, "survivors": survivors}
     return "\n".join(lines) + "\n", data
 
