@@ -44,8 +44,9 @@ MAX_SHIFT_PX = 1.5
 #: (standardised error spread 1.94 before), reported on the 1600x1200 surfaces by
 #: benchmarks/reconstruction.py
 SIGMA_SCALE = 1.94
-#: points refined together: large enough for numpy, small enough that the temporaries stay in cache
-BLOCK = 512
+#: points refined together (a block per thread): large enough that numpy, not Python, does the work
+#: (512 takes 1.7x the time of 4096 on 2 cores), small enough to keep the temporaries at ~100 MB
+BLOCK = 4096
 
 
 @dataclass(frozen=True)
@@ -157,7 +158,7 @@ def refine_points(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarra
     R = np.asarray(right_image, np.float32)
     left = _Bilinear(np.asarray(left_image, np.float32)[..., None])
     gy, gx = np.gradient(R)
-    right = _Bilinear(np.stack([R, gx, gy], -1))  # the right image and its gradient, sampled together
+    right = (_Bilinear(R[..., None]), np.ascontiguousarray(np.stack([gx, gy], -1), np.float32))
 
     def block(i):
         return _refine_block(rig, left, right, q[i:i + BLOCK], X0[i:i + BLOCK], N0[i:i + BLOCK], half_px, iterations)
@@ -170,8 +171,19 @@ def refine_points(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarra
     return Refinement(*(np.concatenate(field) for field in zip(*parts)))
 
 
+def _gradient_at(gradient: np.ndarray, px: np.ndarray) -> np.ndarray:
+    """The image gradient (H, W, 2) at ``px`` (..., 2) by cv2.remap: its positions are quantised to
+    1/32 px, which only the Gauss-Newton steps see (the residuals are sampled exactly), 0 outside."""
+    import cv2
+
+    maps = np.nan_to_num(px.reshape(-1, px.shape[-2], 2), nan=-1.0).astype(np.float32)  # (points, patch, 2)
+    out = cv2.remap(gradient, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    return out.reshape(px.shape)
+
+
 def _refine_block(rig, left, right, q, X0, N0, half_px, iterations) -> tuple:
     """:func:`refine_points` of one block of points (the fields of :class:`Refinement`)."""
+    intensity, gradient = right
     g = np.arange(-half_px, half_px + 1, dtype=float)
     offsets = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)  # v outer, u inner
     P = len(offsets)
@@ -196,9 +208,9 @@ def _refine_block(rig, left, right, q, X0, N0, half_px, iterations) -> tuple:
         """Residuals (M, P), the normalised right patch, its std, the right gradients (M, P, 2) and
         the controls' right pixels (M, 9, 2)."""
         controls = right_controls(idx, depth)
-        sampled = right(np.matmul(W, controls))
-        b, std = _normalised(sampled[..., 0])
-        return a[idx] - b, b, std, sampled[..., 1:], controls
+        pos = np.matmul(W, controls)
+        b, std = _normalised(intensity(pos)[..., 0])
+        return a[idx] - b, b, std, _gradient_at(gradient, pos), controls
 
     n = len(q)
     everyone = np.arange(n)
