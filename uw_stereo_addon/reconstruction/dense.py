@@ -187,8 +187,9 @@ def reconstruct_adaptive(rig, left_image: np.ndarray, right_image: np.ndarray, d
     finds the pair's own distance range (:func:`pair_range`); the pair is rectified again for that
     range, where the virtual pinholes are exact to the pair's own depth spread (thick far ports:
     0.002-0.02 px median vertical residual per pair, against 0.08-0.17 px for 1-3 m), and
-    reconstructed (``settings`` as :func:`reconstruct_pair` takes them). Returns (surface, the
-    pair's rectification)."""
+    reconstructed (``settings`` as :func:`reconstruct_pair` takes them). The pair's range is its
+    1st-99th percentile of depth +-5 % (:func:`pair_range`): surface beyond it, in the tails, is
+    matched only within SGBM's margin. Returns (surface, the pair's rectification)."""
     from ..rectification.correction import rectify
     from ..rectification.images import StereoMaps
 
@@ -198,8 +199,11 @@ def reconstruct_adaptive(rig, left_image: np.ndarray, right_image: np.ndarray, d
         maps = StereoMaps(rectification)
     # the range needs few points: every ROUGH_STEP_PX-th, unrefined
     rough_step = max(settings.get("step_px", 2), ROUGH_STEP_PX)
-    rough = reconstruct_pair(rectification, maps, left_image, right_image,
-                             **dict(settings, refine=False, step_px=rough_step))
+    try:
+        rough = reconstruct_pair(rectification, maps, left_image, right_image,
+                                 **dict(settings, refine=False, step_px=rough_step))
+    except ReconstructionError:  # too few points that sparsely: the whole range, as given
+        return reconstruct_pair(rectification, maps, left_image, right_image, **settings), rectification
     own = rectify(rig, pair_range(rough, rectification.depth_range_m))
     return reconstruct_pair(own, StereoMaps(own), left_image, right_image, **settings), own
 

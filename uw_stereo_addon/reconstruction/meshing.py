@@ -40,8 +40,10 @@ def _read_poisson(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(points (N, 3), faces (F, 3), grey (N,)) of pycolmap's Poisson output."""
     data = path.read_bytes()
     end = data.find(b"end_header\n")
-    header = data[:end].decode("ascii", "replace").splitlines()
+    header = data[:max(end, 0)].decode("ascii", "replace").splitlines()
     counts = {line.split()[1]: int(line.split()[2]) for line in header if line.startswith("element ")}
+    if end < 0 or set(counts) != {"vertex", "face"}:
+        raise UWStereoError(f"pycolmap's Poisson mesh is not a PLY of vertices and faces: {header}")
     properties = [line.split()[1:] for line in header if line.startswith("property")]
     names = [p[-1] for p in properties[:-1]]
     if (properties[-1] != ["list", "int", "int", "vertex_indices"] or names[:3] != ["x", "y", "z"]
@@ -71,11 +73,17 @@ def watertight(surface: DenseSurface, *, depth: int = 9, trim: float = 5.0) -> t
     if keep.sum() < 100:
         raise UWStereoError(f"a watertight mesh needs at least 100 surface points in triangles, got {keep.sum()}")
     options = pycolmap.PoissonMeshingOptions()
-    options.depth, options.trim, options.color = int(depth), float(trim), True
+    options.depth, options.trim = int(depth), float(trim)
     with tempfile.TemporaryDirectory(prefix="uw_stereo_poisson_") as tmp:
         source, mesh = Path(tmp) / "points.ply", Path(tmp) / "mesh.ply"
         _write_oriented_points(source, surface.points[keep], normals[keep], surface.grey[keep])
-        pycolmap.poisson_meshing(str(source), str(mesh), options)
+        try:
+            pycolmap.poisson_meshing(str(source), str(mesh), options)
+        except (RuntimeError, ValueError) as e:
+            raise UWStereoError(f"pycolmap's Poisson meshing failed: {e}") from None
         if not mesh.is_file():
             raise UWStereoError("pycolmap's Poisson meshing wrote no mesh")
-        return _read_poisson(mesh)
+        points, faces, grey = _read_poisson(mesh)
+    if len(faces) == 0:
+        raise UWStereoError(f"the watertight mesh came out empty (trim {trim:g} removed everything): lower the trim")
+    return points, faces, grey

@@ -6,7 +6,7 @@ each dense point is re-fitted in the ORIGINAL images: a small plane patch around
 the mesh's smoothed normal, is seen by the left image on its own pixel grid and projected exactly
 through both housings into the right image; the patch's depth along the left pixel's ray is moved
 until the two images agree (least squares on each patch's zero-mean, unit-variance intensities:
-normalised cross-correlation), by damped Gauss-Newton on all points at once (in blocks, on threads).
+normalised cross-correlation), by Gauss-Newton with step halving on all points at once (in blocks, on threads).
 
 The exact projection is evaluated only at a 3x3 grid of control rays per patch (corners, edge
 middles and centre); the right-image position of every other patch pixel is the biquadratic
@@ -30,8 +30,6 @@ from ..io.arrays import check_last_dim
 DEPTH_STEP = 1e-5
 #: a point is settled once a step moves its right match by less than this (px)
 SETTLED_PX = 2e-3
-#: the Levenberg-Marquardt damping at the start (x 1/3 on a step taken, x 4 on one refused)
-DAMPING = 1e-3
 #: the patch: (2 HALF_PX + 1)^2 left pixels (3 gives about 1.2x the error at 1600x1200, 2.5 m)
 HALF_PX = 4
 #: rings of mesh neighbours over which the patches' normals are smoothed (their tilt matters: with
@@ -45,18 +43,22 @@ MAX_SHIFT_PX = 1.5
 #: benchmarks/reconstruction.py
 SIGMA_SCALE = 1.94
 #: points refined together (a block per thread): large enough that numpy, not Python, does the work
-#: (512 takes 1.7x the time of 4096 on 2 cores), small enough to keep the temporaries at ~100 MB
+#: (512 takes 1.7x the time of 4096 on 2 cores), small enough to keep each block's temporaries ~50 MB
 BLOCK = 4096
+#: at most this many blocks at once (each holds its temporaries, ~50 MB)
+MAX_THREADS = 8
 
 
 @dataclass(frozen=True)
 class Refinement:
     """``points`` (N, 3) m, left frame (NaN where ``valid`` is False); ``normals`` (N, 3) unit, the
-    fitted patch planes' normals (towards the left camera); ``sigma_m`` (N,) the 1-sigma of each point
-    along its normal from the image noise (the fit's residual spread); ``correlation`` (N,) the
-    normalised cross-correlation of the two patches at the fit (1 = identical); ``shift_px`` (N,) how
-    far the refinement moved the right match; ``valid`` (N,) False where a patch left an image or the
-    fit did not settle."""
+    patch planes' normals used (given, or facing the left camera; towards it); ``sigma_m`` (N,) the
+    1-sigma of each point along its normal from the image noise (the fit's residual spread);
+    ``correlation`` (N,) the normalised cross-correlation of the two patches at the fit (1 =
+    identical); ``shift_px`` (N,) how far the refinement moved the right match; ``valid`` (N,) False
+    where a patch left an image (or the right camera's view) or had no texture. A point still
+    moving after the last step is kept where it got to (each step taken made the patches agree
+    better)."""
 
     points: np.ndarray
     normals: np.ndarray
@@ -122,8 +124,8 @@ def vertex_normals(points: np.ndarray, faces: np.ndarray, *, rings: int = 0) -> 
             np.add.at(normals, faces[:, k], face_normals)
         with np.errstate(invalid="ignore", divide="ignore"):
             normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-        if ring < rings:
-            face_normals = normals[faces].sum(axis=1)
+        if ring < rings:  # a vertex of degenerate faces only has no normal: it adds nothing to its neighbours
+            face_normals = np.nan_to_num(normals)[faces].sum(axis=1)
     flip = np.einsum("ni,ni->n", normals, points) > 0
     normals[flip] *= -1
     return normals
@@ -164,7 +166,7 @@ def refine_points(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarra
         return _refine_block(rig, left, right, q[i:i + BLOCK], X0[i:i + BLOCK], N0[i:i + BLOCK], half_px, iterations)
 
     # as many threads as OpenCV's (the cores; 1 in a survey's worker): numpy lets go of the GIL in its array work
-    with ThreadPoolExecutor(max_workers=max(cv2.getNumThreads(), 1)) as pool:
+    with ThreadPoolExecutor(max_workers=min(max(cv2.getNumThreads(), 1), MAX_THREADS)) as pool:
         parts = list(pool.map(block, range(0, len(q), BLOCK)))
     if not parts:  # no points
         return Refinement(np.zeros((0, 3)), np.zeros((0, 3)), *np.zeros((3, 0)), np.zeros(0, bool))
@@ -202,7 +204,8 @@ def _refine_block(rig, left, right, q, X0, N0, half_px, iterations) -> tuple:
 
     def right_controls(idx, depth):
         X = O[idx] + (base[idx] + depth[:, None] * slope[idx])[..., None] * D[idx]
-        return rig.right.project(rig.right_from_left(X)).pixels  # (M, 9, 2)
+        seen = rig.right.project(rig.right_from_left(X))  # (M, 9): none where the right camera cannot see it
+        return np.where(seen.valid[..., None], seen.pixels, np.nan)
 
     def evaluate(idx, depth):
         """Residuals (M, P), the normalised right patch, its std, the right gradients (M, P, 2) and
@@ -217,7 +220,7 @@ def _refine_block(rig, left, right, q, X0, N0, half_px, iterations) -> tuple:
     r, b, std, grad, controls = evaluate(everyone, lam)
     start = controls[:, 4].copy()
     cost = np.sum(r**2, axis=1)
-    damping = np.full(n, DAMPING)
+    shrink = np.ones(n)  # a refused step is tried again at half the length, then a quarter: then settled
     hessian = np.full(n, np.nan)
     active = np.flatnonzero(np.isfinite(cost))
     # how each patch pixel moves in the right image per metre of depth, at the start: a step moves
@@ -237,7 +240,7 @@ def _refine_block(rig, left, right, q, X0, N0, half_px, iterations) -> tuple:
         H = np.sum(J * J, axis=1)
         hessian[active] = H
         with np.errstate(invalid="ignore", divide="ignore"):  # H = 0: a patch with no texture
-            step = -np.sum(J * r[active], axis=1) / (H * (1 + damping[active]))
+            step = -np.sum(J * r[active], axis=1) / H * shrink[active]
         ok = np.isfinite(step)
         step[~ok] = 0.0
         r_t, b_t, std_t, grad_t, controls_t = evaluate(active, d + step)
@@ -245,14 +248,14 @@ def _refine_block(rig, left, right, q, X0, N0, half_px, iterations) -> tuple:
         with np.errstate(invalid="ignore"):
             better = ok & np.isfinite(cost_t) & (cost_t < cost[active])
         # settled: the step (taken or not) would move the right match by less than SETTLED_PX, or
-        # a second step in a row made it worse (the images' interpolation, not the model, is left)
+        # a third shorter try failed too (the images' interpolation, not the model, is what is left)
         settled = ((np.abs(step) * np.linalg.norm(dpos[:, P // 2], axis=1) < SETTLED_PX)
-                   | (~better & (damping[active] > 4 * DAMPING)))
+                   | (~better & (shrink[active] <= 0.25)))
         moved = active[better]
         lam[moved], cost[moved] = d[better] + step[better], cost_t[better]
         r[moved], b[moved], std[moved], grad[moved], controls[moved] = (r_t[better], b_t[better], std_t[better],
                                                                         grad_t[better], controls_t[better])
-        damping[active] = np.where(better, damping[active] / 3, damping[active] * 4)
+        shrink[active] = np.where(better, 1.0, shrink[active] / 2)
         active = active[~settled]
     X = O[:, 4] + lam[:, None] * D[:, 4]
     with np.errstate(invalid="ignore", divide="ignore"):

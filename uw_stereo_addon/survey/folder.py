@@ -110,12 +110,13 @@ class Survey:
         """A digest of everything the outputs depend on (a rerun continues only the same survey)."""
         settings = {"rig": self.rig.to_dict(), "sets": {k: str(v.resolve()) for k, v in self.sets.items()},
                     "range_m": list(self.range_m), "step_px": self.step_px, "refine": self.refine,
-                    "refine_surfaces": self.refine_surfaces,
                     "detector_sigma_px": self.detector_sigma_px,
                     "detections": hashlib.sha1(self.detections.read_bytes()).hexdigest() if self.detections else None,
                     "videos": [[v.name, str(v.left.resolve()), v.left.stat().st_size, str(v.right.resolve()),
                                 v.right.stat().st_size, v.step, v.offset, v.flash, v.audio and [str(a) for a in v.audio],
                                 v.max_pairs] for v in self.videos]}
+        if self.refine_surfaces:  # only then: a survey begun before the option resumes as it was
+            settings["refine_surfaces"] = True
         return hashlib.sha1(json.dumps(settings, sort_keys=True).encode()).hexdigest()
 
 
