@@ -83,9 +83,9 @@ def fill_scene(bpy, project, out: Path, result) -> list[str]:
         if frame is not None:
             obj.parent = frame
     for surface in result["surfaces"]:
-        vertices, faces = read_ply(surface["path"])
+        vertices, faces, sigma = read_ply(surface["path"], sigma=True)
         reconstruct_ops.add_surface(bpy.context.scene, names.surface(surface["set"], surface["pair"]),
-                                    Path(surface["path"]), vertices, faces)
+                                    Path(surface["path"]), vertices, faces, sigma=sigma)
     if result["surfaces"]:  # one surface shown: each lies in its own pair's camera frame
         first = result["surfaces"][0]
         reconstruct_ops.show_surface(bpy.context.scene, names.surface(first["set"], first["pair"]))

@@ -67,8 +67,10 @@ def test_the_blend_reopens_and_measuring_goes_on(addon, job):
         assert name in bpy.data.objects
     assert names.SUMMARY_TEXT in bpy.data.texts and len(s.pairs) > 0
     assert len(bpy.data.objects[SURFACE].data.polygons) > 10000
-    # each pair's surface in its own collection, one shown (they lie in their own camera frames)
+    # each pair's surface in its own collection, one shown (they lie in their own camera frames),
+    # its refined points' sigmas as the active colour attribute
     surfaces = bpy.data.collections[names.RECONSTRUCTION].children
+    assert bpy.data.objects[SURFACE].data.color_attributes.active_color.name == "sigma_colour"
     assert len(surfaces) >= 2 and [c.name for c in surfaces if not c.hide_render] == [SURFACE]
     other = next(k for k, p in enumerate(s.pairs) if names.surface(set_name(p), p.name) in surfaces and
                  names.surface(set_name(p), p.name) != SURFACE)
