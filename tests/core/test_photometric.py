@@ -13,11 +13,11 @@ from uw_stereo_addon.imaging.imagesets import load_grey
 from uw_stereo_addon.imaging.specimens import Specimens
 from uw_stereo_addon.measurement.measures import MeasurementError, Plane, fit_plane, heights_above, measure_height
 from uw_stereo_addon.measurement.photometric import (
-    _sample,
     _seen_by_both,
     fit_plane_photometric,
     fit_top,
     refine_height,
+    sample_bilinear,
 )
 
 SPECIMENS = Path(__file__).resolve().parents[2] / "sample_projects" / "flat_port_pair" / "specimens"
@@ -38,7 +38,7 @@ def scene():
 def test_bilinear_sampling_is_exact_between_pixels_and_nan_outside():
     image = np.arange(20.0).reshape(4, 5)
     px = np.array([[1.0, 2.0], [1.5, 2.0], [1.25, 2.5], [-0.1, 1.0], [np.nan, 1.0]])
-    v = _sample(image, px)
+    v = sample_bilinear(image, px)
     assert v[0] == image[2, 1] and v[1] == 11.5 and v[2] == pytest.approx(0.5 * (11.25 + 16.25))
     assert np.isnan(v[3]) and np.isnan(v[4])
 

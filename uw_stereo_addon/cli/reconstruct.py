@@ -32,18 +32,16 @@ def cmd_reconstruct(args) -> int:
           f"(rectified for {rectification.depth_range_m[0]:.2f}-{rectification.depth_range_m[1]:.2f} m, its rows "
           f"{np.median(vertical_residual_px(rectification, surface.points)):.3f} px apart in the median; disparities "
           f"{surface.disparities[0]}-{surface.disparities[1]} px searched); ray gap median "
-          f"{np.median(surface.gap_m) * 1e3:.2f} mm{_sigma_note(surface.sigma_m)}; wrote {args.out}")
+          f"{np.median(surface.gap_m) * 1e3:.2f} mm{_sigma_note(surface)}; wrote {args.out}")
     return 0
 
 
-def _sigma_note(sigma_m) -> str:
+def _sigma_note(surface) -> str:
     """'; 98.7 % refined, sigma median 0.12 mm' (nothing when no point was refined)."""
-    import numpy as np
-
-    refined = np.isfinite(sigma_m)
-    if not refined.any():
+    median = surface.sigma_median_m()
+    if median is None:
         return ""
-    return f"; {100 * refined.mean():.1f} % refined, sigma median {np.median(sigma_m[refined]) * 1e3:.2f} mm"
+    return f"; {100 * surface.refined.mean():.1f} % refined, sigma median {median * 1e3:.2f} mm"
 
 
 def cmd_sfm(args) -> int:

@@ -56,9 +56,10 @@ def _smoothed(image: np.ndarray, blur_px: float) -> np.ndarray:
     return cv2.GaussianBlur(np.ascontiguousarray(image, np.float32), (0, 0), blur_px).astype(float)
 
 
-def _sample(image: np.ndarray, px: np.ndarray) -> np.ndarray:
-    """Bilinear intensities at ``px`` (N, 2) (NaN outside the image). Exact to any sub-pixel
-    position (cv2.remap quantises positions to 1/32 px, which stalls the finite differences)."""
+def sample_bilinear(image: np.ndarray, px: np.ndarray) -> np.ndarray:
+    """Bilinear intensities of ``image`` (H, W) at ``px`` (N, 2) (NaN outside the image). Exact to
+    any sub-pixel position (cv2.remap quantises positions to 1/32 px, which stalls the finite
+    differences here and locks the dense refinement's fits to that grid)."""
     h, w = image.shape
     x, y = px[:, 0], px[:, 1]
     inside = np.isfinite(x) & np.isfinite(y) & (x >= 0) & (y >= 0) & (x <= w - 1) & (y <= h - 1)
@@ -76,8 +77,8 @@ def _disagreement(rig: StereoRig, left: np.ndarray, right: np.ndarray, X: np.nda
     variance within its group (a patch), times the sample's weight (default 1; the statistics are
     weighted alike, so a sample fading out changes the residuals smoothly); 0 where a point is not
     imaged in both."""
-    a = _sample(left, rig.left.project(X).pixels)
-    b = _sample(right, rig.right.project(rig.right_from_left(X)).pixels)
+    a = sample_bilinear(left, rig.left.project(X).pixels)
+    b = sample_bilinear(right, rig.right.project(rig.right_from_left(X)).pixels)
     w = np.ones(len(X)) if weights is None else weights
     ok = np.isfinite(a) & np.isfinite(b) & (w > 0)
     out = np.zeros(len(X))

@@ -111,11 +111,11 @@ def reconstruct_set(rig: StereoRig, set_name: str, stereo_set, out: Path, depth_
         except UWStereoError as e:
             raise ProjectError(f"surface {set_name}/{name}: {e}") from None
         path = write_surface(out / (stem + ".ply"), s, overwrite=overwrite)
+        sigma = s.sigma_median_m()
         summaries.append({"set": set_name, "pair": name, "path": str(path), "points": len(s.points),
                           "triangles": len(s.faces), "near_m": float(s.points[:, 2].min()),
                           "far_m": float(s.points[:, 2].max()), "gap_median_mm": float(np.median(s.gap_m) * 1e3),
                           "rectified_for_m": list(own.depth_range_m),
                           "vertical_residual_px": float(np.median(vertical_residual_px(own, s.points))),
-                          "sigma_median_mm": (float(np.nanmedian(s.sigma_m) * 1e3) if np.isfinite(s.sigma_m).any()
-                                              else None)})
+                          "sigma_median_mm": None if sigma is None else sigma * 1e3})
     return summaries

@@ -44,6 +44,16 @@ class DenseSurface:
     disparities: tuple
     sigma_m: np.ndarray
 
+    @property
+    def refined(self) -> np.ndarray:
+        """(N,) True for the points the refinement placed (those with a sigma)."""
+        return np.isfinite(self.sigma_m)
+
+    def sigma_median_m(self) -> float | None:
+        """The median sigma of the refined points (m), None when none was refined."""
+        refined = self.refined
+        return float(np.median(self.sigma_m[refined])) if refined.any() else None
+
 
 def disparity_search(rectification: Rectification, margin_px: float = 8.0) -> tuple[int, int]:
     """(minDisparity, numDisparities) of SGBM for the rectification's distance range: the disparity
@@ -193,10 +203,10 @@ def reconstruct_adaptive(rig, left_image: np.ndarray, right_image: np.ndarray, d
     from ..rectification.correction import rectify
     from ..rectification.images import StereoMaps
 
-    rectification, maps = first if first is not None else (None, None)
-    if rectification is None:
-        rectification = rectify(rig, depth_range_m)
-        maps = StereoMaps(rectification)
+    if first is None:
+        whole = rectify(rig, depth_range_m)
+        first = (whole, StereoMaps(whole))
+    rectification, maps = first
     # the range needs few points: every ROUGH_STEP_PX-th, unrefined
     rough_step = max(settings.get("step_px", 2), ROUGH_STEP_PX)
     try:
@@ -212,9 +222,8 @@ def write_surface(path, surface: DenseSurface, *, overwrite: bool = False):
     """``surface`` as a binary PLY mesh (io/ply.py), with the vertices' sigmas where it was refined."""
     from ..io.ply import write_ply
 
-    refined = bool(np.isfinite(surface.sigma_m).any())
-    return write_ply(path, surface.points, surface.grey, surface.faces, sigma=surface.sigma_m if refined else None,
-                     overwrite=overwrite)
+    return write_ply(path, surface.points, surface.grey, surface.faces,
+                     sigma=surface.sigma_m if surface.refined.any() else None, overwrite=overwrite)
 
 
 def reconstruct_files(rig, left_path, right_path, depth_range_m, **settings) -> tuple[DenseSurface, Rectification]:

@@ -25,6 +25,7 @@ import numpy as np
 from ..errors import ShapeError
 from ..geometry.rig import StereoRig
 from ..io.arrays import check_last_dim
+from ..measurement.photometric import sample_bilinear
 
 #: the forward-difference step of the depth along the ray (m per m of depth): ~0.001 px of disparity
 DEPTH_STEP = 1e-5
@@ -68,31 +69,6 @@ class Refinement:
     valid: np.ndarray
 
 
-class _Bilinear:
-    """Bilinear values of an image's ``channels`` (H, W, C) at any sub-pixel position (no lookup
-    table: cv2.remap quantises positions to 1/32 px, which would lock the fits to that grid)."""
-
-    def __init__(self, channels: np.ndarray):
-        self.image = np.ascontiguousarray(channels, np.float32)
-        self.h, self.w, c = self.image.shape
-        self.flat = self.image.reshape(-1, c)
-
-    def __call__(self, px: np.ndarray) -> np.ndarray:
-        """Values (..., C) at ``px`` (..., 2) (x, y); NaN outside the image."""
-        h, w, flat = self.h, self.w, self.flat
-        x, y = px[..., 0], px[..., 1]
-        inside = np.isfinite(x) & np.isfinite(y) & (x >= 0) & (y >= 0) & (x <= w - 1) & (y <= h - 1)
-        x, y = np.where(inside, x, 0.0), np.where(inside, y, 0.0)
-        x0, y0 = np.minimum(x.astype(np.int64), w - 2), np.minimum(y.astype(np.int64), h - 2)
-        fx, fy = (x - x0).astype(np.float32)[..., None], (y - y0).astype(np.float32)[..., None]
-        i = y0 * w + x0
-        top = flat[i] + (flat[i + 1] - flat[i]) * fx
-        bottom = flat[i + w] + (flat[i + w + 1] - flat[i + w]) * fx
-        v = top + (bottom - top) * fy
-        v[~inside] = np.nan
-        return v
-
-
 def _lagrange_weights(offsets: np.ndarray, half: float) -> np.ndarray:
     """(P, 9) weights of the biquadratic interpolation through nodes (-half, 0, half)^2 (row-major:
     v outer, u inner) at patch offsets (P, 2) (u, v)."""
@@ -102,6 +78,15 @@ def _lagrange_weights(offsets: np.ndarray, half: float) -> np.ndarray:
 
     bu, bv = basis(offsets[:, 0]), basis(offsets[:, 1])
     return np.einsum("pi,pj->pij", bv, bu).reshape(len(offsets), 9)
+
+
+def _patch(half_px: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A patch's pixel offsets (P, 2) (u, v; v outer), its biquadratic weights (P, 9) and its 9
+    control offsets (9, 2): corners, edge middles and centre (index 4)."""
+    g = np.arange(-half_px, half_px + 1, dtype=float)
+    offsets = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    nodes = np.array([[u, v] for v in (-half_px, 0, half_px) for u in (-half_px, 0, half_px)], float)
+    return offsets, _lagrange_weights(offsets, float(half_px)), nodes
 
 
 def _normalised(values: np.ndarray):
@@ -157,13 +142,12 @@ def refine_points(rig: StereoRig, left_image: np.ndarray, right_image: np.ndarra
     N0 = np.full_like(X0, np.nan) if normals is None else check_last_dim(normals, 3, "normals").reshape(-1, 3)
     if not len(q) == len(X0) == len(N0):
         raise ShapeError(f"left_px, points and normals: expected one per point, got {len(q)}, {len(X0)} and {len(N0)}")
-    R = np.asarray(right_image, np.float32)
-    left = _Bilinear(np.asarray(left_image, np.float32)[..., None])
-    gy, gx = np.gradient(R)
-    right = (_Bilinear(R[..., None]), np.ascontiguousarray(np.stack([gx, gy], -1), np.float32))
+    L, R = (np.asarray(image, np.float32) for image in (left_image, right_image))
+    gradient = np.ascontiguousarray(np.stack(np.gradient(R)[::-1], -1))  # (H, W, 2): d/dx, d/dy
+    patch = _patch(half_px)
 
     def block(i):
-        return _refine_block(rig, left, right, q[i:i + BLOCK], X0[i:i + BLOCK], N0[i:i + BLOCK], half_px, iterations)
+        return _refine_block(rig, L, R, gradient, patch, q[i:i + BLOCK], X0[i:i + BLOCK], N0[i:i + BLOCK], iterations)
 
     # as many threads as OpenCV's (the cores; 1 in a survey's worker): numpy lets go of the GIL in its array work
     with ThreadPoolExecutor(max_workers=min(max(cv2.getNumThreads(), 1), MAX_THREADS)) as pool:
@@ -183,17 +167,19 @@ def _gradient_at(gradient: np.ndarray, px: np.ndarray) -> np.ndarray:
     return out.reshape(px.shape)
 
 
-def _refine_block(rig, left, right, q, X0, N0, half_px, iterations) -> tuple:
-    """:func:`refine_points` of one block of points (the fields of :class:`Refinement`)."""
-    intensity, gradient = right
-    g = np.arange(-half_px, half_px + 1, dtype=float)
-    offsets = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)  # v outer, u inner
+def _sampled(image: np.ndarray, px: np.ndarray) -> np.ndarray:
+    """:func:`sample_bilinear` of ``image`` at ``px`` (M, P, 2) -> (M, P)."""
+    return sample_bilinear(image, px.reshape(-1, 2)).reshape(px.shape[:-1])
+
+
+def _refine_block(rig, left, right, gradient, patch, q, X0, N0, iterations) -> tuple:
+    """:func:`refine_points` of one block of points (the fields of :class:`Refinement`): the grey
+    images ``left``, ``right`` (H, W), the right one's ``gradient`` (H, W, 2), the :func:`_patch`."""
+    offsets, W, nodes = patch
     P = len(offsets)
-    W = _lagrange_weights(offsets, float(half_px))
-    nodes = np.array([[u, v] for v in (-half_px, 0, half_px) for u in (-half_px, 0, half_px)], float)
     rays = rig.left.backproject(q[:, None, :] + nodes[None])  # (N, 9): the patch's control rays
     O, D = rays.origins, rays.directions
-    a, _ = _normalised(left(q[:, None, :] + offsets[None])[..., 0])
+    a, _ = _normalised(_sampled(left, q[:, None, :] + offsets[None]))
     normal = np.where(np.all(np.isfinite(N0), axis=1)[:, None], N0, -D[:, 4])
     # the control points on the plane through the centre ray's point at depth lam along it:
     # X_c = O_c + (base_c + lam * slope_c) D_c, linear in lam
@@ -212,7 +198,7 @@ def _refine_block(rig, left, right, q, X0, N0, half_px, iterations) -> tuple:
         the controls' right pixels (M, 9, 2)."""
         controls = right_controls(idx, depth)
         pos = np.matmul(W, controls)
-        b, std = _normalised(intensity(pos)[..., 0])
+        b, std = _normalised(_sampled(right, pos))
         return a[idx] - b, b, std, _gradient_at(gradient, pos), controls
 
     n = len(q)
