@@ -30,8 +30,8 @@ NO_SIGMA_RGB = (0.3, 0.3, 0.3)
 
 def add_sigma(mesh: bpy.types.Mesh, sigma_m) -> None:
     """Each vertex's sigma (m, NaN: none) on ``mesh`` as the float attribute "sigma_mm" and, through
-    SIGMA_RAMP, the colour attribute "sigma_colour" (the active one: the viewport's Attribute colour
-    and the surface material show it)."""
+    SIGMA_RAMP, the colour attribute "sigma_colour" (the active one: Viewport Shading > Solid >
+    Attribute shows it)."""
     sigma_mm = np.asarray(sigma_m, float) * 1e3
     mesh.attributes.new("sigma_mm", 'FLOAT', 'POINT').data.foreach_set("value", sigma_mm.astype(np.float32))
     stops = np.array([s for s, _ in SIGMA_RAMP])
