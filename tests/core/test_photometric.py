@@ -10,6 +10,7 @@ import pytest
 from uw_stereo_addon.geometry.poses import Pose
 from uw_stereo_addon.geometry.rig import StereoRig
 from uw_stereo_addon.imaging.imagesets import load_grey
+from uw_stereo_addon.imaging.sampling import sample_bilinear
 from uw_stereo_addon.imaging.specimens import Specimens
 from uw_stereo_addon.measurement.measures import MeasurementError, Plane, fit_plane, heights_above, measure_height
 from uw_stereo_addon.measurement.photometric import (
@@ -17,7 +18,6 @@ from uw_stereo_addon.measurement.photometric import (
     fit_plane_photometric,
     fit_top,
     refine_height,
-    sample_bilinear,
 )
 
 SPECIMENS = Path(__file__).resolve().parents[2] / "sample_projects" / "flat_port_pair" / "specimens"

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry.rig import StereoRig
+from ..imaging.sampling import sample_bilinear
 from ..io.arrays import check_last_dim
 from .measures import MeasurementError, Plane, fit_plane
 
@@ -54,21 +55,6 @@ def _smoothed(image: np.ndarray, blur_px: float) -> np.ndarray:
     if blur_px <= 0:
         return np.asarray(image, dtype=float)
     return cv2.GaussianBlur(np.ascontiguousarray(image, np.float32), (0, 0), blur_px).astype(float)
-
-
-def sample_bilinear(image: np.ndarray, px: np.ndarray) -> np.ndarray:
-    """Bilinear intensities of ``image`` (H, W) at ``px`` (N, 2) (NaN outside the image). Exact to
-    any sub-pixel position (cv2.remap quantises positions to 1/32 px, which stalls the finite
-    differences here and locks the dense refinement's fits to that grid)."""
-    h, w = image.shape
-    x, y = px[:, 0], px[:, 1]
-    inside = np.isfinite(x) & np.isfinite(y) & (x >= 0) & (y >= 0) & (x <= w - 1) & (y <= h - 1)
-    x0 = np.clip(np.floor(np.where(inside, x, 0)), 0, w - 2).astype(int)
-    y0 = np.clip(np.floor(np.where(inside, y, 0)), 0, h - 2).astype(int)
-    fx, fy = np.where(inside, x, 0) - x0, np.where(inside, y, 0) - y0
-    v = ((image[y0, x0] * (1 - fx) + image[y0, x0 + 1] * fx) * (1 - fy)
-         + (image[y0 + 1, x0] * (1 - fx) + image[y0 + 1, x0 + 1] * fx) * fy)
-    return np.where(inside, v, np.nan)
 
 
 def _disagreement(rig: StereoRig, left: np.ndarray, right: np.ndarray, X: np.ndarray, groups: np.ndarray,

@@ -24,8 +24,8 @@ import numpy as np
 
 from ..errors import ShapeError
 from ..geometry.rig import StereoRig
+from ..imaging.sampling import sample_bilinear
 from ..io.arrays import check_last_dim
-from ..measurement.photometric import sample_bilinear
 
 #: the forward-difference step of the depth along the ray (m per m of depth): ~0.001 px of disparity
 DEPTH_STEP = 1e-5
