@@ -171,7 +171,11 @@ SECTIONS = {
          "rectified pair, in the same run. The "
          "second table: all pairs of a set in one COLMAP model (`sfm`), its points against the surface "
          "in the reference pair's frame (so the other pairs' pose errors count) and how far each "
-         "pair's position lands from the truth.")),
+         "pair's position lands from the truth. The third: on the specimen plates (the sample's, and "
+         "1600x1200 renders at 1.2-1.5 m where `calibration_accuracy.py` rendered them), how far the "
+         "surface lies above each specimen's top (the median over the points within 3 mm of the apex "
+         "of the true surface's height minus theirs; negative: rounded off), the median over the pairs "
+         "per specimen and the worst pair.")),
     "plan_accuracy": (
         "Precision planner: predictions against renders, and its speed",
         ("The planner's length sigma (`planning.precision.length_sigma`, pixel share) at the true ends of "

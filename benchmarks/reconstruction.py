@@ -4,14 +4,18 @@
   m): the flat plate around the specimens, with the TRUE rig of the renders;
 - the calibration benchmark's textured surface sets (1600x1200, ``--work`` of
   benchmarks/calibration_accuracy.py, 1.2-2.5 m, analytic height field): with the JOINT calibration
-  of that benchmark (what a user gets) and with the true rig.
+  of that benchmark (what a user gets) and with the true rig;
+- the calibration benchmark's specimen plates (1600x1200, ``<housing>_specimens`` in ``--work``,
+  1.2-1.5 m): the plate and the tops of its cones and domes, with the true rig.
 
 Per set, for the matcher's surface alone and refined (reconstruction/refinement.py, the default):
 the points' error along the surface normal (target frame z against the known surface), median of
 the absolute error, the spread around each pair's own offset (median absolute deviation), the 95th
-percentile, points per pair, the refined sigmas' honesty (the spread of error / sigma, 1.4826 x its
-MAD: 1 is honest; SIGMA_SCALE was tuned on the sample plate, the first row), and the time of a pair
-as a ratio to a bare cv2.StereoSGBM on the same rectified pair measured in the same run. The multi-pair model (sfm.py,
+percentile, points per pair, on the specimen plates how far the surface lies above each top
+(:meth:`Specimens.top_errors`: negative where the top is rounded off), the refined sigmas' honesty
+(the spread of error / sigma, 1.4826 x its MAD: 1 is honest; SIGMA_SCALE was tuned on the sample
+plate, the first row), and the time of a pair as a ratio to a bare cv2.StereoSGBM on the same
+rectified pair measured in the same run. The multi-pair model (sfm.py,
 all pairs of a set): the same error for its points in the reference pair's frame, and how far each
 pair's position lands from the truth.
 
@@ -96,7 +100,7 @@ def evaluate(folder: Path, rig: StereoRig, target, depth_range, label: str) -> l
     maps = StereoMaps(rectification)
     rows = []
     for refine in (False, True):
-        errors, offsets, counts, ratios, standardised, rows_apart = [], [], [], [], [], []
+        errors, offsets, counts, ratios, standardised, rows_apart, tops = [], [], [], [], [], [], []
         for image in gt["images"]:
             left, right = load_grey(folder / "left" / image["name"]), load_grey(folder / "right" / image["name"])
             t0 = time.perf_counter()
@@ -108,6 +112,8 @@ def evaluate(folder: Path, rig: StereoRig, target, depth_range, label: str) -> l
             R, t = np.array(image["left_from_target"]["R"]), np.array(image["left_from_target"]["t_m"])
             rows_apart.append(float(np.median(vertical_residual_px(own, true_points(target, R, t)))))
             e, sigma = surface_error(target, (s.points - t) @ R, s.sigma_m)
+            if isinstance(target, Specimens):
+                tops.append(target.top_errors((s.points - t) @ R) * 1e3)
             errors.append(e * 1e3)
             offsets.append(float(np.median(e * 1e3)))
             counts.append(len(s.points))
@@ -122,6 +128,11 @@ def evaluate(folder: Path, rig: StereoRig, target, depth_range, label: str) -> l
                      "sigma_honesty": float(1.4826 * np.median(np.abs(z - np.median(z)))) if len(z) else None,
                      "rows_apart_px": rows_apart,
                      "time_vs_bare_sgbm": float(np.median(ratios))})
+        if tops:  # per specimen (cones, then domes): the median over the pairs that see it, and the worst
+            tops = np.array(tops)
+            rows[-1]["tops_median_mm"] = np.nanmedian(tops, axis=0).tolist()
+            rows[-1]["tops_worst_mm"] = [float(c[np.nanargmax(np.abs(c))]) if np.isfinite(c).any() else None
+                                         for c in tops.T]
     return rows
 
 
@@ -168,6 +179,11 @@ def main():
             if joint.is_file():
                 models.append(evaluate_sfm(folder, rigs[0][1], target, (1.0, 3.0),
                                            f"{housing} surface, 1600x1200, joint calibration"))
+            folder = work / f"{housing}_specimens"  # benchmarks/calibration_accuracy.py's: 10 poses, 1.2-1.5 m
+            if (folder / "ground_truth.json").is_file():
+                true_rig = StereoRig.from_dict(json.loads((folder / "ground_truth.json").read_text())["rig"])
+                results += evaluate(folder, true_rig, Specimens(), (0.5, 2.0),
+                                    f"{housing} specimen plate, 1600x1200, true rig")
     lines = ["| set | surface | pairs | points / pair | error median abs (mm) | 95 % (mm) | per-pair offsets (mm) "
              "| spread around the offset, MAD (mm) | sigma honesty | rows apart, median per pair (px) "
              "| time / bare SGBM |",
@@ -180,11 +196,22 @@ def main():
                      f"| {r['points_per_pair']:.0f} | {r['median_abs_mm']:.3f} | {r['p95_abs_mm']:.2f} | {offs} "
                      f"| {r['spread_mad_mm']:.3f} | {honesty} | {apart} | {r['time_vs_bare_sgbm']:.1f}x |")
     lines += ["", "| set (all pairs in one model) | pairs registered | points | error median abs (mm) | 95 % (mm) "
-              "| pair position error, max (mm) | COLMAP RMS (px) | time (s) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+              "| pair position error, max (mm) | COLMAP RMS (px) | time (s) |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for m in models:
         lines.append(f"| {m['set']} | {m['registered']} / {m['pairs']} | {m['points']} | {m['median_abs_mm']:.2f} "
                      f"| {m['p95_abs_mm']:.2f} | {m['pair_position_error_max_mm']:.2f} | {m['colmap_rms_px']:.3f} "
                      f"| {m['seconds']:.0f} |")
+    def mm(values):
+        return ", ".join("-" if v is None or not np.isfinite(v) else f"{v:+.2f}" for v in values)
+
+    lines += ["", "| set | surface | cone tops, median per cone (mm) | dome tops, median per dome (mm) "
+              "| worst pair, cones then domes (mm) |", "|---|---|---|---|---|"]
+    for r in results:
+        if "tops_median_mm" in r:
+            med, worst = r["tops_median_mm"], r["tops_worst_mm"]
+            lines.append(f"| {r['set']} | {'refined' if r['refined'] else 'matcher alone'} | {mm(med[:2])} "
+                         f"| {mm(med[2:])} | {mm(worst)} |")
     table = "\n".join(lines)
     md = table + "\n\nMeasured by `python benchmarks/reconstruction.py`.\n"
     publish("reconstruction", md, {"dense": results, "model": models})

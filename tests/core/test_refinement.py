@@ -16,14 +16,26 @@ from uw_stereo_addon.geometry.rig import StereoRig
 from uw_stereo_addon.imaging.imagesets import load_grey
 from uw_stereo_addon.imaging.specimens import Specimens
 from uw_stereo_addon.reconstruction.dense import reconstruct_pair
-from uw_stereo_addon.reconstruction.refinement import _lagrange_weights, refine_points, vertex_normals
+from uw_stereo_addon.reconstruction.refinement import (
+    MAX_SHIFT_PX,
+    NORMAL_RINGS,
+    _lagrange_weights,
+    bends,
+    refine_points,
+    vertex_normals,
+)
 from uw_stereo_addon.rectification.correction import rectify
 from uw_stereo_addon.rectification.images import StereoMaps
+
+#: the limit of the specimens' tops on the 800x600 samples at 0.85 m (mm; a pixel there spans about
+#: 0.9 mm; measured 0.17-0.74 mm, against 1.8-1.9 mm low for the cones with plane patches alone)
+TOPS_MM = 0.9
 
 
 def plate_errors(sample: str, rig: StereoRig | None = None, refine: bool = True) -> list:
     """Per pair of the sample's specimen set: (the surface points' height above the true plate (m),
-    away from the specimens; their sigmas (m)), reconstructed with ``rig`` (default: the renders')."""
+    away from the specimens; their sigmas (m); how far the surface lies above each specimen's top
+    (m, :meth:`Specimens.top_errors`)), reconstructed with ``rig`` (default: the renders')."""
     folder = REPO / "sample_projects" / sample / "specimens"
     gt = json.loads((folder / "ground_truth.json").read_text())
     rig = rig or StereoRig.from_dict(gt["rig"])
@@ -40,7 +52,7 @@ def plate_errors(sample: str, rig: StereoRig | None = None, refine: bool = True)
         free = np.all([np.hypot(X[:, 0] - x, X[:, 1] - y) > r + 0.01 for x, y, _, r in plate.cones + plate.domes],
                       axis=0)
         on = free & (X[:, 0] > 0.01) & (X[:, 0] < w - 0.01) & (X[:, 1] > 0.01) & (X[:, 1] < h - 0.01)
-        out.append((X[on, 2], s.sigma_m[on]))
+        out.append((X[on, 2], s.sigma_m[on], plate.top_errors(X)))
     return out
 
 
@@ -58,7 +70,7 @@ def dome():
 def test_every_pair_on_the_plate_to_a_tenth_of_a_millimetre(which, request):
     """Measured: flat ports 0.07-0.08 mm median, offsets -0.025 to +0.005 mm, 95 % within 0.28 mm
     (unrefined: 0.40-0.74 mm median, offsets -0.74 to +0.45 mm); domes 0.06-0.08 mm."""
-    for z, sigma in request.getfixturevalue(which):
+    for z, sigma, _ in request.getfixturevalue(which):
         assert len(z) > 5000 and np.isfinite(sigma).mean() > 0.97  # (almost) every point refined
         assert np.median(np.abs(z)) < 0.12e-3
         assert abs(np.median(z)) < 0.05e-3  # no per-pair offset
@@ -68,14 +80,14 @@ def test_every_pair_on_the_plate_to_a_tenth_of_a_millimetre(which, request):
 def test_the_matcher_alone_fails_those_limits():
     """The same check on the unrefined surfaces (SGBM's pixel-locking): it must fail."""
     pairs = plate_errors("flat_port_pair", refine=False)
-    assert max(abs(np.median(z)) for z, _ in pairs) > 0.3e-3
-    assert all(np.isnan(sigma).all() for _, sigma in pairs)
+    assert max(abs(np.median(z)) for z, _, _ in pairs) > 0.3e-3
+    assert all(np.isnan(sigma).all() for _, sigma, _ in pairs)
 
 
 def test_sigmas_are_honest_on_a_set_they_were_not_tuned_on(dome):
     """SIGMA_SCALE was set on the flat sample's plate; on the dome sample the standardised errors
     (error over sigma) spread as a unit normal does: 0.8-1.25 (robust: 1.4826 x their MAD)."""
-    z = np.concatenate([e[np.isfinite(s)] / s[np.isfinite(s)] for e, s in dome])
+    z = np.concatenate([e[np.isfinite(s)] / s[np.isfinite(s)] for e, s, _ in dome])
     spread = 1.4826 * np.median(np.abs(z - np.median(z)))
     assert 0.8 < spread < 1.25, spread
 
@@ -91,7 +103,7 @@ def test_a_housing_modelled_wrong_fails_those_limits(wrong):
     rig = truth.with_housings(lambda port: dataclasses.replace(
         port, **{k: getattr(port, k) + v for k, v in wrong.items()}))
     pairs = plate_errors("flat_port_pair", rig)
-    assert any(abs(np.median(z)) >= 0.05e-3 or np.median(np.abs(z)) >= 0.12e-3 for z, _ in pairs)
+    assert any(abs(np.median(z)) >= 0.05e-3 or np.median(np.abs(z)) >= 0.12e-3 for z, _, _ in pairs)
 
 
 def test_the_biquadratic_patch_follows_the_exact_projection():
@@ -136,3 +148,48 @@ def test_refining_a_perfect_start_stays_put_and_nothing_is_refused(flat):
     assert empty.points.shape == (0, 3) and empty.valid.shape == (0,)
     normals = vertex_normals(np.array([[0, 0, 1.0], [1, 0, 1], [0, 1, 1]]), np.array([[0, 1, 2]]))
     assert np.allclose(normals, [0, 0, -1])  # towards the camera
+
+
+def test_specimen_tops_are_not_rounded_off(flat, dome):
+    """Where the surface bends within a patch (:func:`bends`), the surface-following passes bring
+    the cones' and domes' tops to what both images show: the median over the pairs, per specimen,
+    within TOPS_MM of the true top on both samples (the acceptance's 0.5 mm is met on the 1600x1200
+    specimen plates: benchmarks/reconstruction.py)."""
+    tops = np.array([t for pairs in (flat, dome) for _, _, t in pairs])  # (pairs, specimens) m
+    assert np.all(np.abs(np.nanmedian(tops, axis=0)) < TOPS_MM * 1e-3), tops * 1e3
+
+
+def test_plane_patches_alone_round_the_cones_off():
+    """The same tops with the plane patches only (no surface-following passes): the cones' are
+    more than 1 mm low, so the check above can fail."""
+    folder = REPO / "sample_projects" / "flat_port_pair" / "specimens"
+    gt = json.loads((folder / "ground_truth.json").read_text())
+    rig = StereoRig.from_dict(gt["rig"])
+    rectification = rectify(rig, (0.6, 1.2))
+    maps = StereoMaps(rectification)
+    tops = []
+    for image in gt["images"]:
+        left, right = load_grey(folder / "left" / image["name"]), load_grey(folder / "right" / image["name"])
+        s = reconstruct_pair(rectification, maps, left, right, refine=False)
+        fit = refine_points(rig, left, right, s.pixels_left, s.points,
+                            vertex_normals(s.points, s.faces, rings=NORMAL_RINGS))
+        X = np.where((fit.valid & (fit.shift_px <= MAX_SHIFT_PX))[:, None], fit.points, s.points)
+        R, t = np.array(image["left_from_target"]["R"]), np.array(image["left_from_target"]["t_m"])
+        tops.append(Specimens().top_errors((X - t) @ R))
+    assert np.all(np.nanmedian(tops, axis=0)[:2] < -1e-3)
+
+
+def test_bends_finds_a_cone_apex_and_no_plane():
+    """On a grid of points: a tilted plane bends nowhere, whatever the normals; a cone of slope 0.8
+    bends around its apex (within 5.5 nodes: its sides curve too), not beyond."""
+    rows, cols = np.mgrid[0:21, 0:21]
+    grid = (rows * 21 + cols).astype(np.int64)
+    x, y = (cols.ravel() - 10) * 1e-3, (rows.ravel() - 10) * 1e-3  # 1 mm nodes
+    sigma = np.full(x.size, 0.1e-3)
+    plane = np.stack([x, y, 1.0 + 0.3 * x - 0.2 * y], -1)
+    tilted = np.tile(np.array([0.2, 0.1, -1.0]) / np.linalg.norm([0.2, 0.1, -1.0]), (x.size, 1))
+    assert not bends(grid, plane, tilted, sigma).any()
+    cone = np.stack([x, y, 1.0 + 0.8 * np.hypot(x, y)], -1)
+    bent = bends(grid, cone, np.tile([0.0, 0.0, -1.0], (x.size, 1)), sigma)
+    r = np.hypot(x, y)
+    assert bent[r < 5e-3].all() and not bent[(r > 5.5e-3) & (np.maximum(abs(x), abs(y)) < 8e-3)].any()

@@ -84,6 +84,9 @@ def test_specimen_heights_and_surface_geometry():
     apex, base = plate.points[:5], plate.points[5:]
     np.testing.assert_allclose(base[:, 2] - apex[:, 2], plate.heights_m)
     assert plate.mesh().vertices[:, 2].min() == pytest.approx(-0.040)
+    v = plate.mesh().vertices  # what Cycles renders: the height function is its surface (bases sit 0.1 mm in)
+    np.testing.assert_allclose(v[:, 2], plate.height(v[:, 0], v[:, 1]), atol=1.01e-4)
+    np.testing.assert_allclose(plate.height(apex[:, 0], apex[:, 1]), apex[:, 2])
     surface = Surface(size_m=0.4)
     v = surface.mesh().vertices
     np.testing.assert_allclose(v[:, 2], surface.height(v[:, 0], v[:, 1]))

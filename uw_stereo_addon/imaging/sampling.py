@@ -15,10 +15,14 @@ def sample_bilinear(image: np.ndarray, px: np.ndarray) -> np.ndarray:
     photometric fits' finite differences and lock the dense refinement's fits to that grid)."""
     h, w = image.shape
     x, y = px[:, 0], px[:, 1]
-    inside = np.isfinite(x) & np.isfinite(y) & (x >= 0) & (y >= 0) & (x <= w - 1) & (y <= h - 1)
-    x0 = np.clip(np.floor(np.where(inside, x, 0)), 0, w - 2).astype(int)
-    y0 = np.clip(np.floor(np.where(inside, y, 0)), 0, h - 2).astype(int)
-    fx, fy = np.where(inside, x, 0) - x0, np.where(inside, y, 0) - y0
-    v = ((image[y0, x0] * (1 - fx) + image[y0, x0 + 1] * fx) * (1 - fy)
-         + (image[y0 + 1, x0] * (1 - fx) + image[y0 + 1, x0 + 1] * fx) * fy)
-    return np.where(inside, v, np.nan)
+    with np.errstate(invalid="ignore"):  # NaN positions compare False: outside
+        inside = (x >= 0) & (y >= 0) & (x <= w - 1) & (y <= h - 1)
+    x, y = np.where(inside, x, 0.0), np.where(inside, y, 0.0)
+    x0, y0 = np.minimum(x.astype(np.intp), w - 2), np.minimum(y.astype(np.intp), h - 2)  # floors: x, y >= 0
+    dtype = np.result_type(image.dtype, np.float32)  # float32 images give float32 intensities (1e-5 grey levels)
+    fx, fy = (x - x0).astype(dtype), (y - y0).astype(dtype)
+    flat = image.ravel()
+    i = y0 * w + x0
+    top = flat.take(i) + (flat.take(i + 1) - flat.take(i)) * fx
+    bottom = flat.take(i + w) + (flat.take(i + w + 1) - flat.take(i + w)) * fx
+    return np.where(inside, top + (bottom - top) * fy, np.nan)

@@ -41,6 +41,30 @@ class Specimens:
     def outline(self) -> np.ndarray:
         return corners(0.0, 0.0, *self.plate_m)
 
+    def height(self, x, y) -> np.ndarray:
+        """z (m, negative = towards the camera) of the plate's surface at target-frame x, y (m): the
+        highest specimen there (cones linear to their apex, domes spherical caps), else the plate (0)."""
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        top = np.zeros(np.broadcast(x, y).shape)
+        for cx, cy, hgt, radius in self.cones:
+            top = np.maximum(top, hgt * (1.0 - np.hypot(x - cx, y - cy) / radius))
+        for cx, cy, hgt, radius in self.domes:
+            sphere = (radius**2 + hgt**2) / (2 * hgt)
+            inside = np.maximum(sphere**2 - (x - cx) ** 2 - (y - cy) ** 2, 0.0)
+            top = np.maximum(top, np.sqrt(inside) - (sphere - hgt))
+        return -top
+
+    def top_errors(self, points: np.ndarray, radius_m: float = 0.003) -> np.ndarray:
+        """How far a reconstructed surface lies above each specimen's top: (K,) m, cones then domes,
+        the median over ``points`` (N, 3) m (target frame) within ``radius_m`` of the apex (seen
+        from above) of the true surface's z minus theirs (negative: the top is rounded off; NaN
+        where no point is that near)."""
+        errors = []
+        for x, y, _, _ in list(self.cones) + list(self.domes):
+            near = points[np.hypot(points[:, 0] - x, points[:, 1] - y) < radius_m]
+            errors.append(np.median(self.height(near[:, 0], near[:, 1]) - near[:, 2]) if len(near) else np.nan)
+        return np.array(errors)
+
     def base_ring(self, index: int, margin_m: float = 0.020, count: int = 8) -> np.ndarray:
         """Plate points (M <= count, 3) m around specimen ``index`` (cones, then domes), ``margin_m``
         beyond its base: where a user clicks its base plane. Points on another specimen (within 5
@@ -85,7 +109,6 @@ class Specimens:
         return {"type": "specimens", "spec": self.spec, "plate_m": list(self.plate_m),
                 "cones": [list(c) for c in self.cones], "domes": [list(d) for d in self.domes],
                 "fields": "cones/domes: x_m, y_m, height_m, base_radius_m"}
-
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -21,7 +21,7 @@ from .triangulation import triangulate
 
 #: the largest SGBM block accepted (px): beyond it the block spans whole objects
 MAX_BLOCK_PX = 31
-#: the point spacing (rectified px) of the first pass of a range-adaptive reconstruction
+#: the point spacing (full-size rectified px) of the first, half-size pass of a range-adaptive reconstruction
 ROUGH_STEP_PX = 8
 
 
@@ -34,7 +34,8 @@ class DenseSurface:
     """``points`` (N, 3) m (left camera frame), ``faces`` (F, 3) vertex indices, ``grey`` (N,) uint8
     (the left image), ``pixels_left`` (N, 2) ORIGINAL pixels, ``gap_m`` (N,) rays' closest
     approach of the SGBM match, ``disparities`` (min, max) px searched, ``sigma_m`` (N,) each
-    point's 1-sigma along the surface normal from the image noise (NaN where it was not refined)."""
+    point's 1-sigma along the surface normal from the image noise (NaN where it was not refined),
+    ``grid`` (rows, columns) the index of the point at every ``step_px``-th rectified pixel (-1: none)."""
 
     points: np.ndarray
     faces: np.ndarray
@@ -43,6 +44,7 @@ class DenseSurface:
     gap_m: np.ndarray
     disparities: tuple
     sigma_m: np.ndarray
+    grid: np.ndarray
 
     @property
     def refined(self) -> np.ndarray:
@@ -99,6 +101,54 @@ def grid_faces(index: np.ndarray, depth: np.ndarray, max_jump: float) -> np.ndar
     return np.concatenate(tris).astype(np.int64)
 
 
+def _disparities(left: np.ndarray, right: np.ndarray, lo: int, num: int, block_px: int) -> np.ndarray:
+    """SGBM's disparities (px, float32; below ``lo`` where none) of rectified grey images, searched
+    over ``lo`` .. ``lo + num`` (``num`` a multiple of 16), with a ``block_px`` block."""
+    import cv2
+
+    sgbm = cv2.StereoSGBM_create(minDisparity=lo, numDisparities=num, blockSize=block_px, P1=8 * block_px**2,
+                                 P2=32 * block_px**2, disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100,
+                                 speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    # SGBM leaves the first lo + num columns unmatched: pad both images on the left (the padding
+    # matches nothing) and crop the disparities back. Columns left of ``lo`` cannot match (their
+    # match would lie left of the right image), so num columns of padding are enough
+    pad = max(num + min(lo, 0), 0)
+    padded = [cv2.copyMakeBorder(img, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0) for img in (left, right)]
+    return (sgbm.compute(*padded).astype(np.float32) / 16.0)[:, pad:]
+
+
+def rough_range(rectification: Rectification, maps, left_image: np.ndarray, right_image: np.ndarray, *,
+                block_px: int = 5, margin: float = 0.05) -> tuple[float, float] | None:
+    """A pair's own distance range (near, far) m, quickly: SGBM on the rectified pair at half
+    resolution, every ROUGH_STEP_PX-th pixel triangulated exactly; the 1st to 99th percentile of
+    the points' z widened by ``margin`` (a fraction) and kept within the rectification's range
+    (all of it where the surface lies outside). None where nothing matched."""
+    import cv2
+
+    left, right = (cv2.pyrDown(maps.remap(side, _grey(image)))
+                   for side, image in (("left", left_image), ("right", right_image)))
+    lo, num = disparity_search(rectification)
+    half_lo = lo // 2
+    disparity = 2 * _disparities(left, right, half_lo, int(np.ceil((num / 2 + 1) / 16)) * 16, block_px)
+    step = ROUGH_STEP_PX // 2
+    ys, xs = np.mgrid[0:disparity.shape[0]:step, 0:disparity.shape[1]:step]
+    d = disparity[ys, xs].ravel()
+    ok = d >= 2 * half_lo
+    rect_left = np.stack([2.0 * xs.ravel()[ok], 2.0 * ys.ravel()[ok]], -1)  # full size (pyrDown: pixel i is 2i)
+    rect_right = rect_left - np.stack([d[ok], np.zeros(ok.sum())], -1)
+    tri = triangulate(rectification.rig, rectification.left.to_original(rect_left),
+                      rectification.right.to_original(rect_right))
+    near, far = rectification.depth_range_m
+    z = tri.points[:, 2][tri.valid]
+    with np.errstate(invalid="ignore"):
+        z = z[(z > 0.8 * near) & (z < 1.25 * far)]
+    if len(z) < 10:
+        return None
+    lo_z, hi_z = np.percentile(z, [1, 99])
+    own = max(near, (1 - margin) * lo_z), min(far, (1 + margin) * hi_z)
+    return (float(own[0]), float(own[1])) if own[0] < own[1] else (float(near), float(far))
+
+
 def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray, right_image: np.ndarray, *,
                      step_px: int = 2, block_px: int = 5, max_gap_m: float = 0.002, max_jump: float = 0.05,
                      min_contrast: float = 3.0, refine: bool = True) -> DenseSurface:
@@ -112,8 +162,6 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     neighbouring depths differ by less than this fraction; ``refine``: refine every point in the
     original images (:func:`.refinement.refine_surface`; about 0.1-0.2 mm median error at 1-2.5 m
     on the renders, against about 1 mm without, at several times the time)."""
-    import cv2
-
     if step_px < 1 or block_px < 1 or block_px % 2 == 0:
         raise ReconstructionError(f"step must be >= 1 px and the block an odd number of px, got {step_px}, {block_px}")
     w, h = rectification.left.image_size
@@ -123,14 +171,7 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
                                   f"at most {min(w, h) // 8} px for these {w}x{h} px rectified images")
     left, right = maps.remap("left", _grey(left_image)), maps.remap("right", _grey(right_image))
     lo, num = disparity_search(rectification)
-    sgbm = cv2.StereoSGBM_create(minDisparity=lo, numDisparities=num, blockSize=block_px, P1=8 * block_px**2,
-                                 P2=32 * block_px**2, disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100,
-                                 speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
-    # SGBM leaves the first minDisparity + numDisparities columns unmatched: pad both images on the
-    # left by that much (the padding matches nothing) and crop the disparities back
-    pad = max(lo + num, 0)
-    padded = [cv2.copyMakeBorder(img, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0) for img in (left, right)]
-    disparity = (sgbm.compute(*padded).astype(np.float32) / 16.0)[:, pad:]
+    disparity = _disparities(left, right, lo, num, block_px)
     # where the rectified left image shows the original one (black borders are not the scene)
     inside = maps.remap("left", np.full(left_image.shape[:2], 255, np.uint8)) == 255
     h, w = disparity.shape
@@ -161,23 +202,15 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
                                   "check the calibration")
     index = np.full(ys.size, -1, np.int64)
     index[sel] = np.arange(len(sel))
+    index = index.reshape(ys.shape)
     depth = np.full(ys.size, np.nan)
     depth[sel] = X[:, 2]
-    faces = grid_faces(index.reshape(ys.shape), depth.reshape(ys.shape), max_jump)
+    faces = grid_faces(index, depth.reshape(ys.shape), max_jump)
     grey = left[ys.ravel()[sel], xs.ravel()[sel]]
     sigma = np.full(len(X), np.nan)
     if refine:
-        X, sigma = refine_surface(rectification.rig, _grey(left_image), _grey(right_image), ql, X, faces)
-    return DenseSurface(X, faces, grey, ql, gap, (lo, lo + num), sigma)
-
-
-def pair_range(surface: DenseSurface, depth_range_m, margin: float = 0.05) -> tuple[float, float]:
-    """The distance range (near, far) m of one pair's own surface: its points' 1st to 99th
-    percentile of z, widened by ``margin`` (a fraction) and kept within ``depth_range_m`` (all of
-    it where the surface lies outside)."""
-    lo, hi = np.percentile(surface.points[:, 2], [1, 99])
-    near, far = max(depth_range_m[0], (1 - margin) * lo), min(depth_range_m[1], (1 + margin) * hi)
-    return (float(near), float(far)) if near < far else tuple(depth_range_m)
+        X, sigma = refine_surface(rectification.rig, _grey(left_image), _grey(right_image), ql, X, faces, index)
+    return DenseSurface(X, faces, grey, ql, gap, (lo, lo + num), sigma, index)
 
 
 def vertical_residual_px(rectification: Rectification, points: np.ndarray) -> np.ndarray:
@@ -192,14 +225,14 @@ def vertical_residual_px(rectification: Rectification, points: np.ndarray) -> np
 
 def reconstruct_adaptive(rig, left_image: np.ndarray, right_image: np.ndarray, depth_range_m, *,
                          first: tuple | None = None, **settings) -> tuple[DenseSurface, Rectification]:
-    """Range-adaptive :func:`reconstruct_pair`: a first, unrefined pass with the rectification for
+    """Range-adaptive :func:`reconstruct_pair`: a quick first pass with the rectification for
     ``depth_range_m`` (``first``: its (Rectification, StereoMaps), when already made for a set)
-    finds the pair's own distance range (:func:`pair_range`); the pair is rectified again for that
+    finds the pair's own distance range (:func:`rough_range`); the pair is rectified again for that
     range, where the virtual pinholes are exact to the pair's own depth spread (thick far ports:
     0.002-0.02 px median vertical residual per pair, against 0.08-0.17 px for 1-3 m), and
     reconstructed (``settings`` as :func:`reconstruct_pair` takes them). The pair's range is its
-    1st-99th percentile of depth +-5 % (:func:`pair_range`): surface beyond it, in the tails, is
-    matched only within SGBM's margin. Returns (surface, the pair's rectification)."""
+    1st-99th percentile of depth +-5 %: surface beyond it, in the tails, is matched only within
+    SGBM's margin. Returns (surface, the pair's rectification)."""
     from ..rectification.correction import rectify
     from ..rectification.images import StereoMaps
 
@@ -207,14 +240,10 @@ def reconstruct_adaptive(rig, left_image: np.ndarray, right_image: np.ndarray, d
         whole = rectify(rig, depth_range_m)
         first = (whole, StereoMaps(whole))
     rectification, maps = first
-    # the range needs few points: every ROUGH_STEP_PX-th, unrefined
-    rough_step = max(settings.get("step_px", 2), ROUGH_STEP_PX)
-    try:
-        rough = reconstruct_pair(rectification, maps, left_image, right_image,
-                                 **dict(settings, refine=False, step_px=rough_step))
-    except ReconstructionError:  # too few points that sparsely: the whole range, as given
+    own = rough_range(rectification, maps, left_image, right_image, block_px=settings.get("block_px", 5))
+    if own is None:  # too few points at half size: the whole range, as given
         return reconstruct_pair(rectification, maps, left_image, right_image, **settings), rectification
-    own = rectify(rig, pair_range(rough, rectification.depth_range_m))
+    own = rectify(rig, own)
     return reconstruct_pair(own, StereoMaps(own), left_image, right_image, **settings), own
 
 
