@@ -205,6 +205,14 @@ def test_a_reconstruct_step_out_of_range(case, data, tmp_path, step, names):
          names=names, out=tmp_path / "o.ply")
 
 
+@pytest.mark.parametrize("extra", [("--max-error-mm", "0"), ("--max-error-mm", "-1"), ("--max-error-mm", "nan"),
+                                   ("--max-error-mm", "1", "--watertight")])
+def test_a_bad_decimation_error(case, data, tmp_path, extra):
+    case("reconstruct", "--rig", data / "rig.json", "--left", SAMPLE / "bar/left/0000.png", "--right",
+         SAMPLE / "bar/right/0000.png", "--range", "0.5", "3", *extra, "--out", tmp_path / "o.ply",
+         names=["--max-error-mm"], out=tmp_path / "o.ply")
+
+
 @pytest.mark.parametrize("block", ["0", "4", "-5"])
 def test_a_bad_block_size(case, data, tmp_path, block):
     case("reconstruct", "--rig", data / "rig.json", "--left", SAMPLE / "bar/left/0000.png", "--right",

@@ -11,9 +11,14 @@ from . import options
 def cmd_reconstruct(args) -> int:
     import numpy as np
 
+    from ..errors import UWStereoError
     from ..geometry.rig import StereoRig
     from ..reconstruction.dense import reconstruct_files, vertical_residual_px, write_surface
 
+    if args.watertight and args.max_error_mm is not None:
+        raise UWStereoError("--watertight and --max-error-mm: choose one (the Poisson mesh has its own resolution)")
+    if args.max_error_mm is not None and not args.max_error_mm > 0:
+        raise UWStereoError(f"--max-error-mm: expected a positive distance, got {args.max_error_mm:g}")
     rig = StereoRig.load_json(args.rig)
     surface, rectification = reconstruct_files(rig, args.left, args.right, args.range, step_px=args.step,
                                                block_px=args.block, max_gap_m=args.max_gap_mm * 1e-3,
@@ -25,6 +30,17 @@ def cmd_reconstruct(args) -> int:
         points, faces, grey = watertight(surface)
         write_ply(args.out, points, grey, faces, overwrite=args.overwrite)
         print(f"watertight (Poisson) mesh: {len(points)} vertices, {len(faces)} triangles")
+    elif args.max_error_mm is not None:
+        from ..io.ply import write_ply
+        from ..reconstruction.decimation import decimate_within
+
+        light = decimate_within(surface.points, surface.faces, args.max_error_mm * 1e-3)
+        sigma = light.mean_of(surface.sigma_m) if surface.refined.any() else None  # the mean of each vertex's own
+        write_ply(args.out, light.points, np.round(light.mean_of(surface.grey)).astype(np.uint8), light.faces,
+                  sigma=sigma, overwrite=args.overwrite)
+        print(f"decimated to {len(light.points)} vertices and {len(light.faces)} triangles (cubes of "
+              f"{light.cell_m * 1e3:.2f} mm): every point of the surface within {light.max_off_surface_m * 1e3:.2f} "
+              f"mm of the lighter surface ({light.max_error_m * 1e3:.2f} mm of the vertex that replaced it)")
     else:
         write_surface(args.out, surface, overwrite=args.overwrite)
     z = surface.points[:, 2]
@@ -75,6 +91,9 @@ def add_reconstruct(sub) -> None:
     matching.add_argument("--no-refine", action="store_true",
                           help="keep the matcher's points (faster; by default each point is refined in the original "
                                "images through the exact projection: about 5x more accurate)")
+    matching.add_argument("--max-error-mm", type=float, default=None, metavar="MM",
+                          help="write a lighter mesh: vertices merged (vertex clustering) as far as no point of the "
+                               "surface lies farther than MM off the lighter surface; the error made is printed")
     matching.add_argument("--watertight", action="store_true",
                           help="write a watertight mesh instead (screened Poisson over the points and their normals: "
                                "holes filled where the surface continues; no per-vertex sigma)")
