@@ -193,3 +193,4 @@ def test_bends_finds_a_cone_apex_and_no_plane():
     bent = bends(grid, cone, np.tile([0.0, 0.0, -1.0], (x.size, 1)), sigma)
     r = np.hypot(x, y)
     assert bent[r < 5e-3].all() and not bent[(r > 5.5e-3) & (np.maximum(abs(x), abs(y)) < 8e-3)].any()
+    assert not bends(grid, cone, np.tile([0.0, 0.0, -1.0], (x.size, 1)), np.full(x.size, np.nan)).any()  # no sigma

@@ -231,6 +231,8 @@ def bends(grid: np.ndarray, points: np.ndarray, normals: np.ndarray, sigma: np.n
     mean_inner = inner[at & complete, :3] / 9
     mean_outer = (whole[at & complete, :3] - inner[at & complete, :3]) / 16
     difference[index] = np.einsum("ni,ni->n", mean_inner - mean_outer, normals[index])
+    if not np.isfinite(sigma).any():  # nothing refined: no noise level to compare with
+        return np.zeros(len(points), bool)
     with np.errstate(invalid="ignore"):
         return np.abs(difference) > BEND_SIGMAS * np.nanmedian(sigma)
 
