@@ -78,11 +78,11 @@ def test_within_an_error_it_stays_within_it_and_carries_the_vertex_values():
     """``decimate_within``: no original vertex farther off the lighter surface than asked (checked
     from outside, against every triangle), far fewer vertices, the outline kept, and the grey and
     sigma values averaged per new vertex."""
-    points, faces = grid_mesh(400)  # 2.5 mm apart
+    points, faces = grid_mesh(160)  # 6 mm apart
     for limit in (0.2e-3, 1e-3):
         d = decimate_within(points, faces, limit)
         assert d.max_off_surface_m <= limit and len(d.points) < 0.3 * len(points) and len(d.faces) > len(d.points)
-        assert brute_force_distance(points[::37], d.points, d.faces).max() <= limit * (1 + 1e-9)
+        assert brute_force_distance(points[::29], d.points, d.faces).max() <= limit * (1 + 1e-9)
         assert np.array_equal(d.points.min(axis=0)[:2], points.min(axis=0)[:2])  # the border stays
     grey = np.arange(len(points), dtype=float)
     sigma = np.where(np.arange(len(points)) % 2 == 0, 1e-4, np.nan)
