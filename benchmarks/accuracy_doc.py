@@ -51,9 +51,11 @@ SECTIONS = {
         "Multi-pair models: COLMAP's poses and the exact adjustment",
         ("Each example housing's textured surface rendered by Cycles at 800x600 in 8 poses at 1.2-2.5 m, "
          "the multi-pair model (`sfm`) made with the renders' true rig: COLMAP on the rectified views, then "
-         "the exact adjustment of all poses and points against the original pixels through the housings. "
-         "Each pair's pose against the renders' truth (relative to the reference pair), its 1-sigma from the "
-         "adjustment, and the points against the known surface.")),
+         "the exact adjustment of all poses and points against the original pixels through the housings, on "
+         "COLMAP's keypoints and again on the pixels refined photometrically (tracks.py). Each pair's pose "
+         "against the renders' truth (relative to the reference pair: the translation of left_from_reference, "
+         "the camera centre, and the camera centre after the best rigid fit of all centres to the true ones), "
+         "its 1-sigma from the adjustment, and the points against the known surface.")),
     "survey_throughput": (
         "Surveys on Dask: throughput",
         ("A survey of the sample's 10 rendered 800x600 pairs linked under new names (the same work per pair "

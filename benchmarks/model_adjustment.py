@@ -45,26 +45,42 @@ def scene(work: Path, housing: str) -> Path:
     return folder
 
 
-def evaluate(folder: Path, adjust_poses: bool) -> dict:
+def aligned_errors(model_centres: np.ndarray, true_centres: np.ndarray) -> np.ndarray:
+    """Each camera centre's distance (m) from the truth after the rigid motion (no scale) that fits
+    the model's centres best to the true ones (Kabsch): the errors free of the reference pair's own."""
+    mc, mt = model_centres.mean(axis=0), true_centres.mean(axis=0)
+    U, _, Vt = np.linalg.svd((true_centres - mt).T @ (model_centres - mc))
+    R = U @ np.diag([1, 1, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    return np.linalg.norm((model_centres - mc) @ R.T + mt - true_centres, axis=1)
+
+
+def evaluate(folder: Path, adjust_poses: bool, refine_pixels: bool) -> dict:
     gt = json.loads((folder / "ground_truth.json").read_text())
     rig = StereoRig.from_dict(gt["rig"])
     truth = {Path(i["name"]).stem: (np.array(i["left_from_target"]["R"]), np.array(i["left_from_target"]["t_m"]))
              for i in gt["images"]}
-    model = reconstruct_set(rig, read_stereo_set(folder), (1.0, 3.0), adjust_poses=adjust_poses)
+    model = reconstruct_set(rig, read_stereo_set(folder), (1.0, 3.0), adjust_poses=adjust_poses,
+                            refine_pixels=refine_pixels)
     R, t = truth[model.reference]
-    position, angle, sigma = [], [], []
+    position, centre, angle, sigma, centres, true_centres = [], [], [], [], [], []
     for stem, M in sorted(model.left_from_reference.items()):
-        if stem == model.reference:
-            continue
         Ro, to = truth[stem]
         R_true, t_true = Ro @ R.T, to - Ro @ R.T @ t
+        centres.append(-M[:3, :3].T @ M[:3, 3])
+        true_centres.append(-R_true.T @ t_true)
+        if stem == model.reference:
+            continue
         position.append(float(np.linalg.norm(M[:3, 3] - t_true) * 1e3))
+        centre.append(float(np.linalg.norm(centres[-1] - true_centres[-1]) * 1e3))
         angle.append(float(np.degrees(np.arccos(np.clip((np.trace(M[:3, :3] @ R_true.T) - 1) / 2, -1, 1)))))
         if model.pose_sigma:
             sigma.append(float(np.linalg.norm(model.pose_sigma[stem][3:]) * 1e3))
+    aligned = aligned_errors(np.array(centres), np.array(true_centres)) * 1e3
     e = surface_error(Surface(size_m=0.5), (model.points - t) @ R) * 1e3
-    return {"adjusted": adjust_poses, "registered": len(model.left_from_reference), "points": len(model.points),
-            "position_mm": position, "angle_deg": angle, "sigma_mm": sigma, "surface_median_mm": float(np.median(np.abs(e))),
+    return {"adjusted": adjust_poses, "refined": refine_pixels and adjust_poses,
+            "registered": len(model.left_from_reference), "points": len(model.points),
+            "position_mm": position, "centre_mm": centre, "aligned_centre_mm": aligned.tolist(), "angle_deg": angle,
+            "sigma_mm": sigma, "surface_median_mm": float(np.median(np.abs(e))),
             "surface_p95_mm": float(np.percentile(np.abs(e), 95)), "rms_px": model.adjusted_rms_px}
 
 
@@ -74,16 +90,22 @@ def main() -> None:
     args = ap.parse_args()
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
-    rows = {h: [evaluate(scene(work, h), a) for a in (False, True)] for h in ("thin_close", "thick_far")}
-    lines = ["| housing | poses | pairs | pair position error, median / max (mm) | angle, max (deg) | "
-             "1-sigma of a position, median (mm) | surface error median / 95 % (mm) |",
-             "|---|---|---:|---:|---:|---:|---:|"]
+    variants = ((False, False), (True, False), (True, True))
+    rows = {h: [evaluate(scene(work, h), *v) for v in variants] for h in ("thin_close", "thick_far")}
+    names = {(False, False): "COLMAP (rectified views)", (True, False): "exact adjustment, COLMAP's keypoints",
+             (True, True): "exact adjustment, refined pixels"}
+    lines = ["| housing | poses | pairs | translation error, median / max (mm) | camera centre, max (mm) | "
+             "camera centre after a rigid fit, max (mm) | angle, max (deg) | 1-sigma of a position, median (mm) | "
+             "RMS (px) | surface error median / 95 % (mm) |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for housing, results in rows.items():
         for r in results:
             sig = f"{np.median(r['sigma_mm']):.2f}" if r["sigma_mm"] else "-"
-            lines.append(f"| {housing} | {'exact adjustment' if r['adjusted'] else 'COLMAP (rectified views)'} | "
-                         f"{r['registered']} | {np.median(r['position_mm']):.2f} / {max(r['position_mm']):.2f} | "
-                         f"{max(r['angle_deg']):.3f} | {sig} | {r['surface_median_mm']:.2f} / {r['surface_p95_mm']:.2f} |")
+            rms = f"{r['rms_px']:.3f}" if np.isfinite(r["rms_px"]) else "-"
+            lines.append(f"| {housing} | {names[(r['adjusted'], r['refined'])]} | {r['registered']} | "
+                         f"{np.median(r['position_mm']):.2f} / {max(r['position_mm']):.2f} | {max(r['centre_mm']):.2f} | "
+                         f"{max(r['aligned_centre_mm']):.2f} | {max(r['angle_deg']):.3f} | {sig} | {rms} | "
+                         f"{r['surface_median_mm']:.2f} / {r['surface_p95_mm']:.2f} |")
     text = "\n".join(lines)
     md = text + f"\n\nMeasured by `python benchmarks/model_adjustment.py --work {args.work}` (renders cached there).\n"
     publish("model_adjustment", md, rows)

@@ -84,10 +84,11 @@ def test_no_faces_across_depth_jumps():
 @pytest.mark.parametrize("sample", ["flat_port_pair", "dome_port_pair"])
 def test_the_sets_pairs_in_one_model(sample):
     """COLMAP on the rectified sample pairs with the rig known, then the exact adjustment of all
-    poses and points in the original pixels: every pair registered, the points on the plate to
-    0.15 mm median, 0.6 mm at 90 % (flat ports, COLMAP's poses alone: 0.23 and 0.92 mm, so this
-    fails without the adjustment), every pair's pose within 1 mm and 0.05 deg of the renders' truth;
-    the same through the decentred domes."""
+    poses and points in the original pixels, again after the pixels' photometric refinement: every
+    pair registered, the points on the plate to 0.06 mm median, 0.2 mm at 90 % (measured 0.02-0.04
+    and 0.08-0.11; with COLMAP's keypoints 0.10-0.12 and 0.36-0.50, with COLMAP's poses alone 0.23
+    and 0.92, so this fails without either), every pair's pose within 0.3 mm and 0.02 deg of the
+    renders' truth (keypoints: up to 0.37 mm and 0.029 deg); the same through the decentred domes."""
     from uw_stereo_addon.imaging.imagesets import read_stereo_set
     from uw_stereo_addon.reconstruction.sfm import SfmError, reconstruct_set
 
@@ -102,17 +103,17 @@ def test_the_sets_pairs_in_one_model(sample):
     X = (model.points - t) @ R
     plate = Specimens()
     free = np.all([np.hypot(X[:, 0] - x, X[:, 1] - y) > r + 0.01 for x, y, _, r in plate.cones + plate.domes], axis=0)
-    z = np.abs(X[free, 2])  # COLMAP's poses alone: median 0.23 mm, 90 % 0.92 mm (measured)
-    assert np.median(z) < 0.15e-3 and np.percentile(z, 90) < 0.6e-3
+    z = np.abs(X[free, 2])
+    assert np.median(z) < 0.06e-3 and np.percentile(z, 90) < 0.2e-3
     # the other pairs' poses: their plate (from the renders' truth) where the model puts it
     for stem, M in model.left_from_reference.items():
         other = next(i for i in gt["images"] if i["name"].startswith(stem))
         true_left_from_ref = np.eye(4)
         Ro, to = np.array(other["left_from_target"]["R"]), np.array(other["left_from_target"]["t_m"])
         true_left_from_ref[:3, :3], true_left_from_ref[:3, 3] = Ro @ R.T, to - Ro @ R.T @ t
-        assert np.linalg.norm(M[:3, 3] - true_left_from_ref[:3, 3]) < 1e-3
+        assert np.linalg.norm(M[:3, 3] - true_left_from_ref[:3, 3]) < 0.3e-3
         cos = (np.trace(M[:3, :3] @ true_left_from_ref[:3, :3].T) - 1) / 2
-        assert np.degrees(np.arccos(np.clip(cos, -1, 1))) < 0.05
+        assert np.degrees(np.arccos(np.clip(cos, -1, 1))) < 0.02
     with pytest.raises(SfmError, match="at least 2"):
         reconstruct_set(rig, read_stereo_set(SPECIMENS).__class__(
             names=("0000.png",), left_paths=(SPECIMENS / "left" / "0000.png",),

@@ -71,11 +71,13 @@ def _rig_config(rectification, pycolmap):
 
 
 def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, work_dir=None,
-                    progress=None, adjust_poses: bool = True) -> SfmModel:
+                    progress=None, adjust_poses: bool = True, refine_pixels: bool = True) -> SfmModel:
     """The multi-pair model of ``stereo_set`` (ORIGINAL images of the calibrated cameras) for scenes
     within ``depth_range_m`` (the rectification's range). ``work_dir``: where the rectified images
     and COLMAP's database go (default: a temporary folder, removed afterwards). ``adjust_poses``:
-    refine COLMAP's poses and points exactly (the default; False: COLMAP's poses as they are)."""
+    refine COLMAP's poses and points exactly (the default; False: COLMAP's poses as they are);
+    ``refine_pixels``: then move every observation onto its point's reference patch
+    (tracks.refine_observations) and adjust again (the default; False: COLMAP's keypoints)."""
     import pycolmap
 
     if len(stereo_set) < MIN_PAIRS:
@@ -89,9 +91,10 @@ def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, wor
     tmp = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="uw_sfm_"))
     log_level, pycolmap.logging.minloglevel = pycolmap.logging.minloglevel, 1  # COLMAP's warnings and errors only
     try:
-        images, rectified = tmp / "images", {}
+        images, rectified, originals = tmp / "images", {}, {}
         for k, stem in enumerate(stems):
             for side, path in (("left", stereo_set.left_paths[k]), ("right", stereo_set.right_paths[k])):
+                originals[(side, stem)] = path
                 grey = maps.remap(side, load_grey(path))
                 rectified[(side, stem)] = grey
                 (images / side).mkdir(parents=True, exist_ok=True)
@@ -120,7 +123,7 @@ def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, wor
         rec = max(models.values(), key=lambda r: r.num_reg_images())
         if progress:
             progress(f"COLMAP registered {rec.num_reg_images()} images; the exact adjustment")
-        return _exact_model(rec, rectification, rectified, adjust_poses)
+        return _exact_model(rec, rectification, rectified, adjust_poses, originals if refine_pixels else None)
     finally:
         pycolmap.logging.minloglevel = log_level
         if work_dir is None:
@@ -134,11 +137,13 @@ def _rect_from_world(image) -> np.ndarray:
     return M
 
 
-def _exact_model(rec, rectification, rectified: dict, adjust_poses: bool = True) -> SfmModel:
+def _exact_model(rec, rectification, rectified: dict, adjust_poses: bool = True, originals=None) -> SfmModel:
     """The model in the reference pair's left camera frame from COLMAP's registration: with
     ``adjust_poses`` (the default) the poses of all pairs and the points refined together against
-    their ORIGINAL pixels through the exact housings (adjustment.adjust), else (COLMAP's poses) the
-    points seen in both images of a pair triangulated exactly in that pair and moved by its pose."""
+    their ORIGINAL pixels through the exact housings (adjustment.adjust; with ``originals``
+    {(side, stem): original image path}, again after the pixels' photometric refinement), else
+    (COLMAP's poses) the points seen in both images of a pair triangulated exactly in that pair and
+    moved by its pose."""
     by_name = {im.name: im for im in rec.images.values() if im.has_pose}
     pairs = sorted(Path(n).stem for n in by_name if n.startswith("left/") and f"right/{Path(n).name}" in by_name)
     if len(pairs) < MIN_PAIRS:
@@ -169,7 +174,7 @@ def _exact_model(rec, rectification, rectified: dict, adjust_poses: bool = True)
     colmap_rms = float(np.sqrt(np.mean(np.square(errors))))
     if adjust_poses:
         return _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_from_world, tracks,
-                               colmap_rms)
+                               colmap_rms, originals)
     return _triangulated_model(rectification, rectified, pairs, left_from_reference, tracks, colmap_rms)
 
 
@@ -206,9 +211,10 @@ def _triangulated_model(rectification, rectified, pairs, left_from_reference, tr
 
 
 def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_from_world, tracks,
-                    colmap_rms) -> SfmModel:
-    """All poses and points refined against their ORIGINAL pixels through the exact housings; the
-    points whose every observation reprojects within MAX_ERROR_PX are kept."""
+                    colmap_rms, originals=None) -> SfmModel:
+    """All poses and points refined against their ORIGINAL pixels through the exact housings (with
+    ``originals``, twice: again once the pixels are refined on their images); the points whose
+    every observation reprojects within MAX_ERROR_PX are kept."""
     from .adjustment import Observations, adjust
 
     index = {stem: k for k, stem in enumerate(pairs)}
@@ -228,9 +234,11 @@ def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_fr
     points0 = np.array([xyz for _, xyz in tracks]) @ ref_from_world[:3, :3].T + ref_from_world[:3, 3]
     obs = Observations(np.array(pair), right, np.array(point), pixels)
     fit = adjust(rectification.rig, obs, np.array([left_from_reference[s] for s in pairs]), points0)
+    if originals is not None:
+        obs, fit = _refined_fit(rectification.rig, obs, fit, pairs, originals)
     worst = np.zeros(len(tracks))
     np.maximum.at(worst, obs.point, np.nan_to_num(fit.errors_px, nan=np.inf))
-    keep = worst < MAX_ERROR_PX
+    keep = (worst < MAX_ERROR_PX) & (np.bincount(obs.point, minlength=len(tracks)) >= 2)
     if not keep.any():
         raise SfmError("the exact adjustment left no point within "
                        f"{MAX_ERROR_PX:g} px of its pixels: the calibration does not fit these images")
@@ -238,6 +246,22 @@ def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_fr
                     left_from_reference={s: fit.poses[k] for k, s in enumerate(pairs)}, reference=pairs[0],
                     colmap_rms_px=colmap_rms, error_px=worst[keep], adjusted_rms_px=fit.rms_px,
                     pose_sigma={s: fit.pose_sigma[k] for k, s in enumerate(pairs)})
+
+
+def _refined_fit(rig, obs, fit, pairs, originals) -> tuple:
+    """The observations moved onto their reference patches (tracks.refine_observations), without
+    those not found there (and those of points then seen once), and the adjustment from ``fit``
+    again."""
+    from .adjustment import Observations, adjust
+    from .tracks import refine_observations
+
+    refined, left_out = refine_observations(
+        rig, obs, fit.poses, fit.points,
+        lambda pair, right: load_grey(originals[("right" if right else "left", pairs[pair])]))
+    keep = ~left_out
+    keep &= (np.bincount(obs.point[keep], minlength=len(fit.points)) >= 2)[obs.point]  # a point needs two views
+    refined = Observations(obs.pair[keep], obs.right[keep], obs.point[keep], refined.pixels[keep])
+    return refined, adjust(rig, refined, fit.poses, fit.points)
 
 
 def prepare_model_folder(out, *, keep_colmap: bool = False, overwrite: bool = False) -> Path | None:
