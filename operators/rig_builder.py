@@ -36,26 +36,13 @@ from mathutils import Matrix
 
 from ..uw_stereo_addon import RefractiveCamera, StereoRig
 from ..uw_stereo_addon.geometry.dome import sphere_exit
+from ..uw_stereo_addon.geometry.world import world_from_rig  # the one rig -> Z-up world transform
 from .blender_camera import CV_FROM_BLENDER_CAM, apply_render_settings, blender_intrinsics, check_representable
 from .errors import RigBuildError
 from .names import LEFT_CAMERA, RIG_COLLECTION, RIG_ROOT, SIDES, WATER, camera, frame, port
 from .node_trees import node_tree
 
 RIG_PROPERTY = "uw_stereo_rig"
-
-# rig x (right) -> world +X, rig y (down) -> world -Z, rig z (forward) -> world +Y (docs/conventions.md)
-_WORLD_FROM_RIG = np.array([[1.0, 0.0, 0.0, 0.0],
-                            [0.0, 0.0, 1.0, 0.0],
-                            [0.0, -1.0, 0.0, 0.0],
-                            [0.0, 0.0, 0.0, 1.0]])
-
-
-def world_from_rig() -> np.ndarray:
-    """The one transform (4x4) placing the rig frame (OpenCV: x right, y down, z forward) in Blender's
-    Z-up world as built: the rig looks along +Y, its up (-y) is +Z. It is the initial matrix of
-    "UW Rig"; everything else of the rig is parented under it, and whatever reads rig-frame
-    coordinates back goes through the rig's objects' matrices, never assumes world == rig frame."""
-    return _WORLD_FROM_RIG.copy()
 
 
 # ---------------------------------------------------------------------- objects

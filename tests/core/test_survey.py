@@ -11,6 +11,9 @@ import subprocess
 import sys
 import time
 
+from pathlib import Path
+
+import numpy as np
 import pytest
 from conftest import REPO
 
@@ -80,6 +83,58 @@ def test_killed_twice_and_rerun_gives_the_same_outputs(survey_dir, reference, tm
     assert again.returncode == 0, again.stderr
     before = int(re.search(r"(\d+) finished before", again.stdout).group(1))
     assert 5 <= before < PAIRS and outputs(out) == reference  # the finished pairs were kept, not redone
+
+
+def test_a_model_of_each_set_with_its_surfaces_merged_in_z_up(survey_dir, reference, tmp_path):
+    """survey.json's "model": each set's pairs in one model (the sample's specimen set: its 4 pairs
+    overlap; the bar set's do not, and that is said), made from the finished pairs of the same
+    survey (the setting is not in the fingerprint). Against the renders' truth: the model's points
+    on the plate to 0.06 mm median, and the merged surfaces (fast path, in Z-up world) as close to
+    the true plate as each pair's own surface is in its own true frame (0.56 mm median: the merge
+    adds less than 0.05 mm); the world is Z up (the plate ahead along +Y, its up +Z)."""
+    from uw_stereo_addon.geometry.world import world_from_rig
+    from uw_stereo_addon.imaging.specimens import Specimens
+    from uw_stereo_addon.io.ply import read_surface
+
+    folder, out = tmp_path / "s", tmp_path / "out"
+    shutil.copytree(survey_dir, folder, symlinks=True)
+    d = json.loads((folder / "survey.json").read_text())
+    (folder / "survey.json").write_text(json.dumps(dict(d, model=True)))
+    for name, data in reference.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_bytes(data)
+    result = run_survey(load_survey(folder), out, progress=lambda msg: None)
+    assert result["done_before"] == PAIRS
+    models = {m["set"]: m for m in result["models"]}
+    assert "COLMAP found no model" in models["bar"]["error"]
+    assert models["specimens"]["registered"] == ["0000.png", "0001.png", "0002.png", "0003.png"]
+    summary = (out / "summary.md").read_text()
+    assert "model of set specimens: 4 of 4 pairs registered" in summary and "model of set bar: none" in summary
+
+    gt = json.loads((SAMPLE / "specimens" / "ground_truth.json").read_text())
+    plate = Specimens()
+
+    def plate_error(X, image):  # height above the true plate (m) of points X in that pair's left frame
+        R, t = np.array(image["left_from_target"]["R"]), np.array(image["left_from_target"]["t_m"])
+        P = (X - t) @ R
+        on = (P[:, 0] > 0.01) & (P[:, 0] < 0.39) & (P[:, 1] > 0.01) & (P[:, 1] < 0.29)
+        return (P[:, 2] - plate.height(P[:, 0], P[:, 1]))[on]
+
+    ref = next(i for i in gt["images"] if i["name"].startswith(models["specimens"]["reference_pair"]))
+    model_points = read_surface(out / "model" / "specimens" / "points.ply").points
+    assert np.median(np.abs(plate_error(model_points, ref))) < 0.06e-3
+    merged = read_surface(out / "model" / "specimens" / "merged_points.ply")
+    own = np.concatenate([plate_error(read_surface(out / "pairs" / "specimens" / f"{Path(i['name']).stem}.ply").points, i)
+                          for i in gt["images"]])
+    assert len(merged.points) == sum(len(read_surface(p).points) for p in (out / "pairs" / "specimens").glob("*.ply"))
+    e_merged = plate_error(merged.points @ world_from_rig()[:3, :3], ref)
+    assert abs(np.median(np.abs(e_merged)) - np.median(np.abs(own))) < 0.05e-3 and np.median(np.abs(own)) < 1e-3
+    assert np.median(merged.points[:, 1]) > 0.5 and abs(np.median(merged.points[:, 2])) < 0.2  # ahead, level
+    mesh = read_surface(out / "model" / "specimens" / "merged_mesh.ply")
+    assert len(mesh.faces) > 0 and np.median(np.abs(plate_error(mesh.points @ world_from_rig()[:3, :3], ref))) < 1e-3
+    before = outputs(out)
+    run_survey(load_survey(folder), out, progress=lambda msg: None)  # a rerun keeps the finished model
+    assert outputs(out) == before
 
 
 def test_detections_are_measured_as_the_measure_command_does(survey_dir, reference, tmp_path):

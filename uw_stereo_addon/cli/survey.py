@@ -1,5 +1,6 @@
 """``survey FOLDER``: every pair of a survey (survey.json) on a Dask cluster: dense surfaces and the
-measurements of a detector's seeds per pair, resumable, then the survey's tables."""
+measurements of a detector's seeds per pair, resumable, then the survey's tables (and, with
+survey.json's "model", one model of each set with its surfaces merged)."""
 
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ def cmd_survey(args) -> int:
                         progress=lambda msg: print(msg, flush=True))
     print(f"{result['pairs']} pairs ({result['done_before']} finished before), {result['failed']} failed, "
           f"{result['measurements']} measurements in {result['seconds']:.1f} s; wrote {out}/pairs/, "
-          f"{out}/measurements.csv, {out}/pairs.csv and {out}/summary.md")
+          f"{out}/measurements.csv, {out}/pairs.csv and {out}/summary.md"
+          + (f"; the sets' models in {out}/model/" if any("error" not in m for m in result["models"]) else ""))
     return 0
 
 

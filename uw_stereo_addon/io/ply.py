@@ -5,6 +5,7 @@ strictly.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,15 +31,15 @@ def _vertex_dtype(with_sigma: bool) -> list:
 
 
 def write_ply(path, points: np.ndarray, grey: np.ndarray, faces: np.ndarray | None = None, *,
-              sigma: np.ndarray | None = None, overwrite: bool = False) -> Path:
-    """Binary little-endian PLY: vertices x, y, z (float32, m, left camera frame) with the grey
-    value (N,) as red, green and blue and, when given, ``sigma`` (N,) m (NaN: none), and triangles
-    (F, 3) (none: a point cloud); written atomically."""
+              sigma: np.ndarray | None = None, overwrite: bool = False, frame: str = "left camera frame") -> Path:
+    """Binary little-endian PLY: vertices x, y, z (float32, m, in ``frame``, named in its header
+    comment) with the grey value (N,) as red, green and blue and, when given, ``sigma`` (N,) m (NaN:
+    none), and triangles (F, 3) (none: a point cloud); written atomically."""
     faces = np.zeros((0, 3), np.int64) if faces is None else faces
     n, f = len(points), len(faces)
     properties = PLY_PROPERTIES if sigma is None else WITH_SIGMA
     vertex_props, face_props = "\n".join(properties[:-1]), properties[-1]
-    header = ("ply\nformat binary_little_endian 1.0\ncomment uw-stereo surface, metres, left camera frame\n"
+    header = (f"ply\nformat binary_little_endian 1.0\ncomment uw-stereo surface, metres, {frame}\n"
               f"element vertex {n}\n{vertex_props}\nelement face {f}\n{face_props}\nend_header\n").encode("ascii")
     vertex = np.zeros(n, dtype=_vertex_dtype(sigma is not None))
     vertex["xyz"] = points
@@ -55,9 +56,26 @@ def write_ply(path, points: np.ndarray, grey: np.ndarray, faces: np.ndarray | No
     return Path(path)
 
 
+@dataclass(frozen=True)
+class PlySurface:
+    """What a PLY of :func:`write_ply` holds: ``points`` (N, 3) m, ``faces`` (F, 3), ``grey`` (N,)
+    uint8 and ``sigma`` (N,) m (None when the file has none)."""
+
+    points: np.ndarray
+    faces: np.ndarray
+    grey: np.ndarray
+    sigma: np.ndarray | None
+
+
 def read_ply(path, *, sigma: bool = False) -> tuple:
     """(vertices (N, 3), triangles (F, 3)) of a PLY written by :func:`write_ply`; with ``sigma``,
     also the vertices' sigmas (N,) m (None when the file has none)."""
+    s = read_surface(path)
+    return (s.points, s.faces, s.sigma) if sigma else (s.points, s.faces)
+
+
+def read_surface(path) -> PlySurface:
+    """Everything a PLY written by :func:`write_ply` holds, checked."""
     data = Path(path).read_bytes()
     end = data.find(b"end_header\n")
     if not data.startswith(b"ply\n") or end < 0:
@@ -84,10 +102,8 @@ def read_ply(path, *, sigma: bool = False) -> tuple:
     if not np.all(np.isfinite(vertex["xyz"])):
         bad = int(np.flatnonzero(~np.all(np.isfinite(vertex["xyz"]), axis=1))[0])
         raise PlyError(f"{path}: vertex {bad} holds NaN or infinite coordinates")
-    if not sigma:
-        return vertex["xyz"].astype(float), face["v"].astype(np.int64)
     sigmas = vertex["sigma"].astype(float) if "sigma" in dtype.names else None
     if sigmas is not None and np.any(sigmas < 0):
         raise PlyError(f"{path}: a vertex has a negative sigma")
-    return vertex["xyz"].astype(float), face["v"].astype(np.int64), sigmas
+    return PlySurface(vertex["xyz"].astype(float), face["v"].astype(np.int64), vertex["rgb"][:, 0].copy(), sigmas)
 

@@ -71,13 +71,17 @@ def _rig_config(rectification, pycolmap):
 
 
 def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, work_dir=None,
-                    progress=None, adjust_poses: bool = True, refine_pixels: bool = True) -> SfmModel:
+                    progress=None, adjust_poses: bool = True, refine_pixels: bool = True,
+                    sequential_overlap: int | None = None) -> SfmModel:
     """The multi-pair model of ``stereo_set`` (ORIGINAL images of the calibrated cameras) for scenes
     within ``depth_range_m`` (the rectification's range). ``work_dir``: where the rectified images
     and COLMAP's database go (default: a temporary folder, removed afterwards). ``adjust_poses``:
     refine COLMAP's poses and points exactly (the default; False: COLMAP's poses as they are);
     ``refine_pixels``: then move every observation onto its point's reference patch
-    (tracks.refine_observations) and adjust again (the default; False: COLMAP's keypoints)."""
+    (tracks.refine_observations) and adjust again (the default; False: COLMAP's keypoints).
+    ``sequential_overlap``: match each pair with that many pairs after it in the set's order only
+    (a transect or a video, where only neighbours overlap; the time grows with the pairs, not their
+    square), instead of every pair with every other."""
     import pycolmap
 
     if len(stereo_set) < MIN_PAIRS:
@@ -112,7 +116,11 @@ def reconstruct_set(rig: StereoRig, stereo_set: StereoSet, depth_range_m, *, wor
             pycolmap.apply_rig_config([config], db)
         finally:
             db.close()
-        pycolmap.match_exhaustive(database, device=pycolmap.Device.cpu)
+        if sequential_overlap is None:
+            pycolmap.match_exhaustive(database, device=pycolmap.Device.cpu)
+        else:
+            pycolmap.match_sequential(database, pairing_options=pycolmap.SequentialPairingOptions(
+                overlap=sequential_overlap, quadratic_overlap=False), device=pycolmap.Device.cpu)
         options = pycolmap.IncrementalPipelineOptions(ba_refine_focal_length=False, ba_refine_principal_point=False,
                                                       ba_refine_extra_params=False, ba_refine_sensor_from_rig=False,
                                                       multiple_models=False, num_threads=2, random_seed=0)

@@ -81,6 +81,8 @@ class Survey:
     quality: QualityRules = field(default_factory=QualityRules)
     videos: tuple = ()  # VideoSource values
     refine_surfaces: bool = False  # refine every dense point photometrically (several times the pair's time)
+    model: bool = False  # one model of each set once its pairs are done (survey.model); not in the fingerprint:
+    # the pairs do not depend on it, and a model is made from them alone
 
     def tasks(self, frames: dict | None = None) -> list[PairTask]:
         """Every pair of every set, then of every video's frames (``frames`` {video name: its
@@ -133,7 +135,7 @@ def load_survey(folder) -> Survey:
         raise SurveyError(f"{path}: a {d.get('kind')!r} file of schema {d.get('schema_version')!r}, not a uw-stereo "
                           f"survey ({SURVEY_KIND!r}, schema {SURVEY_SCHEMA})")
     known = {"kind", "schema_version", "name", "rig", "sets", "videos", "range_m", "step_px", "refine_surfaces",
-             "detections", "quality"}
+             "model", "detections", "quality"}
     unknown = sorted(set(d) - known)
     if unknown:
         raise SurveyError(f"{path}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
@@ -157,9 +159,10 @@ def load_survey(folder) -> Survey:
     step = d.get("step_px", 4)
     if isinstance(step, bool) or not isinstance(step, int) or not 1 <= step <= 64:
         raise SurveyError(f"{path}: step_px must be a whole number of pixels from 1 to 64, got {step!r}")
-    refine_surfaces = d.get("refine_surfaces", False)
-    if not isinstance(refine_surfaces, bool):
-        raise SurveyError(f"{path}: refine_surfaces must be true or false, got {refine_surfaces!r}")
+    refine_surfaces, model = d.get("refine_surfaces", False), d.get("model", False)
+    for key, value in (("refine_surfaces", refine_surfaces), ("model", model)):
+        if not isinstance(value, bool):
+            raise SurveyError(f"{path}: {key} must be true or false, got {value!r}")
     det = d.get("detections")
     det_file, refine, sigma = None, "match", 1.0
     if det is not None:
@@ -184,7 +187,7 @@ def load_survey(folder) -> Survey:
     survey = Survey(folder=folder, name=str(d.get("name") or folder.name), rig=rig,
                     sets={name: folder / name for name in sets}, range_m=(near, far), step_px=step,
                     detections=det_file, refine=refine, detector_sigma_px=sigma, quality=rules, videos=videos,
-                    refine_surfaces=refine_surfaces)
+                    refine_surfaces=refine_surfaces, model=model)
     return survey
 
 

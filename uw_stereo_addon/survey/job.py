@@ -7,7 +7,9 @@ paths (shared storage).
 Resumable: ``out``/survey_manifest.json names the survey (its fingerprint: calibration, sets,
 settings); a pair whose summary JSON exists is finished and skipped on a rerun, so a job killed at
 any moment loses nothing it finished. ``out`` then holds measurements.csv (every measurement, in
-set and pair order: the field dataset), pairs.csv (a line per pair) and summary.md.
+set and pair order: the field dataset), pairs.csv (a line per pair) and summary.md; with
+survey.json's ``model``, model/<set>/ (survey.model: each set's pairs in one model, their surfaces
+merged in Z-up world), made here once the pairs are done.
 """
 
 from __future__ import annotations
@@ -39,7 +41,8 @@ WORKER_MEMORY = "2GiB"  # per worker: one pair's images, maps and surface (800x6
 def run_survey(survey: Survey, out, *, scheduler: str | None = None, workers: int | None = None,
                overwrite: bool = False, progress=print) -> dict:
     """Run every unfinished pair of ``survey`` into ``out`` and write its tables; returns
-    {"pairs", "done_before", "failed", "seconds", "measurements"}. ``progress(str)`` hears each
+    {"pairs", "done_before", "failed", "seconds", "measurements", "models"} (each set's model.json,
+    with survey.json's ``model``). ``progress(str)`` hears each
     finished pair with the count, the rate and the time left."""
     out = Path(out)
     # every input checked before any work: the sets, their sizes, the detections (those in a video's
@@ -56,7 +59,12 @@ def run_survey(survey: Survey, out, *, scheduler: str | None = None, workers: in
     if todo:
         _run_tasks(todo, out, scheduler, workers, progress, t0)
     summaries = [json.loads(pair_outputs(out, t)[1].read_text(encoding="utf-8")) for t in tasks]
-    result = _tables(survey, out, summaries)
+    models = []
+    if survey.model:
+        from .model import set_models
+
+        models = set_models(survey, out, tasks, progress)
+    result = _tables(survey, out, summaries, models)
     result.update(pairs=len(tasks), done_before=len(tasks) - len(todo), seconds=time.perf_counter() - t0)
     return result
 
@@ -199,8 +207,8 @@ def _duration(seconds: float) -> str:
     return f"{m // 60} h {m % 60:02d} min" if m >= 60 else f"{m} min {s:02d} s"
 
 
-def _tables(survey: Survey, out: Path, summaries: list[dict]) -> dict:
-    """measurements.csv, pairs.csv and summary.md of the finished pairs."""
+def _tables(survey: Survey, out: Path, summaries: list[dict], models: list[dict]) -> dict:
+    """measurements.csv, pairs.csv and summary.md of the finished pairs (and the sets' ``models``)."""
     measured = [Record(**{k: (np.nan if v is None else v) for k, v in m.items()})
                 for s in summaries for m in s.get("measurements", [])]
     write_dataset(out / "measurements.csv", measured, survey.quality, overwrite=True)
@@ -217,6 +225,14 @@ def _tables(survey: Survey, out: Path, summaries: list[dict]) -> dict:
              f"{sum(s.get('points', 0) for s in summaries)} surface points; {len(measured)} measurements "
              f"({sum(bool(survey.quality.failures(r)) for r in measured)} fail the quality rules)"]
     lines += [f"- failed: {s['set']}/{s['pair']}: {s['error']}" for s in failed]
+    for m in models:
+        if "error" in m:
+            lines.append(f"- model of set {m['set']}: none ({m['error']})")
+        else:
+            lines.append(f"- model of set {m['set']}: {len(m['registered'])} of {m['pairs']} pairs registered "
+                         f"(reference {m['reference_pair']}), {m['merged_points']} surface points merged, RMS "
+                         f"{m['adjusted_rms_px']:.3f} px: model/{m['set']}/")
+            lines += [f"  - not registered: {p}" for p in m["not_registered"]]
     atomic_write_text(out / "summary.md", "\n".join(lines) + "\n", overwrite=True)
-    return {"failed": len(failed), "measurements": len(measured)}
+    return {"failed": len(failed), "measurements": len(measured), "models": models}
 

@@ -1,0 +1,104 @@
+"""One model of each set of a survey, once its pairs are done: the pairs registered together (COLMAP
+on the rectified views, then the exact adjustment of every pair's pose and every point against the
+original pixels, refined on the images: reconstruction.sfm), and every pair's dense surface moved
+into that model, in Blender's Z-up world.
+
+``out``/model/<set>/ (written as one step: a set whose folder is there is finished and skipped on
+a rerun) holds
+- points.ply, poses.json: the model (sfm.write_model: the reference pair's left camera frame);
+- merged_points.ply: every registered pair's surface points, Z-up world (metres; the world is the
+  reference pair's left camera frame turned by geometry.world.world_from_rig);
+- merged_mesh.ply: every registered pair's surface, each decimated to at most MESH_POINTS_PER_PAIR
+  vertices, in one mesh (Z-up world; the pairs' overlaps are kept, not fused);
+- model.json: what was registered, what was not and why, the adjustment's RMS, each pair's pose
+  1-sigma.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UWStereoError
+from ..geometry.world import to_world
+from ..io.files import MANIFEST as FINISHED
+from ..io.files import atomic_write_text, folder_transaction, prepare_output_folder
+from .folder import PairTask, Survey
+from .pairs import is_done, pair_outputs
+
+#: from this many pairs on, COLMAP matches each pair with its SEQUENTIAL_OVERLAP successors only
+SEQUENTIAL_FROM = 30
+SEQUENTIAL_OVERLAP = 10
+#: each pair's surface in the merged mesh: at most this many vertices (vertex clustering)
+MESH_POINTS_PER_PAIR = 20000
+
+
+def model_folder(out, set_name: str) -> Path:
+    return Path(out) / "model" / set_name
+
+
+def set_models(survey: Survey, out, tasks: list[PairTask], progress=print) -> list[dict]:
+    """The model of every set of ``tasks`` (each set's model.json contents, with its ``set``); a set
+    with fewer than two finished pairs, or one COLMAP cannot register, gets an ``error`` instead."""
+    out = Path(out)
+    results = []
+    for name in dict.fromkeys(t.set for t in tasks):
+        folder = model_folder(out, name)
+        if (folder / FINISHED).is_file():
+            results.append(json.loads((folder / "model.json").read_text(encoding="utf-8")))
+            continue
+        done = [t for t in tasks if t.set == name and is_done(out, t)]
+        if len(done) < 2:
+            results.append({"set": name, "error": f"{len(done)} finished pair(s): a model needs at least 2"})
+            continue
+        progress(f"set {name}: one model of its {len(done)} pairs")
+        try:
+            results.append(_set_model(survey, out, name, done, progress))
+        except UWStereoError as e:
+            results.append({"set": name, "error": str(e)})
+            progress(f"set {name}: no model ({e})")
+    return results
+
+
+def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progress) -> dict:
+    from ..imaging.imagesets import StereoSet
+    from ..io.ply import read_surface, write_ply
+    from ..reconstruction.decimation import decimate
+    from ..reconstruction.sfm import reconstruct_set, write_model
+
+    stereo_set = StereoSet(names=tuple(t.pair for t in done), left_paths=tuple(Path(t.left) for t in done),
+                           right_paths=tuple(Path(t.right) for t in done), image_size=tuple(survey.rig.left.image_size))
+    overlap = SEQUENTIAL_OVERLAP if len(done) >= SEQUENTIAL_FROM else None
+    model = reconstruct_set(survey.rig, stereo_set, survey.range_m, progress=progress, sequential_overlap=overlap)
+    by_stem = {t.stem: t for t in done}
+    clouds, greys, meshes = [], [], []
+    offset = 0
+    for stem, M in model.left_from_reference.items():
+        surface = read_surface(pair_outputs(out, by_stem[stem])[0])
+        X = to_world((surface.points - M[:3, 3]) @ M[:3, :3])  # X_left = R X_ref + t
+        clouds.append(X)
+        greys.append(surface.grey)
+        light = decimate(X, surface.faces, MESH_POINTS_PER_PAIR)
+        meshes.append((light.points, light.mean_of(surface.grey.astype(float)), light.faces + offset))
+        offset += len(light.points)
+    frame = "Z-up world (the reference pair's left camera frame turned by world_from_rig)"
+    summary = {"set": name, "reference_pair": model.reference, "pairs": len(done),
+               "registered": sorted(by_stem[s].pair for s in model.left_from_reference),
+               "not_registered": sorted(t.pair for t in done if t.stem not in model.left_from_reference),
+               "model_points": len(model.points), "merged_points": int(sum(len(c) for c in clouds)),
+               "adjusted_rms_px": model.adjusted_rms_px, "matching": "sequential" if overlap else "exhaustive",
+               "pose_sigma_mm": {by_stem[s].pair: float(np.linalg.norm(v[3:]) * 1e3)
+                                 for s, v in model.pose_sigma.items()}}
+    prepare_output_folder(model_folder(out, name).parent)
+    with folder_transaction(model_folder(out, name), job="survey-model") as work:
+        write_model(model, work)
+        write_ply(work / "merged_points.ply", np.concatenate(clouds), np.concatenate(greys), frame=frame)
+        write_ply(work / "merged_mesh.ply", np.concatenate([m[0] for m in meshes]),
+                  np.clip(np.round(np.concatenate([m[1] for m in meshes])), 0, 255).astype(np.uint8),
+                  np.concatenate([m[2] for m in meshes]), frame=frame)
+        atomic_write_text(work / "model.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    progress(f"set {name}: {len(model.left_from_reference)} of {len(done)} pairs in one model, "
+             f"{summary['merged_points']} surface points merged (RMS {model.adjusted_rms_px:.3f} px)")
+    return summary
