@@ -56,6 +56,12 @@ SECTIONS = {
          "against the renders' truth (relative to the reference pair: the translation of left_from_reference, "
          "the camera centre, and the camera centre after the best rigid fit of all centres to the true ones), "
          "its 1-sigma from the adjustment, and the points against the known surface.")),
+    "adjustment_scaling": (
+        "Survey-sized models: the exact adjustment's time and memory",
+        ("A simulated transect of P pairs of the thick far port's rig at 800x600 over an undulating seabed "
+         "(1.6-2.0 m altitude, a pair every 0.25 m, each point seen by about 4 pairs), exact projections with "
+         "0.05 px noise (the refined pixels' level), the adjustment started 5 mm and 0.1 deg off: its time and "
+         "peak numpy memory against P, all in the same run, and the worst pair against the truth.")),
     "survey_throughput": (
         "Surveys on Dask: throughput",
         ("A survey of the sample's 10 rendered 800x600 pairs linked under new names (the same work per pair "

@@ -56,6 +56,7 @@ SURVEY_TEXT = "UW Stereo Survey.md"  # the last survey's summary (survey_ops)
 MEASUREMENTS = "UW Measurements"  # the collection of the measurements' polylines
 RECONSTRUCTION = "UW Reconstruction"  # the collection of the surfaces and models
 SURVEY = "UW Survey"  # the collection of a loaded survey's surfaces, one child collection per pair
+SURVEY_MODELS = "UW Survey Models"  # a loaded survey's set models (merged surfaces, Z-up world), one object per set
 POINTS = "UW Points"  # the main job's clicked points, one mesh (scripts/uw_job.py)
 
 
@@ -88,6 +89,11 @@ def surface(set_label: str, pair_name: str) -> str:
 def survey_surface(set_label: str, pair_name: str) -> str:
     """The mesh object of a loaded survey pair's surface."""
     return f"UW Survey {set_label} {Path(pair_name).stem}"
+
+
+def survey_model(set_label: str) -> str:
+    """The mesh object of a loaded survey set's merged model."""
+    return f"UW Survey Model {set_label}"
 
 
 def model(label: str) -> str:

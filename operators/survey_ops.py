@@ -3,7 +3,8 @@
 done, the rate and the time left in the header, Esc cancels; a rerun goes on where it stopped; the
 summary kept in the text "UW Stereo Survey.md"); loading a survey's surfaces without freezing
 Blender (a pair per timer tick, each decimated for viewing, one collection "UW Survey" with a child
-per pair, only the chosen pair shown); and the chosen pair's surface at full resolution."""
+per pair, only the chosen pair shown; each set's merged model, where the survey made one, in "UW
+Survey Models" at its Z-up world coordinates); and the chosen pair's surface at full resolution."""
 
 import csv
 from pathlib import Path
@@ -15,9 +16,13 @@ from ..uw_stereo_addon.io.ply import read_ply
 from ..uw_stereo_addon.reconstruction.decimation import decimate
 from .cli_job import CliJobOperator, redo_note
 from .errors import reports_errors
-from .names import SURVEY, SURVEY_TEXT, survey_surface
+from .meshes import new_mesh
+from .names import SURVEY, SURVEY_MODELS, SURVEY_TEXT, survey_model, survey_surface
 from .reconstruct_ops import add_surface, show_surface
 from .texts import write_text
+
+#: a set model's preview: at most this many times the preview vertices of a pair
+MODEL_PREVIEW = 20
 
 
 def survey_pairs(out: Path) -> list[dict]:
@@ -94,7 +99,8 @@ class UWSTEREO_OT_load_survey(bpy.types.Operator):
         s = context.scene.uw_stereo
         out = Path(bpy.path.abspath(s.survey_out))
         self._todo = [r for r in survey_pairs(out) if int(r["points"] or 0) > 0]
-        self._out, self._loaded = out, 0
+        self._todo += [{"model": p.parent.name} for p in sorted((out / "model").glob("*/merged_mesh.ply"))]
+        self._out, self._loaded, self._models = out, 0, 0
         s.survey_pairs.clear()
         if bpy.app.background:  # headless: all at once
             while self._todo:
@@ -129,6 +135,9 @@ class UWSTEREO_OT_load_survey(bpy.types.Operator):
     def _load_next(self, context):
         s = context.scene.uw_stereo
         row = self._todo.pop(0)
+        if "model" in row:
+            self._load_model(context, row["model"])
+            return
         path = self._out / "pairs" / row["set"] / (Path(row["pair"]).stem + ".ply")
         vertices, faces = read_ply(path)
         light = decimate(vertices, faces, s.survey_preview_points)
@@ -138,6 +147,31 @@ class UWSTEREO_OT_load_survey(bpy.types.Operator):
         item = s.survey_pairs.add()
         item.name, item.left = name, str(path)
         self._loaded += 1
+
+    def _load_model(self, context, set_name: str):
+        """A set's merged model (survey.model) as one object in SURVEY_MODELS, decimated to MODEL_PREVIEW
+        times the preview vertices; its vertices are Z-up world coordinates already: no parent."""
+        path = self._out / "model" / set_name / "merged_mesh.ply"
+        vertices, faces = read_ply(path)
+        light = decimate(vertices, faces, MODEL_PREVIEW * context.scene.uw_stereo.survey_preview_points)
+        name = survey_model(set_name)
+        old = bpy.data.objects.get(name)
+        if old is not None:  # the same set's model loaded before
+            old_mesh = old.data
+            bpy.data.objects.remove(old)
+            if old_mesh is not None and old_mesh.users == 0:
+                bpy.data.meshes.remove(old_mesh)
+        mesh = new_mesh(name, light.points, light.faces)
+        mesh.validate()
+        obj = bpy.data.objects.new(name, mesh)
+        coll = bpy.data.collections.get(SURVEY_MODELS)
+        if coll is None:
+            coll = bpy.data.collections.new(SURVEY_MODELS)
+            context.scene.collection.children.link(coll)
+        coll.objects.link(obj)
+        obj["uw_stereo_surface"] = str(path)
+        obj["uw_stereo_decimation_error_mm"] = light.max_error_m * 1e3
+        self._models += 1
 
     def _stop(self, context):
         context.window_manager.event_timer_remove(self._timer)
@@ -149,8 +183,9 @@ class UWSTEREO_OT_load_survey(bpy.types.Operator):
         if len(s.survey_pairs):
             s.survey_active = 0
             show_survey_pair(s, context)
+        models = f", and {self._models} set model(s) in '{SURVEY_MODELS}' (Z-up world)" if self._models else ""
         self.report({'INFO'}, f"Loaded {self._loaded} pair surface(s), each at most {s.survey_preview_points} "
-                              f"vertices; Full Resolution loads the chosen one whole")
+                              f"vertices{models}; Full Resolution loads the chosen pair whole")
         return {'FINISHED'}
 
 

@@ -153,3 +153,36 @@ def test_the_survey_operator_runs_the_survey(addon, tmp_path):
     assert bpy.ops.uw_stereo.survey_full_surface() == {'FINISHED'}
     full = core("io.ply").read_ply(s.survey_pairs[2].left)[0]
     assert len(bpy.data.objects[s.survey_pairs[2].name].data.vertices) == len(full) > 100
+
+
+def test_a_survey_sets_model_loads_in_the_z_up_world(addon, tmp_path):
+    """A survey with "model": the specimen set's 4 pairs in one model; Load Survey brings its merged
+    surfaces in as one object of "UW Survey Models", unparented, its vertices at their Z-up world
+    coordinates: mapped back through world_from_rig into the reference pair's frame they lie on
+    the renders' true plate (fast-path surfaces: under 1 mm median), and the plate is ahead (+Y)."""
+    folder = tmp_path / "survey"
+    folder.mkdir()
+    (folder / "specimens").symlink_to(SAMPLE / "specimens")
+    StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"]).save_json(folder / "rig.json")
+    (folder / "survey.json").write_text(json.dumps({"kind": "uw_stereo.survey", "rig": "rig.json",
+                                                    "sets": ["specimens"], "range_m": [0.5, 1.5], "model": True}))
+    s = bpy.context.scene.uw_stereo
+    s.survey_folder, s.survey_out, s.survey_workers = str(folder), str(tmp_path / "out"), 2
+    assert bpy.ops.uw_stereo.survey() == {'FINISHED'}
+    assert "model of set specimens: 4 of 4 pairs registered" in bpy.data.texts[extension("names").SURVEY_TEXT].as_string()
+    s.survey_preview_points = 500
+    assert bpy.ops.uw_stereo.load_survey() == {'FINISHED'}
+    names_ = extension("names")
+    obj = bpy.data.objects[names_.survey_model("specimens")]
+    assert obj.parent is None and [c.name for c in obj.users_collection] == [names_.SURVEY_MODELS]
+    world = np.array([tuple(obj.matrix_world @ v.co) for v in obj.data.vertices])
+    assert 500 < len(world) <= 20 * 500
+    model = json.loads((tmp_path / "out" / "model" / "specimens" / "model.json").read_text())
+    gt = json.loads((SAMPLE / "specimens" / "ground_truth.json").read_text())
+    ref = next(i for i in gt["images"] if i["name"].startswith(model["reference_pair"]))
+    R, t = np.array(ref["left_from_target"]["R"]), np.array(ref["left_from_target"]["t_m"])
+    P = (world @ core("geometry.world").world_from_rig()[:3, :3] - t) @ R
+    on = (P[:, 0] > 0.01) & (P[:, 0] < 0.39) & (P[:, 1] > 0.01) & (P[:, 1] < 0.29)
+    plate = core("imaging.specimens").Specimens()
+    assert on.mean() > 0.5 and np.median(np.abs(P[on, 2] - plate.height(P[on, 0], P[on, 1]))) < 1e-3
+    assert np.median(world[:, 1]) > 0.5

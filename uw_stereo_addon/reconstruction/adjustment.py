@@ -64,6 +64,19 @@ def _project(rig: StereoRig, X_left: np.ndarray, right: np.ndarray) -> np.ndarra
     return px
 
 
+def _mv(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """M @ v for stacks of small matrices (K, i, j) and vectors (K, j) -> (K, i)."""
+    return (M @ v[..., None])[..., 0]
+
+
+def _sum_by(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """(n, ...) the sums of ``values`` (K, ...) over each ``index`` (K,) in 0..n-1 (np.bincount per
+    component: several times faster than np.add.at)."""
+    flat = values.reshape(len(values), -1)
+    out = np.stack([np.bincount(index, weights=flat[:, k], minlength=n) for k in range(flat.shape[1])], axis=-1)
+    return out.reshape((n,) + values.shape[1:])
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     """[v]x of each v (M, 3): (M, 3, 3) with [v]x w = v x w."""
     z = np.zeros(len(v))
@@ -91,21 +104,20 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
     b = order[np.concatenate([np.arange(starts[j], starts[j] + counts[j]) for j in cj[order]])] if len(order) else a
 
     keep = np.flatnonzero(free)
+    system = _PoseSystem(P, cp[a], cp[b], keep)
 
     def reduced(Hxx, gx, Hpp, gp, E, lam):
-        """The points eliminated (Schur complement): (Hxx^-1, E Hxx^-1, the free poses' system, its
-        right-hand side), each block damped by ``lam`` times its diagonal."""
+        """The points eliminated (Schur complement): (Hxx^-1, E Hxx^-1, the free poses' sparse
+        system, its right-hand side), each block damped by ``lam`` times its diagonal."""
         Hinv = inverse_3x3(Hxx + lam * (np.eye(3) * (Hxx.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)))
-        F = np.einsum("cij,cjk->cik", E, Hinv[cj])
-        S = np.zeros((P, P, 6, 6))
-        np.add.at(S, (cp[a], cp[b]), -np.einsum("aij,akj->aik", F[a], E[b]))
-        S[np.arange(P), np.arange(P)] += Hpp + lam * np.eye(6) * (Hpp.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)
+        F = E @ Hinv[cj]
+        damped = Hpp + lam * np.eye(6) * (Hpp.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)
         g = gp.copy()
-        np.add.at(g, cp, -np.einsum("cij,cj->ci", F, gx[cj]))
-        return Hinv, F, S[np.ix_(keep, keep)].transpose(0, 2, 1, 3).reshape(6 * len(keep), 6 * len(keep)), g
+        g -= _sum_by(cp, _mv(F, gx[cj]), P)
+        return Hinv, F, system.matrix(-(F[a] @ E[b].transpose(0, 2, 1)), damped), g
 
     def residuals(R, t, X):
-        X_left = np.einsum("mij,mj->mi", R[obs.pair], X[obs.point]) + t[obs.pair]
+        X_left = _mv(R[obs.pair], X[obs.point]) + t[obs.pair]
         return X_left, _project(rig, X_left, obs.right) - obs.pixels
 
     def cost(r):
@@ -129,16 +141,12 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
         A = D @ R[obs.pair]  # d pixels / d point
         B = np.concatenate([-D @ _skew(X_left - t[obs.pair]), D], axis=2)  # d pixels / d (rotation, translation)
         B[~free[obs.pair]] = 0.0
-        Hxx = np.zeros((N, 3, 3))
-        np.add.at(Hxx, obs.point, w[:, None, None] * np.einsum("mki,mkj->mij", A, A))
-        gx = np.zeros((N, 3))
-        np.add.at(gx, obs.point, w[:, None] * np.einsum("mki,mk->mi", A, rw))
-        Hpp = np.zeros((P, 6, 6))
-        np.add.at(Hpp, obs.pair, w[:, None, None] * np.einsum("mki,mkj->mij", B, B))
-        gp = np.zeros((P, 6))
-        np.add.at(gp, obs.pair, w[:, None] * np.einsum("mki,mk->mi", B, rw))
-        E = np.zeros((len(combo), 6, 3))
-        np.add.at(E, combo_of, w[:, None, None] * np.einsum("mki,mkj->mij", B, A))
+        At, Bt = (w[:, None, None] * A).transpose(0, 2, 1), (w[:, None, None] * B).transpose(0, 2, 1)
+        Hxx = _sum_by(obs.point, At @ A, N)
+        gx = _sum_by(obs.point, _mv(At, rw), N)
+        Hpp = _sum_by(obs.pair, Bt @ B, P)
+        gp = _sum_by(obs.pair, _mv(Bt, rw), P)
+        E = _sum_by(combo_of, Bt @ A, len(combo))
         return w, Hxx, gx, Hpp, gp, E
 
     X_left, r = residuals(R, t, X)
@@ -149,10 +157,10 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
             Hinv, _, Sr, g = reduced(Hxx, gx, Hpp, gp, E, lam)
             dp = np.zeros((P, 6))
             if len(keep):
-                dp[keep] = np.linalg.solve(Sr, -g[keep].ravel()).reshape(-1, 6)
+                dp[keep] = _solve(Sr, -g[keep].ravel()).reshape(-1, 6)
             rhs = gx.copy()
-            np.add.at(rhs, cj, np.einsum("cij,ci->cj", E, dp[cp]))
-            dx = -np.einsum("nij,nj->ni", Hinv, rhs)
+            rhs += _sum_by(cj, _mv(E.transpose(0, 2, 1), dp[cp]), N)
+            dx = -_mv(Hinv, rhs)
             R_new = Rotation.from_rotvec(dp[:, :3]).as_matrix() @ R
             t_new = t + dp[:, 3:]
             X_new = X + dx
@@ -181,5 +189,62 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
     sigma = np.zeros((P, 6))
     if len(keep):
         Sr = reduced(Hxx, gx, Hpp, gp, E, 0.0)[2]
-        sigma[keep] = np.sqrt(np.clip(np.diag(np.linalg.inv(Sr)) * scatter, 0, None)).reshape(-1, 6)
+        sigma[keep] = np.sqrt(np.clip(_inverse_diagonal(Sr) * scatter, 0, None)).reshape(-1, 6)
     return Adjusted(adjusted, X, errors, rms, done, sigma)
+
+
+class _PoseSystem:
+    """The reduced system of the free poses as a sparse matrix: only the 6x6 blocks of pose pairs
+    that see a common point are stored (a transect's band), so its memory and solve time grow with
+    the pairs, not their square. ``first``, ``second`` (K,): the two poses of each term that the
+    Schur complement adds; ``keep``: the free poses, in the order of the system's unknowns."""
+
+    def __init__(self, P: int, first: np.ndarray, second: np.ndarray, keep: np.ndarray):
+        key = np.concatenate([first * P + second, np.arange(P) * (P + 1)])  # every pose's own block too
+        blocks, of = np.unique(key, return_inverse=True)
+        self.order = np.argsort(of[:len(first)], kind="stable")
+        self.present = np.bincount(of[:len(first)], minlength=len(blocks)) > 0
+        # where each block that has terms starts among the sorted terms (increasing, all < K)
+        self.starts = np.searchsorted(of[:len(first)][self.order], np.flatnonzero(self.present))
+        self.diagonal = of[len(first):]
+        where = np.full(P, -1)
+        where[keep] = np.arange(len(keep))
+        row, col = where[blocks // P], where[blocks % P]
+        self.used = (row >= 0) & (col >= 0)
+        r, c = np.meshgrid(np.arange(6), np.arange(6), indexing="ij")
+        self.rows = (6 * row[self.used, None, None] + r).ravel()
+        self.cols = (6 * col[self.used, None, None] + c).ravel()
+        self.size = 6 * len(keep)
+        self.count = len(blocks)
+
+    def matrix(self, terms: np.ndarray, diagonal: np.ndarray):
+        """The system (CSC) from the Schur terms (K, 6, 6) (in ``first``, ``second`` order) and
+        each pose's own block (P, 6, 6)."""
+        from scipy.sparse import csc_matrix
+
+        values = np.zeros((self.count, 6, 6))
+        if len(terms):
+            values[self.present] = np.add.reduceat(terms[self.order], self.starts, axis=0)
+        values[self.diagonal] += diagonal
+        return csc_matrix((values[self.used].ravel(), (self.rows, self.cols)), shape=(self.size, self.size))
+
+
+def _solve(S, rhs: np.ndarray) -> np.ndarray:
+    """S^-1 rhs for the sparse pose system (sparse LU)."""
+    from scipy.sparse.linalg import splu
+
+    return splu(S).solve(rhs)
+
+
+def _inverse_diagonal(S, chunk: int = 600) -> np.ndarray:
+    """The diagonal of S^-1 (the poses' variances), a chunk of columns at a time."""
+    from scipy.sparse.linalg import splu
+
+    lu, n = splu(S), S.shape[0]
+    out = np.empty(n)
+    for start in range(0, n, chunk):
+        stop = min(n, start + chunk)
+        unit = np.zeros((n, stop - start))
+        unit[np.arange(start, stop), np.arange(stop - start)] = 1.0
+        out[start:stop] = lu.solve(unit)[np.arange(start, stop), np.arange(stop - start)]
+    return out

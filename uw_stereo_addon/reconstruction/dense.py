@@ -17,12 +17,14 @@ import numpy as np
 from ..errors import UWStereoError
 from ..rectification.correction import Rectification
 from .refinement import refine_surface
-from .triangulation import triangulate
+from .triangulation import triangulate, triangulate_midpoint
 
 #: the largest SGBM block accepted (px): beyond it the block spans whole objects
 MAX_BLOCK_PX = 31
 #: the point spacing (full-size rectified px) of the first, half-size pass of a range-adaptive reconstruction
 ROUGH_STEP_PX = 8
+#: the half-size pass's distance range: its points' 1st-99th percentile widened by this fraction
+ROUGH_MARGIN = 0.05
 
 
 class ReconstructionError(UWStereoError, ValueError):
@@ -57,11 +59,13 @@ class DenseSurface:
         return float(np.median(self.sigma_m[refined])) if refined.any() else None
 
 
-def disparity_search(rectification: Rectification, margin_px: float = 8.0) -> tuple[int, int]:
-    """(minDisparity, numDisparities) of SGBM for the rectification's distance range: the disparity
-    f B / z of the virtual pair at the far and near ends, widened by ``margin_px`` (the residual)."""
+def disparity_search(rectification: Rectification, margin_px: float = 8.0,
+                     depth_range_m: tuple | None = None) -> tuple[int, int]:
+    """(minDisparity, numDisparities) of SGBM for the rectification's distance range (or
+    ``depth_range_m`` within it): the disparity f B / z of the virtual pair at the far and near
+    ends, widened by ``margin_px`` (the residual)."""
     f = float(rectification.left.K[0, 0])
-    near, far = rectification.depth_range_m
+    near, far = depth_range_m or rectification.depth_range_m
     lo = int(np.floor(f * rectification.baseline_m / far - margin_px))
     hi = f * rectification.baseline_m / near + margin_px
     return lo, int(np.ceil((hi - lo) / 16.0)) * 16
@@ -118,15 +122,21 @@ def _disparities(left: np.ndarray, right: np.ndarray, lo: int, num: int, block_p
 
 
 def rough_range(rectification: Rectification, maps, left_image: np.ndarray, right_image: np.ndarray, *,
-                block_px: int = 5, margin: float = 0.05) -> tuple[float, float] | None:
+                block_px: int = 5, margin: float = ROUGH_MARGIN) -> tuple[float, float] | None:
     """A pair's own distance range (near, far) m, quickly: SGBM on the rectified pair at half
     resolution, every ROUGH_STEP_PX-th pixel triangulated exactly; the 1st to 99th percentile of
     the points' z widened by ``margin`` (a fraction) and kept within the rectification's range
     (all of it where the surface lies outside). None where nothing matched."""
+    return _rough_range(rectification, maps.remap("left", _grey(left_image)), maps.remap("right", _grey(right_image)),
+                        block_px, margin)
+
+
+def _rough_range(rectification: Rectification, left: np.ndarray, right: np.ndarray, block_px: int,
+                 margin: float) -> tuple[float, float] | None:
+    """:func:`rough_range` of the RECTIFIED grey pair ``left``, ``right``."""
     import cv2
 
-    left, right = (cv2.pyrDown(maps.remap(side, _grey(image)))
-                   for side, image in (("left", left_image), ("right", right_image)))
+    left, right = cv2.pyrDown(left), cv2.pyrDown(right)
     lo, num = disparity_search(rectification)
     half_lo = lo // 2
     disparity = 2 * _disparities(left, right, half_lo, int(np.ceil((num / 2 + 1) / 16)) * 16, block_px)
@@ -136,10 +146,11 @@ def rough_range(rectification: Rectification, maps, left_image: np.ndarray, righ
     ok = d >= 2 * half_lo
     rect_left = np.stack([2.0 * xs.ravel()[ok], 2.0 * ys.ravel()[ok]], -1)  # full size (pyrDown: pixel i is 2i)
     rect_right = rect_left - np.stack([d[ok], np.zeros(ok.sum())], -1)
-    tri = triangulate(rectification.rig, rectification.left.to_original(rect_left),
-                      rectification.right.to_original(rect_right))
+    # the exact rays' midpoints: the range needs no more (the full triangulation takes 3x longer)
+    points, _ = triangulate_midpoint(rectification.rig, rectification.left.to_original(rect_left),
+                                     rectification.right.to_original(rect_right))
     near, far = rectification.depth_range_m
-    z = tri.points[:, 2][tri.valid]
+    z = points[:, 2]
     with np.errstate(invalid="ignore"):
         z = z[(z > 0.8 * near) & (z < 1.25 * far)]
     if len(z) < 10:
@@ -151,7 +162,7 @@ def rough_range(rectification: Rectification, maps, left_image: np.ndarray, righ
 
 def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray, right_image: np.ndarray, *,
                      step_px: int = 2, block_px: int = 5, max_gap_m: float = 0.002, max_jump: float = 0.05,
-                     min_contrast: float = 3.0, refine: bool = True) -> DenseSurface:
+                     min_contrast: float = 3.0, refine: bool = True, narrow: bool = False) -> DenseSurface:
     """The dense surface of one ORIGINAL image pair (grey or BGR, the calibrated size).
 
     ``maps``: the :class:`..rectification.images.StereoMaps` of ``rectification``; ``step_px``: a point
@@ -161,7 +172,9 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
     ``min_contrast`` in either image (nothing to match there); ``max_jump``: faces only where
     neighbouring depths differ by less than this fraction; ``refine``: refine every point in the
     original images (:func:`.refinement.refine_surface`; about 0.1-0.2 mm median error at 1-2.5 m
-    on the renders, against about 1 mm without, at several times the time)."""
+    on the renders, against about 1 mm without, at several times the time); ``narrow``: search
+    only the disparities of the pair's own distances, as a half-size pass finds them
+    (:func:`rough_range`; the rectification stays as given: a survey's fast path)."""
     if step_px < 1 or block_px < 1 or block_px % 2 == 0:
         raise ReconstructionError(f"step must be >= 1 px and the block an odd number of px, got {step_px}, {block_px}")
     w, h = rectification.left.image_size
@@ -170,7 +183,8 @@ def reconstruct_pair(rectification: Rectification, maps, left_image: np.ndarray,
                                   f"{MAX_BLOCK_PX} px (larger blocks smear the surface into one depth) and the step "
                                   f"at most {min(w, h) // 8} px for these {w}x{h} px rectified images")
     left, right = maps.remap("left", _grey(left_image)), maps.remap("right", _grey(right_image))
-    lo, num = disparity_search(rectification)
+    own = _rough_range(rectification, left, right, block_px, ROUGH_MARGIN) if narrow else None
+    lo, num = disparity_search(rectification, depth_range_m=own)
     disparity = _disparities(left, right, lo, num, block_px)
     # where the rectified left image shows the original one (black borders are not the scene)
     inside = maps.remap("left", np.full(left_image.shape[:2], 255, np.uint8)) == 255

@@ -56,7 +56,8 @@ def process_pair(task: PairTask, out) -> dict:
         rig = StereoRig.from_dict(json.loads(task.rig_json))
         rectification, maps = _maps(task, rig)
         left, right = load_grey(task.left), load_grey(task.right)
-        surface = reconstruct_pair(rectification, maps, left, right, step_px=task.step_px, refine=task.refine_surface)
+        surface = reconstruct_pair(rectification, maps, left, right, step_px=task.step_px, refine=task.refine_surface,
+                                   narrow=True)
         write_surface(ply, surface, overwrite=True)  # a killed run's leftover
         z = surface.points[:, 2]
         summary.update(points=len(surface.points), triangles=len(surface.faces), near_m=float(z.min()),
