@@ -62,6 +62,13 @@ SECTIONS = {
          "(1.6-2.0 m altitude, a pair every 0.25 m, each point seen by about 4 pairs), exact projections with "
          "0.05 px noise (the refined pixels' level), the adjustment started 5 mm and 0.1 deg off: its time and "
          "peak numpy memory against P, all in the same run, and the worst pair against the truth.")),
+    "survey_model": (
+        "A rendered survey of 300 pairs, end to end, with its model",
+        ("The thick far port's rig at 800x600 (Cycles, 4 samples) looking at the textured surface from 300 poses at "
+         "1.2-2.5 m: one `survey` command with `\"model\": true` on 2 local workers (every pair's fast-path surface, "
+         "then the set's model: COLMAP with sequential matching, the exact adjustment on refined pixels, the merged "
+         "surfaces); each pair's pose against the renders' truth (the reference pair held at it, and after the best "
+         "rigid fit of all camera centres) and the points against the true surface.")),
     "survey_throughput": (
         "Surveys on Dask: throughput",
         ("A survey of the sample's 10 rendered 800x600 pairs linked under new names (the same work per pair "

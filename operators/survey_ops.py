@@ -139,10 +139,11 @@ class UWSTEREO_OT_load_survey(bpy.types.Operator):
             self._load_model(context, row["model"])
             return
         path = self._out / "pairs" / row["set"] / (Path(row["pair"]).stem + ".ply")
-        vertices, faces = read_ply(path)
+        vertices, faces, sigma = read_ply(path, sigma=True)
         light = decimate(vertices, faces, s.survey_preview_points)
         name = survey_surface(row["set"], row["pair"])
-        obj = add_surface(context.scene, name, path, light.points, light.faces, parent_name=SURVEY)
+        obj = add_surface(context.scene, name, path, light.points, light.faces, parent_name=SURVEY,
+                          sigma=None if sigma is None else light.mean_of(sigma))
         obj["uw_stereo_decimation_error_mm"] = light.max_error_m * 1e3
         item = s.survey_pairs.add()
         item.name, item.left = name, str(path)
@@ -205,8 +206,8 @@ class UWSTEREO_OT_survey_full_surface(bpy.types.Operator):
     def execute(self, context):
         s = context.scene.uw_stereo
         item = s.survey_pairs[s.survey_active]
-        vertices, faces = read_ply(item.left)
-        obj = add_surface(context.scene, item.name, Path(item.left), vertices, faces, parent_name=SURVEY)
+        vertices, faces, sigma = read_ply(item.left, sigma=True)
+        obj = add_surface(context.scene, item.name, Path(item.left), vertices, faces, parent_name=SURVEY, sigma=sigma)
         obj["uw_stereo_decimation_error_mm"] = 0.0
         self.report({'INFO'}, f"{item.name}: {len(vertices)} vertices, {len(faces)} triangles")
         return {'FINISHED'}

@@ -156,16 +156,18 @@ def test_the_survey_operator_runs_the_survey(addon, tmp_path):
 
 
 def test_a_survey_sets_model_loads_in_the_z_up_world(addon, tmp_path):
-    """A survey with "model": the specimen set's 4 pairs in one model; Load Survey brings its merged
-    surfaces in as one object of "UW Survey Models", unparented, its vertices at their Z-up world
-    coordinates: mapped back through world_from_rig into the reference pair's frame they lie on
-    the renders' true plate (fast-path surfaces: under 1 mm median), and the plate is ahead (+Y)."""
+    """A survey with "model" (and refined surfaces): the specimen set's 4 pairs in one model; Load
+    Survey shows each pair's sigmas on its decimated surface and brings the merged surfaces in as
+    one object of "UW Survey Models", unparented, its vertices at their Z-up world coordinates:
+    mapped back through world_from_rig into the reference pair's frame they lie on the renders'
+    true plate (under 1 mm median), and the plate is ahead (+Y)."""
     folder = tmp_path / "survey"
     folder.mkdir()
     (folder / "specimens").symlink_to(SAMPLE / "specimens")
     StereoRig.from_dict(json.loads((SAMPLE / "truth.json").read_text())["rig"]).save_json(folder / "rig.json")
     (folder / "survey.json").write_text(json.dumps({"kind": "uw_stereo.survey", "rig": "rig.json",
-                                                    "sets": ["specimens"], "range_m": [0.5, 1.5], "model": True}))
+                                                    "sets": ["specimens"], "range_m": [0.5, 1.5], "model": True,
+                                                    "refine_surfaces": True}))
     s = bpy.context.scene.uw_stereo
     s.survey_folder, s.survey_out, s.survey_workers = str(folder), str(tmp_path / "out"), 2
     assert bpy.ops.uw_stereo.survey() == {'FINISHED'}
@@ -173,6 +175,9 @@ def test_a_survey_sets_model_loads_in_the_z_up_world(addon, tmp_path):
     s.survey_preview_points = 500
     assert bpy.ops.uw_stereo.load_survey() == {'FINISHED'}
     names_ = extension("names")
+    pair = bpy.data.objects[s.survey_pairs[0].name]  # a refined pair's decimated surface shows its sigmas
+    sigma_mm = np.array([d.value for d in pair.data.attributes["sigma_mm"].data])
+    assert np.isfinite(sigma_mm).mean() > 0.8 and 0.005 < np.nanmedian(sigma_mm) < 0.3
     obj = bpy.data.objects[names_.survey_model("specimens")]
     assert obj.parent is None and [c.name for c in obj.users_collection] == [names_.SURVEY_MODELS]
     world = np.array([tuple(obj.matrix_world @ v.co) for v in obj.data.vertices])
