@@ -89,4 +89,4 @@ def test_the_sparse_pose_system_is_the_dense_schur_complement():
     np.add.at(dense, (first, second), terms)
     dense[np.arange(P), np.arange(P)] += diagonal
     expected = dense[np.ix_(keep, keep)].transpose(0, 2, 1, 3).reshape(18, 18)
-    assert np.allclose(_PoseSystem(P, first, second, keep).matrix(terms, diagonal).toarray(), expected)
+    assert np.allclose(_PoseSystem(P, first, second, keep).matrix(lambda k: terms[k], diagonal).toarray(), expected)

@@ -23,6 +23,7 @@ from ..geometry.rig import StereoRig
 from .triangulation import inverse_3x3
 
 STEP_M = 1e-6  # the finite-difference step of the projection's derivative (the projection is smooth)
+TERMS_AT_ONCE = 200_000  # Schur complement terms (6x6) computed together: ~60 MB of temporaries
 
 
 @dataclass(frozen=True)
@@ -100,8 +101,10 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
     order = np.argsort(cj, kind="stable")
     starts = np.searchsorted(cj[order], np.arange(N))
     counts = np.bincount(cj, minlength=N)
-    a = np.repeat(order, counts[cj[order]])  # every two combinations of the same point (a, b)
-    b = order[np.concatenate([np.arange(starts[j], starts[j] + counts[j]) for j in cj[order]])] if len(order) else a
+    lengths = counts[cj[order]]
+    a = np.repeat(order, lengths)  # every two combinations of the same point (a, b)
+    within = np.arange(len(a)) - np.repeat(np.cumsum(lengths) - lengths, lengths)  # 0.. each run's length - 1
+    b = order[np.repeat(starts[cj[order]], lengths) + within]
 
     keep = np.flatnonzero(free)
     system = _PoseSystem(P, cp[a], cp[b], keep)
@@ -114,7 +117,7 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
         damped = Hpp + lam * np.eye(6) * (Hpp.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)
         g = gp.copy()
         g -= _sum_by(cp, _mv(F, gx[cj]), P)
-        return Hinv, F, system.matrix(-(F[a] @ E[b].transpose(0, 2, 1)), damped), g
+        return Hinv, F, system.matrix(lambda k: -(F[a[k]] @ E[b[k]].transpose(0, 2, 1)), damped), g
 
     def residuals(R, t, X):
         X_left = _mv(R[obs.pair], X[obs.point]) + t[obs.pair]
@@ -202,11 +205,7 @@ class _PoseSystem:
     def __init__(self, P: int, first: np.ndarray, second: np.ndarray, keep: np.ndarray):
         key = np.concatenate([first * P + second, np.arange(P) * (P + 1)])  # every pose's own block too
         blocks, of = np.unique(key, return_inverse=True)
-        self.order = np.argsort(of[:len(first)], kind="stable")
-        self.present = np.bincount(of[:len(first)], minlength=len(blocks)) > 0
-        # where each block that has terms starts among the sorted terms (increasing, all < K)
-        self.starts = np.searchsorted(of[:len(first)][self.order], np.flatnonzero(self.present))
-        self.diagonal = of[len(first):]
+        self.block, self.diagonal = of[:len(first)], of[len(first):]
         where = np.full(P, -1)
         where[keep] = np.arange(len(keep))
         row, col = where[blocks // P], where[blocks % P]
@@ -217,14 +216,16 @@ class _PoseSystem:
         self.size = 6 * len(keep)
         self.count = len(blocks)
 
-    def matrix(self, terms: np.ndarray, diagonal: np.ndarray):
-        """The system (CSC) from the Schur terms (K, 6, 6) (in ``first``, ``second`` order) and
-        each pose's own block (P, 6, 6)."""
+    def matrix(self, terms, diagonal: np.ndarray):
+        """The system (CSC) from the Schur terms, ``terms(idx)`` -> (len(idx), 6, 6) for term indices
+        ``idx`` (``first``, ``second`` order; asked for TERMS_AT_ONCE at a time: a point seen by k
+        pairs adds k^2 terms), and each pose's own block (P, 6, 6)."""
         from scipy.sparse import csc_matrix
 
         values = np.zeros((self.count, 6, 6))
-        if len(terms):
-            values[self.present] = np.add.reduceat(terms[self.order], self.starts, axis=0)
+        for start in range(0, len(self.block), TERMS_AT_ONCE):
+            idx = np.arange(start, min(len(self.block), start + TERMS_AT_ONCE))
+            values += _sum_by(self.block[idx], terms(idx), self.count)
         values[self.diagonal] += diagonal
         return csc_matrix((values[self.used].ravel(), (self.rows, self.cols)), shape=(self.size, self.size))
 
