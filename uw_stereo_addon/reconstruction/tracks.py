@@ -26,7 +26,7 @@ import numpy as np
 
 from ..geometry.rig import StereoRig
 from ..imaging.sampling import sample_bilinear
-from .adjustment import Observations
+from .adjustment import Observations, _project
 from .refinement import _normalised, _patch
 
 #: the patch: (2 HALF_PX + 1)^2 reference pixels
@@ -59,13 +59,6 @@ def _normals(points: np.ndarray) -> np.ndarray:
 def _in_pair(poses: np.ndarray, pair: np.ndarray, X: np.ndarray) -> np.ndarray:
     """Reference-frame points ``X`` (M, K, 3) in the left camera frames of ``pair`` (M,)."""
     return np.einsum("mij,mkj->mki", poses[pair, :3, :3], X) + poses[pair, None, :3, 3]
-
-
-def _project(rig: StereoRig, X_left: np.ndarray, right: bool) -> np.ndarray:
-    """Pixels (..., 2) of left-camera-frame points (..., 3) in one camera; NaN where it cannot image them."""
-    camera, X = (rig.right, rig.right_from_left(X_left)) if right else (rig.left, X_left)
-    p = camera.project(X)
-    return np.where(p.valid[..., None], p.pixels, np.nan)
 
 
 def _fit_shifts(image: np.ndarray, gradient, template: np.ndarray, positions: np.ndarray):
@@ -158,7 +151,8 @@ def refine_observations(rig: StereoRig, obs: Observations, poses: np.ndarray, po
         grey = np.asarray(image(*key), np.float32)
         gradient = np.gradient(grey)[::-1]  # d/dx, d/dy
         j = obs.point[others]
-        control = _project(rig, _in_pair(poses, obs.pair[others], corners[j]), key[1])
+        X = _in_pair(poses, obs.pair[others], corners[j]).reshape(-1, 3)
+        control = _project(rig, X, np.full(len(X), key[1])).reshape(len(others), 9, 2)
         positions = np.matmul(W, control)
         shift, correlation = _fit_shifts(grey, gradient, template[j], positions)
         found = (np.isfinite(correlation) & (correlation >= MIN_CORRELATION)
