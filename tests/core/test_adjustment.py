@@ -1,7 +1,8 @@
 """The exact adjustment of a multi-pair model on a simulated transect (exact projections through the
 thick far port, the truth known): without noise it returns the true poses from poses 5 mm and
-0.2 deg off; with 0.05 px noise every pose lies within 4 of its stated sigmas of the truth; and its
-sparse pose system is the dense Schur complement."""
+0.2 deg off; with 0.05 px noise every pose lies within 4 of its stated sigmas of the truth; its
+sparse pose system is the dense Schur complement, and the implicit one (conjugate gradients) gives
+the same results."""
 
 import numpy as np
 import pytest
@@ -90,3 +91,20 @@ def test_the_sparse_pose_system_is_the_dense_schur_complement():
     dense[np.arange(P), np.arange(P)] += diagonal
     expected = dense[np.ix_(keep, keep)].transpose(0, 2, 1, 3).reshape(18, 18)
     assert np.allclose(_PoseSystem(P, first, second, keep).matrix(lambda k: terms[k], diagonal).toarray(), expected)
+
+
+def test_the_implicit_system_gives_the_explicit_ones_results(monkeypatch):
+    """Beyond EXPLICIT_TERMS (points seen by very many pairs: a stationary rig) the reduced system is
+    solved by conjugate gradients without being formed, and its sigmas from one dense formation:
+    the same poses, points and sigmas as the sparse explicit system's."""
+    import uw_stereo_addon.reconstruction.adjustment as adjustment
+
+    rng = np.random.default_rng(4)
+    rig, poses, points, obs = transect(rng, 0.05)
+    start = perturbed(rng, poses, points)
+    explicit = adjust(rig, obs, *start)
+    monkeypatch.setattr(adjustment, "EXPLICIT_TERMS", 0)
+    monkeypatch.setattr(adjustment, "TERMS_AT_ONCE", 500)  # several chunks of points
+    implicit = adjust(rig, obs, *start)
+    assert np.abs(implicit.poses - explicit.poses).max() < 1e-9 and np.abs(implicit.points - explicit.points).max() < 1e-8
+    assert np.allclose(implicit.pose_sigma, explicit.pose_sigma, rtol=1e-6, atol=1e-12)

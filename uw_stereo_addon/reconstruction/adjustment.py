@@ -24,6 +24,9 @@ from .triangulation import inverse_3x3
 
 STEP_M = 1e-6  # the finite-difference step of the projection's derivative (the projection is smooth)
 TERMS_AT_ONCE = 200_000  # Schur complement terms (6x6) computed together: ~60 MB of temporaries
+EXPLICIT_TERMS = 5_000_000  # up to this many terms the reduced system is formed (sparse), beyond it applied
+CG_TOLERANCE, CG_ITERATIONS = 1e-8, 2000  # the implicit system's conjugate gradients
+DENSE_POSES = 1500  # the implicit system's pose sigmas: S formed densely once, up to this many free poses
 
 
 @dataclass(frozen=True)
@@ -98,25 +101,25 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
     combo, combo_of = np.unique(np.column_stack([obs.pair, obs.point]), axis=0, return_inverse=True)
     combo_of = combo_of.ravel()
     cp, cj = combo[:, 0], combo[:, 1]
-    order = np.argsort(cj, kind="stable")
-    starts = np.searchsorted(cj[order], np.arange(N))
-    counts = np.bincount(cj, minlength=N)
-    lengths = counts[cj[order]]
-    a = np.repeat(order, lengths)  # every two combinations of the same point (a, b)
-    within = np.arange(len(a)) - np.repeat(np.cumsum(lengths) - lengths, lengths)  # 0.. each run's length - 1
-    b = order[np.repeat(starts[cj[order]], lengths) + within]
-
     keep = np.flatnonzero(free)
-    system = _PoseSystem(P, cp[a], cp[b], keep)
+    # the Schur complement has a term for every two pairs that see the same point: k^2 for a point
+    # seen by k pairs; where that is too many (a stationary rig: every pair sees every point), the
+    # system is applied without being formed (conjugate gradients)
+    explicit = int(np.sum(np.bincount(cj, minlength=N).astype(np.int64) ** 2)) <= EXPLICIT_TERMS
+    if explicit:
+        a, b = _same_point_pairs(np.arange(len(combo)), cj)
+        system = _PoseSystem(P, cp[a], cp[b], keep)
 
     def reduced(Hxx, gx, Hpp, gp, E, lam):
-        """The points eliminated (Schur complement): (Hxx^-1, E Hxx^-1, the free poses' sparse
-        system, its right-hand side), each block damped by ``lam`` times its diagonal."""
+        """The points eliminated (Schur complement): (Hxx^-1, E Hxx^-1, the free poses' system (sparse,
+        or applied implicitly), its right-hand side), each block damped by ``lam`` times its diagonal."""
         Hinv = inverse_3x3(Hxx + lam * (np.eye(3) * (Hxx.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)))
         F = E @ Hinv[cj]
         damped = Hpp + lam * np.eye(6) * (Hpp.diagonal(axis1=1, axis2=2)[:, None, :] + 1e-12)
         g = gp.copy()
         g -= _sum_by(cp, _mv(F, gx[cj]), P)
+        if not explicit:
+            return Hinv, F, _ImplicitSchur(damped, E, F, cp, cj, keep, N), g
         return Hinv, F, system.matrix(lambda k: -(F[a[k]] @ E[b[k]].transpose(0, 2, 1)), damped), g
 
     def residuals(R, t, X):
@@ -160,7 +163,7 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
             Hinv, _, Sr, g = reduced(Hxx, gx, Hpp, gp, E, lam)
             dp = np.zeros((P, 6))
             if len(keep):
-                dp[keep] = _solve(Sr, -g[keep].ravel()).reshape(-1, 6)
+                dp[keep] = (_solve(Sr, -g[keep].ravel()) if explicit else Sr.solve(-g[keep].ravel())).reshape(-1, 6)
             rhs = gx.copy()
             rhs += _sum_by(cj, _mv(E.transpose(0, 2, 1), dp[cp]), N)
             dx = -_mv(Hinv, rhs)
@@ -192,8 +195,70 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
     sigma = np.zeros((P, 6))
     if len(keep):
         Sr = reduced(Hxx, gx, Hpp, gp, E, 0.0)[2]
-        sigma[keep] = np.sqrt(np.clip(_inverse_diagonal(Sr) * scatter, 0, None)).reshape(-1, 6)
+        variance = Sr.inverse_diagonal() if not explicit else _inverse_diagonal(Sr)
+        sigma[keep] = np.sqrt(np.clip(variance * scatter, 0, None)).reshape(-1, 6)
     return Adjusted(adjusted, X, errors, rms, done, sigma)
+
+
+def _same_point_pairs(combos: np.ndarray, cj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b): every ordered pair of the (pair, point) combinations ``combos`` that share a point
+    (``cj``: each combination's point), itself included."""
+    order = combos[np.argsort(cj[combos], kind="stable")]
+    _, starts, counts = np.unique(cj[order], return_index=True, return_counts=True)
+    lengths = np.repeat(counts, counts)  # each combination pairs with all of its point's
+    a = np.repeat(order, lengths)
+    within = np.arange(len(a)) - np.repeat(np.cumsum(lengths) - lengths, lengths)  # 0 .. its point's count - 1
+    return a, order[np.repeat(np.repeat(starts, counts), lengths) + within]
+
+
+class _ImplicitSchur:
+    """The free poses' reduced system S = D - sum over points of F_c E_c'^T, applied to a vector
+    without being formed (O(combinations) per product, not O(k^2) per point), solved by conjugate
+    gradients with its 6x6 diagonal blocks as the preconditioner."""
+
+    def __init__(self, damped, E, F, cp, cj, keep, N):
+        self.damped, self.E, self.F, self.cp, self.cj, self.keep, self.N = damped, E, F, cp, cj, keep, N
+        self.P = len(damped)
+        # a point's combination with a pose meets only itself there: the diagonal blocks are O(combinations)
+        self.diagonal = (damped - _sum_by(cp, F @ E.transpose(0, 2, 1), self.P))[keep]
+
+    def apply(self, v: np.ndarray) -> np.ndarray:
+        full = np.zeros((self.P, 6))
+        full[self.keep] = v.reshape(-1, 6)
+        u = _sum_by(self.cj, _mv(self.E.transpose(0, 2, 1), full[self.cp]), self.N)
+        return (_mv(self.damped, full) - _sum_by(self.cp, _mv(self.F, u[self.cj]), self.P))[self.keep].ravel()
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        from scipy.sparse.linalg import LinearOperator, cg
+
+        n = len(rhs)
+        blocks = np.linalg.inv(self.diagonal)
+        A = LinearOperator((n, n), matvec=self.apply, dtype=float)
+        M = LinearOperator((n, n), matvec=lambda v: _mv(blocks, v.reshape(-1, 6)).ravel(), dtype=float)
+        x, _ = cg(A, rhs, rtol=CG_TOLERANCE, maxiter=CG_ITERATIONS, M=M)
+        return x
+
+    def inverse_diagonal(self) -> np.ndarray:
+        """The diagonal of S^-1: S formed once, dense, a chunk of points at a time (NaN beyond
+        DENSE_POSES free poses: their variances are not computed)."""
+        k = len(self.keep)
+        if k > DENSE_POSES:
+            return np.full(6 * k, np.nan)
+        where = np.full(self.P, -1)
+        where[self.keep] = np.arange(k)
+        S = np.zeros((k * k, 6, 6))
+        S[np.arange(k) * (k + 1)] += self.diagonal  # with the terms of a == b (where first == second) below
+        counts = np.bincount(self.cj, minlength=self.N).astype(np.int64)
+        group = np.cumsum(counts**2) // TERMS_AT_ONCE  # points whose terms are computed together
+        by_point = np.argsort(self.cj, kind="stable")
+        for combos in np.split(by_point, np.flatnonzero(np.diff(group[self.cj[by_point]])) + 1):
+            a, b = _same_point_pairs(combos, self.cj)
+            a, b = a[self.cp[a] != self.cp[b]], b[self.cp[a] != self.cp[b]]  # the diagonal blocks are in already
+            i, j = where[self.cp[a]], where[self.cp[b]]
+            used = (i >= 0) & (j >= 0)
+            S -= _sum_by(i[used] * k + j[used], self.F[a[used]] @ self.E[b[used]].transpose(0, 2, 1), k * k)
+        dense = S.reshape(k, k, 6, 6).transpose(0, 2, 1, 3).reshape(6 * k, 6 * k)
+        return np.diag(np.linalg.inv(dense))
 
 
 class _PoseSystem:
