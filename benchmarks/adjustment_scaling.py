@@ -2,8 +2,8 @@
 
 A transect of P pairs of the thick far port's example rig at 800x600, looking down on a gently
 undulating seabed from 1.6-2.0 m, a pair every 0.25 m along the track (each scene point is seen by
-about 4 pairs); 250 scene points per square metre of seabed (about 400 in a view). The observations are the points' exact
-projections (through the housings) with Gaussian noise of 0.05 px, the level of the refined pixels
+about 4 pairs); 250 scene points per square metre of seabed (about 400 in a view). The
+observations are the points' exact projections (through the housings) with Gaussian noise of 0.05 px, the level of the refined pixels
 (tracks.py; benchmarks/model_adjustment.py: RMS 0.04 px); the adjustment starts from poses 5 mm and
 0.1 deg off and points 5 mm off, as COLMAP's are. Reported per P: observations, the adjustment's
 time (one thread, as measured in the same run for every P), the peak memory numpy allocated in it

@@ -105,13 +105,14 @@ def main() -> None:
               "model_surface_median_mm": float(np.median(np.abs(e_model))),
               "merged_surface_median_mm": float(np.median(np.abs(e_merged))),
               "merged_surface_p95_mm": float(np.percentile(np.abs(e_merged), 95))}
+    within = f"{int(np.sum(np.array(position) < 1.0))} / {int(np.sum(np.array(angle) < 0.05))}"
     lines = ["| pairs | one command (min) | pairs/s (2 workers) | registered | matching | RMS (px) | "
              "camera centre off the truth, median / 95 % / max (mm) | after a rigid fit, max (mm) | angle, max (deg) | "
-             "model points on the surface, median (mm) | merged surfaces, median / 95 % (mm) |",
-             "|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+             "pairs within 1 mm / 0.05 deg | model points on the surface, median (mm) | merged surfaces, median / 95 % (mm) |",
+             "|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|",
              f"| {PAIRS} | {seconds / 60:.1f} | {rate:.2f} | {result['registered']} | {result['matching']} | "
              f"{result['rms_px']:.3f} | {np.median(position):.2f} / {np.percentile(position, 95):.2f} / {max(position):.2f} "
-             f"| {aligned.max():.2f} | {max(angle):.3f} | {result['model_surface_median_mm']:.3f} | "
+             f"| {aligned.max():.2f} | {max(angle):.3f} | {within} | {result['model_surface_median_mm']:.3f} | "
              f"{result['merged_surface_median_mm']:.2f} / {result['merged_surface_p95_mm']:.2f} |"]
     text = "\n".join(lines)
     md = text + f"\n\nMeasured by `python benchmarks/survey_model.py --work {args.work}` (renders cached there).\n"

@@ -171,7 +171,8 @@ def test_a_survey_sets_model_loads_in_the_z_up_world(addon, tmp_path):
     s = bpy.context.scene.uw_stereo
     s.survey_folder, s.survey_out, s.survey_workers = str(folder), str(tmp_path / "out"), 2
     assert bpy.ops.uw_stereo.survey() == {'FINISHED'}
-    assert "model of set specimens: 4 of 4 pairs registered" in bpy.data.texts[extension("names").SURVEY_TEXT].as_string()
+    summary = bpy.data.texts[extension("names").SURVEY_TEXT].as_string()
+    assert "model of set specimens: 4 of 4 pairs registered" in summary
     s.survey_preview_points = 500
     assert bpy.ops.uw_stereo.load_survey() == {'FINISHED'}
     names_ = extension("names")

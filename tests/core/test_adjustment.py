@@ -106,5 +106,6 @@ def test_the_implicit_system_gives_the_explicit_ones_results(monkeypatch):
     monkeypatch.setattr(adjustment, "EXPLICIT_TERMS", 0)
     monkeypatch.setattr(adjustment, "TERMS_AT_ONCE", 500)  # several chunks of points
     implicit = adjust(rig, obs, *start)
-    assert np.abs(implicit.poses - explicit.poses).max() < 1e-9 and np.abs(implicit.points - explicit.points).max() < 1e-8
+    assert np.abs(implicit.poses - explicit.poses).max() < 1e-9
+    assert np.abs(implicit.points - explicit.points).max() < 1e-8
     assert np.allclose(implicit.pose_sigma, explicit.pose_sigma, rtol=1e-6, atol=1e-12)

@@ -124,8 +124,8 @@ def test_a_model_of_each_set_with_its_surfaces_merged_in_z_up(survey_dir, refere
     model_points = read_surface(out / "model" / "specimens" / "points.ply").points
     assert np.median(np.abs(plate_error(model_points, ref))) < 0.06e-3
     merged = read_surface(out / "model" / "specimens" / "merged_points.ply")
-    own = np.concatenate([plate_error(read_surface(out / "pairs" / "specimens" / f"{Path(i['name']).stem}.ply").points, i)
-                          for i in gt["images"]])
+    pair_ply = {i["name"]: out / "pairs" / "specimens" / f"{Path(i['name']).stem}.ply" for i in gt["images"]}
+    own = np.concatenate([plate_error(read_surface(pair_ply[i["name"]]).points, i) for i in gt["images"]])
     assert len(merged.points) == sum(len(read_surface(p).points) for p in (out / "pairs" / "specimens").glob("*.ply"))
     e_merged = plate_error(merged.points @ world_from_rig()[:3, :3], ref)
     assert abs(np.median(np.abs(e_merged)) - np.median(np.abs(own))) < 0.05e-3 and np.median(np.abs(own)) < 1e-3

@@ -63,7 +63,8 @@ def _in_pair(poses: np.ndarray, pair: np.ndarray, X: np.ndarray) -> np.ndarray:
 
 def _fit_shifts(image: np.ndarray, gradient, template: np.ndarray, positions: np.ndarray):
     """Gauss-Newton with step halving on a 2-D shift per patch: the normalised ``template`` (M, P)
-    against ``image`` sampled at ``positions`` (M, P, 2) + the shift (``gradient``: its d/dx and d/dy images). Returns (shifts (M, 2) px,
+    against ``image`` sampled at ``positions`` (M, P, 2) + the shift (``gradient``: its d/dx and
+    d/dy images). Returns (shifts (M, 2) px,
     correlations (M,); NaN where the patch left the image or had no texture)."""
     M, P = template.shape
     shift = np.zeros((M, 2))
@@ -101,8 +102,9 @@ def refine_observations(rig: StereoRig, obs: Observations, poses: np.ndarray, po
     """The observations of a model (``poses`` (P, 4, 4) left_from_reference, ``points`` (N, 3) m in
     the reference frame) moved onto their reference views' patches; ``image(pair, right)`` gives the
     ORIGINAL grey image of a pair's camera (asked for at most twice: for the reference patches in
-    it, then for the observations in it; none is kept longer). Returns (the refined Observations, those left out because their patch was not
-    found (M,) bool): a point keeps its reference observation as it was."""
+    it, then for the observations in it; none is kept longer). Returns (the refined Observations,
+    those left out because their patch was not found (M,) bool): a point keeps its reference
+    observation as it was."""
     offsets, W, nodes = _patch(HALF_PX)
     M, N = len(obs.pair), len(points)
     normals = _normals(points)
