@@ -163,7 +163,7 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
             Hinv, _, Sr, g = reduced(Hxx, gx, Hpp, gp, E, lam)
             dp = np.zeros((P, 6))
             if len(keep):
-                dp[keep] = (_solve(Sr, -g[keep].ravel()) if explicit else Sr.solve(-g[keep].ravel())).reshape(-1, 6)
+                dp[keep] = Sr.solve(-g[keep].ravel()).reshape(-1, 6)
             rhs = gx.copy()
             rhs += _sum_by(cj, _mv(E.transpose(0, 2, 1), dp[cp]), N)
             dx = -_mv(Hinv, rhs)
@@ -195,8 +195,7 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
     sigma = np.zeros((P, 6))
     if len(keep):
         Sr = reduced(Hxx, gx, Hpp, gp, E, 0.0)[2]
-        variance = Sr.inverse_diagonal() if not explicit else _inverse_diagonal(Sr)
-        sigma[keep] = np.sqrt(np.clip(variance * scatter, 0, None)).reshape(-1, 6)
+        sigma[keep] = np.sqrt(np.clip(Sr.inverse_diagonal() * scatter, 0, None)).reshape(-1, 6)
     return Adjusted(adjusted, X, errors, rms, done, sigma)
 
 
@@ -281,8 +280,8 @@ class _PoseSystem:
         self.size = 6 * len(keep)
         self.count = len(blocks)
 
-    def matrix(self, terms, diagonal: np.ndarray):
-        """The system (CSC) from the Schur terms, ``terms(idx)`` -> (len(idx), 6, 6) for term indices
+    def matrix(self, terms, diagonal: np.ndarray) -> "_SparseSystem":
+        """The system from the Schur terms, ``terms(idx)`` -> (len(idx), 6, 6) for term indices
         ``idx`` (``first``, ``second`` order; asked for TERMS_AT_ONCE at a time: a point seen by k
         pairs adds k^2 terms), and each pose's own block (P, 6, 6)."""
         from scipy.sparse import csc_matrix
@@ -292,25 +291,34 @@ class _PoseSystem:
             idx = np.arange(start, min(len(self.block), start + TERMS_AT_ONCE))
             values += _sum_by(self.block[idx], terms(idx), self.count)
         values[self.diagonal] += diagonal
-        return csc_matrix((values[self.used].ravel(), (self.rows, self.cols)), shape=(self.size, self.size))
+        return _SparseSystem(csc_matrix((values[self.used].ravel(), (self.rows, self.cols)),
+                                        shape=(self.size, self.size)))
 
 
-def _solve(S, rhs: np.ndarray) -> np.ndarray:
-    """S^-1 rhs for the sparse pose system (sparse LU)."""
-    from scipy.sparse.linalg import splu
+class _SparseSystem:
+    """The formed pose system (CSC ``matrix``), solved by sparse LU; the same methods as
+    :class:`_ImplicitSchur`."""
 
-    return splu(S).solve(rhs)
+    def __init__(self, matrix):
+        self.matrix = matrix
 
+    def toarray(self) -> np.ndarray:
+        return self.matrix.toarray()
 
-def _inverse_diagonal(S, chunk: int = 600) -> np.ndarray:
-    """The diagonal of S^-1 (the poses' variances), a chunk of columns at a time."""
-    from scipy.sparse.linalg import splu
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        from scipy.sparse.linalg import splu
 
-    lu, n = splu(S), S.shape[0]
-    out = np.empty(n)
-    for start in range(0, n, chunk):
-        stop = min(n, start + chunk)
-        unit = np.zeros((n, stop - start))
-        unit[np.arange(start, stop), np.arange(stop - start)] = 1.0
-        out[start:stop] = lu.solve(unit)[np.arange(start, stop), np.arange(stop - start)]
-    return out
+        return splu(self.matrix).solve(rhs)
+
+    def inverse_diagonal(self, chunk: int = 600) -> np.ndarray:
+        """The diagonal of S^-1 (the poses' variances), a chunk of columns at a time."""
+        from scipy.sparse.linalg import splu
+
+        lu, n = splu(self.matrix), self.matrix.shape[0]
+        out = np.empty(n)
+        for start in range(0, n, chunk):
+            stop = min(n, start + chunk)
+            unit = np.zeros((n, stop - start))
+            unit[np.arange(start, stop), np.arange(stop - start)] = 1.0
+            out[start:stop] = lu.solve(unit)[np.arange(start, stop), np.arange(stop - start)]
+        return out
