@@ -27,6 +27,11 @@ TERMS_AT_ONCE = 200_000  # Schur complement terms (6x6) computed together: ~60 M
 EXPLICIT_TERMS = 5_000_000  # up to this many terms the reduced system is formed (sparse), beyond it applied
 CG_TOLERANCE, CG_ITERATIONS = 1e-8, 2000  # the implicit system's conjugate gradients
 DENSE_POSES = 1500  # the implicit system's pose sigmas: S formed densely once, up to this many free poses
+# Levenberg-Marquardt's damping (times each diagonal): its least once steps succeed, and where it starts again
+# after a failed step. A long transect bends at a relative stiffness of ~(1 / pairs)^4 (1e-11 at 500 pairs): a
+# damping above that leaves the bend in place step after step
+MIN_DAMPING, RETRY_DAMPING = 1e-15, 1e-9
+ITERATIONS = 50  # Levenberg-Marquardt's steps at most
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,7 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 
 def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndarray, *,
-           reference: int = 0, loss_scale_px: float = 1.0, iterations: int = 50) -> Adjusted:
+           reference: int = 0, loss_scale_px: float = 1.0, iterations: int = ITERATIONS) -> Adjusted:
     """Refine ``poses`` (P, 4, 4) and ``points`` (N, 3) (first guesses, e.g. COLMAP's) against
     ``obs``; pose ``reference`` is held at the identity (the model's frame), the rig's baseline
     gives the scale. A Huber loss of ``loss_scale_px`` keeps mismatches from pulling."""
@@ -175,9 +180,9 @@ def adjust(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndar
             if new < current:
                 improvement = (current - new) / max(current, 1e-300)
                 R, t, X, X_left, r, current = R_new, t_new, X_new, X_left_new, r_new, new
-                lam = max(lam / 3, 1e-9)
+                lam = max(lam / 3, MIN_DAMPING)
                 break
-            lam *= 5
+            lam = max(lam * 5, RETRY_DAMPING)
             if lam > 1e8:
                 improvement = 0.0
                 break
