@@ -118,3 +118,24 @@ def test_the_sets_pairs_in_one_model(sample):
         reconstruct_set(rig, read_stereo_set(SPECIMENS).__class__(
             names=("0000.png",), left_paths=(SPECIMENS / "left" / "0000.png",),
             right_paths=(SPECIMENS / "right" / "0000.png",), image_size=rig.left.image_size), (0.6, 1.2))
+
+
+def test_refined_observations_whose_patches_overlap_widen_the_pose_sigmas():
+    """A refined observation's 15x15 px patch shares pixels with those of its neighbours in the same
+    image: on a grid every 5 px a point's patch meets (sum over the 5x5 neighbours within 15 px of
+    (1 - |dx|/15)(1 - |dy|/15)) = 9 patches' worth of pixels, so the sigmas widen by sqrt(9) = 3 (a
+    little less at the grid's edges); every 7.5 px by 2; 15 px apart, not at all; observations in
+    another image do not count."""
+    from uw_stereo_addon.reconstruction.adjustment import Observations
+    from uw_stereo_addon.reconstruction.tracks import shared_pixel_factor
+
+    def grid(step, images=1):
+        g = np.arange(60) * step
+        px = np.tile(np.stack(np.meshgrid(g, g), -1).reshape(-1, 2), (images, 1))
+        right = np.repeat(np.arange(images) == 1, 3600)
+        return Observations(np.zeros(len(px), int), right, np.tile(np.arange(3600), images), px)
+
+    assert 2.93 < shared_pixel_factor(grid(5.0)) < 3.0
+    assert 1.97 < shared_pixel_factor(grid(7.5)) < 2.0
+    assert shared_pixel_factor(grid(15.0)) == 1.0
+    assert shared_pixel_factor(grid(5.0, images=2)) == pytest.approx(shared_pixel_factor(grid(5.0)))

@@ -30,6 +30,10 @@ from .triangulation import triangulate
 
 MIN_PAIRS = 2
 MAX_ERROR_PX = 2.0  # a model point is kept when every observation of it reprojects this close (exact model)
+#: the adjustment on COLMAP's keypoints before their refinement on the images stops after this many steps:
+#: it only has to bring each point within tracks.MAX_SHIFT_PX of its images (the adjustment after the
+#: refinement runs to the end)
+BEFORE_REFINEMENT_ITERATIONS = 8
 
 
 class SfmError(UWStereoError, ValueError):
@@ -44,7 +48,8 @@ class SfmModel:
     ``colmap_rms_px`` COLMAP's reprojection RMS in the rectified images, ``error_px`` (N,) each
     point's largest reprojection error in the ORIGINAL images through the exact housings, and
     ``adjusted_rms_px`` the exact adjustment's RMS (NaN without it), ``pose_sigma`` {pair: (6,)} the
-    1-sigma of each pose from it (rotation rad, translation m; empty without it)."""
+    1-sigma of each pose from it (rotation rad, translation m; empty without it; on refined pixels
+    widened by tracks.shared_pixel_factor)."""
 
     points: np.ndarray
     grey: np.ndarray
@@ -223,7 +228,7 @@ def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_fr
     """All poses and points refined against their ORIGINAL pixels through the exact housings (with
     ``originals``, twice: again once the pixels are refined on their images); the points whose
     every observation reprojects within MAX_ERROR_PX are kept."""
-    from .adjustment import Observations, adjust
+    from .adjustment import ITERATIONS, Observations, adjust
 
     index = {stem: k for k, stem in enumerate(pairs)}
     pair, right, point, rect_px, grey = [], [], [], [], []
@@ -241,9 +246,14 @@ def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_fr
     pixels[right] = rectification.right.to_original(rect_px[right])
     points0 = np.array([xyz for _, xyz in tracks]) @ ref_from_world[:3, :3].T + ref_from_world[:3, 3]
     obs = Observations(np.array(pair), right, np.array(point), pixels)
-    fit = adjust(rectification.rig, obs, np.array([left_from_reference[s] for s in pairs]), points0)
+    fit = adjust(rectification.rig, obs, np.array([left_from_reference[s] for s in pairs]), points0,
+                 iterations=ITERATIONS if originals is None else BEFORE_REFINEMENT_ITERATIONS)
+    sigma_factor = 1.0
     if originals is not None:
+        from .tracks import shared_pixel_factor
+
         obs, fit = _refined_fit(rectification.rig, obs, fit, pairs, originals)
+        sigma_factor = shared_pixel_factor(obs)  # refined observations of nearby points share pixels
     worst = np.zeros(len(tracks))
     np.maximum.at(worst, obs.point, np.nan_to_num(fit.errors_px, nan=np.inf))
     keep = (worst < MAX_ERROR_PX) & (np.bincount(obs.point, minlength=len(tracks)) >= 2)
@@ -253,7 +263,7 @@ def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_fr
     return SfmModel(points=fit.points[keep], grey=np.array(grey, np.uint8)[keep],
                     left_from_reference={s: fit.poses[k] for k, s in enumerate(pairs)}, reference=pairs[0],
                     colmap_rms_px=colmap_rms, error_px=worst[keep], adjusted_rms_px=fit.rms_px,
-                    pose_sigma={s: fit.pose_sigma[k] for k, s in enumerate(pairs)})
+                    pose_sigma={s: fit.pose_sigma[k] * sigma_factor for k, s in enumerate(pairs)})
 
 
 def _refined_fit(rig, obs, fit, pairs, originals) -> tuple:

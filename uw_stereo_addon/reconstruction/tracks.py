@@ -98,6 +98,29 @@ def _fit_shifts(image: np.ndarray, gradient, template: np.ndarray, positions: np
     return shift, 1 - cost / (2 * P)
 
 
+def shared_pixel_factor(obs: Observations) -> float:
+    """How much larger the refined observations' errors weigh than independent ones would: patches of
+    nearby observations in an image share pixels (image noise, aliasing, the texture itself), so their
+    errors are correlated. The factor (>= 1) for a pose's 1-sigma is the square root of the mean over
+    the observations of 1 + the sum of their patches' overlaps (fractions of the patch area) with the
+    others in the same image: the variance of a mean of equally correlated errors."""
+    from scipy.spatial import cKDTree
+
+    width = 2 * HALF_PX + 1
+    image_of = 2 * obs.pair + obs.right
+    inflation = np.ones(len(image_of))
+    for key in np.unique(image_of):
+        members = np.flatnonzero(image_of == key)
+        near = cKDTree(obs.pixels[members]).query_pairs(width, p=np.inf, output_type="ndarray")
+        if not len(near):
+            continue
+        d = np.abs(obs.pixels[members[near[:, 0]]] - obs.pixels[members[near[:, 1]]])
+        overlap = (1 - d[:, 0] / width) * (1 - d[:, 1] / width)
+        inflation[members] += (np.bincount(near[:, 0], overlap, len(members))
+                               + np.bincount(near[:, 1], overlap, len(members)))
+    return float(np.sqrt(inflation.mean())) if len(inflation) else 1.0
+
+
 def refine_observations(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndarray, image) -> tuple:
     """The observations of a model (``poses`` (P, 4, 4) left_from_reference, ``points`` (N, 3) m in
     the reference frame) moved onto their reference views' patches; ``image(pair, right)`` gives the
