@@ -49,19 +49,23 @@ SECTIONS = {
          "standardised error of the refined points on pixels with noise.")),
     "model_adjustment": (
         "Multi-pair models: COLMAP's poses and the exact adjustment",
-        ("Each example housing's textured surface rendered by Cycles at 800x600 in 8 poses at 1.2-2.5 m, "
-         "the multi-pair model (`sfm`) made with the renders' true rig: COLMAP on the rectified views, then "
-         "the exact adjustment of all poses and points against the original pixels through the housings, on "
-         "COLMAP's keypoints and again on the pixels refined photometrically (tracks.py). Each pair's pose "
-         "against the renders' truth (relative to the reference pair: the translation of left_from_reference, "
-         "the camera centre, and the camera centre after the best rigid fit of all centres to the true ones), "
-         "its 1-sigma from the adjustment, and the points against the known surface.")),
+        ("Each example housing's textured surface rendered by Cycles in 8 poses at 1.2-2.5 m, at 800x600 and "
+         "at the rigs' own 1600x1200 (the same poses), the multi-pair model (`sfm`) made with the renders' true "
+         "rig: COLMAP on the rectified views, then the exact adjustment of all poses and points against the "
+         "original pixels through the housings, on COLMAP's keypoints and again on the pixels refined "
+         "photometrically (tracks.py; at 1600x1200 this default only). Each pair's pose against the renders' "
+         "truth (relative to the reference pair: the translation of left_from_reference, the camera centre, and "
+         "the camera centre after the best rigid fit of all centres to the true ones), its 1-sigma from the "
+         "adjustment (on refined pixels widened by tracks.shared_pixel_factor) and the error over it (1 if the "
+         "sigmas are honest), and the points against the known surface.")),
     "adjustment_scaling": (
         "Survey-sized models: the exact adjustment's time and memory",
         ("A simulated transect of P pairs of the thick far port's rig at 800x600 over an undulating seabed "
          "(1.6-2.0 m altitude, a pair every 0.25 m, each point seen by about 4 pairs), exact projections with "
          "0.05 px noise (the refined pixels' level), the adjustment started 5 mm and 0.1 deg off: its time and "
-         "peak numpy memory against P, all in the same run, and the worst pair against the truth.")),
+         "peak numpy memory against P, all in the same run, and the worst pair against the truth. The same "
+         "adjustment started at the truth gives the optimum that the noise allows (a chain of pairs without a "
+         "loop drifts): how far the fit stopped from it, in its 1-sigmas, and its errors over its 1-sigmas.")),
     "survey_model": (
         "A rendered survey of 300 pairs, end to end, with its model",
         ("The thick far port's rig at 800x600 (Cycles, 4 samples) looking at the textured surface from 300 poses at "

@@ -8,7 +8,10 @@ observations are the points' exact projections (through the housings) with Gauss
 0.1 deg off and points 5 mm off, as COLMAP's are. Reported per P: observations, the adjustment's
 time (one thread, as measured in the same run for every P), the peak memory numpy allocated in it
 (tracemalloc), the iterations, and the worst pair's position and angle error against the truth
-(pair 0 held at the truth, as a model's reference pair is).
+(pair 0 held at the truth, as a model's reference pair is). Where that error comes from: the
+same adjustment started at the truth finds the optimum that the noise allows (the drift of a chain
+of pairs without a loop); the fit's worst pair off that optimum, in its 1-sigmas, is what
+convergence left, and the optimum's errors over its 1-sigmas say whether the sigmas are honest.
 
     python benchmarks/adjustment_scaling.py [--pairs 50 100 200 500]
 
@@ -99,13 +102,22 @@ def run(P: int, seed: int = 0) -> dict:
     seconds = time.perf_counter() - t0
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
+    # the optimum the noise allows: the same adjustment started at the truth (untimed)
+    optimum = adjust(rig, obs, poses, points, iterations=500)
     centre = lambda M: -M[:3, :3].T @ M[:3, 3]  # noqa: E731
     position = [float(np.linalg.norm(centre(fit.poses[k]) - centre(poses[k])) * 1e3) for k in range(P)]
+    # in the poses' translations (left_from_reference), the quantities that the sigmas are of
+    sigma = [float(np.linalg.norm(optimum.pose_sigma[k, 3:])) for k in range(1, P)]
+    unconverged = [float(np.linalg.norm(fit.poses[k, :3, 3] - optimum.poses[k, :3, 3])) / s
+                   for k, s in zip(range(1, P), sigma)]
+    z = [float(np.linalg.norm(optimum.poses[k, :3, 3] - poses[k, :3, 3])) / s for k, s in zip(range(1, P), sigma)]
     angle = [float(np.degrees(np.linalg.norm(Rotation.from_matrix(fit.poses[k, :3, :3] @ poses[k, :3, :3].T).as_rotvec())))
              for k in range(P)]
     return {"pairs": P, "points": len(points), "observations": len(obs.pair), "seconds": seconds,
             "peak_mb": peak / 2**20, "iterations": fit.iterations, "rms_px": fit.rms_px,
             "worst_position_mm": max(position), "worst_angle_deg": max(angle),
+            "worst_from_optimum_sigmas": max(unconverged), "optimum_iterations": optimum.iterations,
+            "optimum_error_over_sigma_rms": float(np.sqrt(np.mean(np.square(z)))),
             "track_m": STEP_M * (P - 1)}
 
 
@@ -119,13 +131,15 @@ def main() -> None:
         print(rows[-1], flush=True)
     base = rows[0]
     lines = ["| pairs | track (m) | points | observations | time (s) | time / first row's | per pair (ms) | "
-             "peak memory (MB) | iterations | RMS (px) | worst pair off the truth (mm / deg) |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "peak memory (MB) | iterations | RMS (px) | worst pair off the truth (mm / deg) | "
+             "worst pair off the optimum (its 1-sigmas) | optimum off the truth over its 1-sigma (RMS; 1 if honest) |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['pairs']} | {r['track_m']:.0f} | {r['points']} | {r['observations']} | {r['seconds']:.1f} | "
                      f"{r['seconds'] / base['seconds']:.1f}x | {r['seconds'] / r['pairs'] * 1e3:.0f} | "
                      f"{r['peak_mb']:.0f} | {r['iterations']} | {r['rms_px']:.3f} | "
-                     f"{r['worst_position_mm']:.2f} / {r['worst_angle_deg']:.3f} |")
+                     f"{r['worst_position_mm']:.2f} / {r['worst_angle_deg']:.3f} | {r['worst_from_optimum_sigmas']:.2f} | "
+                     f"{r['optimum_error_over_sigma_rms']:.2f} |")
     text = "\n".join(lines)
     md = text + f"\n\nMeasured by `python benchmarks/adjustment_scaling.py --pairs {' '.join(map(str, args.pairs))}`.\n"
     publish("adjustment_scaling", md, rows)

@@ -1,9 +1,10 @@
 """Multi-pair models against the renders' truth: COLMAP's poses (registered on the rectified views)
 and the exact adjustment (all poses and points against the original pixels through the housings),
-for both example housings. Each housing's textured surface (surface:500) is rendered at 800x600
-through Cycles in 8 poses at 1.2-2.5 m (cached in --work; about 3 min a housing on 2 cores), the
-model made with the TRUE rig of the renders, and each pair's pose compared with the truth; the
-points against the known surface.
+for both example housings. Each housing's textured surface (surface:500) is rendered through Cycles
+in 8 poses at 1.2-2.5 m, at 800x600 (about 3 min a housing on 2 cores) and at the rigs' own
+1600x1200 (about 12 min; both cached in --work; the same poses), the model made with the TRUE rig of
+the renders, and each pair's pose compared with the truth; the points against the known surface.
+At 1600x1200 the product's default (the exact adjustment on refined pixels) only.
 
     python benchmarks/model_adjustment.py [--work /tmp/uw_model_bench]
 
@@ -32,16 +33,17 @@ from uw_stereo_addon.imaging.specimens import Surface  # noqa: E402
 from uw_stereo_addon.reconstruction.sfm import reconstruct_set  # noqa: E402
 
 RENDER = ("--target", "surface:500", "--poses", "8", "--near", "1.2", "--far", "2.5", "--max-tilt", "40",
-          "--seed", "4", "--scale", "0.5", "--samples", "16")
+          "--seed", "4", "--samples", "16")
+SCALES = {800: 0.5, 1600: 1.0}  # image width: the rigs' scale
 
 
-def scene(work: Path, housing: str) -> Path:
-    """The housing's rendered surface set, rendered once into ``work``."""
-    folder = work / f"{housing}_surface_800"
+def scene(work: Path, housing: str, width: int) -> Path:
+    """The housing's rendered surface set at ``width`` (800 or 1600 px), rendered once into ``work``."""
+    folder = work / f"{housing}_surface_{width}"
     if not (folder / "ground_truth.json").is_file():
-        rig_file = example_rig(housing).save_json(work / f"{housing}_rig.json")
+        rig_file = example_rig(housing).save_json(work / f"{housing}_rig.json", overwrite=True)
         subprocess.run([sys.executable, str(REPO / "scripts" / "render_stereo_set.py"), "--rig", str(rig_file), *RENDER,
-                        "--out", str(folder), "--overwrite"], check=True, cwd=REPO)
+                        "--scale", str(SCALES[width]), "--out", str(folder), "--overwrite"], check=True, cwd=REPO)
     return folder
 
 
@@ -90,21 +92,25 @@ def main() -> None:
     args = ap.parse_args()
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
-    variants = ((False, False), (True, False), (True, True))
-    rows = {h: [evaluate(scene(work, h), *v) for v in variants] for h in ("thin_close", "thick_far")}
+    variants = {800: ((False, False), (True, False), (True, True)), 1600: ((True, True),)}
+    rows = {f"{h} {w}": [dict(evaluate(scene(work, h, w), *v), width=w) for v in variants[w]]
+            for w in variants for h in ("thin_close", "thick_far")}
     names = {(False, False): "COLMAP (rectified views)", (True, False): "exact adjustment, COLMAP's keypoints",
              (True, True): "exact adjustment, refined pixels"}
-    lines = ["| housing | poses | pairs | translation error, median / max (mm) | camera centre, max (mm) | "
+    lines = ["| housing | images | poses | pairs | translation error, median / max (mm) | camera centre, max (mm) | "
              "camera centre after a rigid fit, max (mm) | angle, max (deg) | 1-sigma of a position, median (mm) | "
-             "RMS (px) | surface error median / 95 % (mm) |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for housing, results in rows.items():
+             "translation error over its 1-sigma, RMS / max | RMS (px) | surface error median / 95 % (mm) |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for key, results in rows.items():
+        housing = key.split()[0]
         for r in results:
             sig = f"{np.median(r['sigma_mm']):.2f}" if r["sigma_mm"] else "-"
+            z = np.array(r["position_mm"]) / np.array(r["sigma_mm"]) if r["sigma_mm"] else None
+            honest = f"{np.sqrt(np.mean(z**2)):.1f} / {z.max():.1f}" if z is not None else "-"
             rms = f"{r['rms_px']:.3f}" if np.isfinite(r["rms_px"]) else "-"
-            lines.append(f"| {housing} | {names[(r['adjusted'], r['refined'])]} | {r['registered']} | "
+            lines.append(f"| {housing} | {r['width']}x{r['width'] * 3 // 4} | {names[(r['adjusted'], r['refined'])]} | {r['registered']} | "
                          f"{np.median(r['position_mm']):.2f} / {max(r['position_mm']):.2f} | {max(r['centre_mm']):.2f} | "
-                         f"{max(r['aligned_centre_mm']):.2f} | {max(r['angle_deg']):.3f} | {sig} | {rms} | "
+                         f"{max(r['aligned_centre_mm']):.2f} | {max(r['angle_deg']):.3f} | {sig} | {honest} | {rms} | "
                          f"{r['surface_median_mm']:.2f} / {r['surface_p95_mm']:.2f} |")
     text = "\n".join(lines)
     md = text + f"\n\nMeasured by `python benchmarks/model_adjustment.py --work {args.work}` (renders cached there).\n"
