@@ -3,7 +3,7 @@
 done, the rate and the time left in the header, Esc cancels; a rerun goes on where it stopped; the
 summary kept in the text "UW Stereo Survey.md"); loading a survey's surfaces without freezing
 Blender (a pair per timer tick, each decimated for viewing, one collection "UW Survey" with a child
-per pair, only the chosen pair shown; each set's merged model, where the survey made one, in "UW
+per pair, only the chosen pair shown; each set's fused model, where the survey made one, in "UW
 Survey Models" at its Z-up world coordinates); and the chosen pair's surface at full resolution."""
 
 import csv
@@ -150,9 +150,11 @@ class UWSTEREO_OT_load_survey(bpy.types.Operator):
         self._loaded += 1
 
     def _load_model(self, context, set_name: str):
-        """A set's merged model (survey.model) as one object in SURVEY_MODELS, decimated to MODEL_PREVIEW
-        times the preview vertices; its vertices are Z-up world coordinates already: no parent."""
-        path = self._out / "model" / set_name / "merged_mesh.ply"
+        """A set's model (survey.model: its fused mesh, else the pairs' merged mesh) as one object in
+        SURVEY_MODELS, decimated to MODEL_PREVIEW times the preview vertices; its vertices are Z-up
+        world coordinates already: no parent."""
+        folder = self._out / "model" / set_name
+        path = folder / "fused_mesh.ply" if (folder / "fused_mesh.ply").is_file() else folder / "merged_mesh.ply"
         vertices, faces = read_ply(path)
         light = decimate(vertices, faces, MODEL_PREVIEW * context.scene.uw_stereo.survey_preview_points)
         name = survey_model(set_name)

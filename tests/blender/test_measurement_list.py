@@ -157,7 +157,7 @@ def test_the_survey_operator_runs_the_survey(addon, tmp_path):
 
 def test_a_survey_sets_model_loads_in_the_z_up_world(addon, tmp_path):
     """A survey with "model" (and refined surfaces): the specimen set's 4 pairs in one model; Load
-    Survey shows each pair's sigmas on its decimated surface and brings the merged surfaces in as
+    Survey shows each pair's sigmas on its decimated surface and brings the set's fused mesh in as
     one object of "UW Survey Models", unparented, its vertices at their Z-up world coordinates:
     mapped back through world_from_rig into the reference pair's frame they lie on the renders'
     true plate (under 1 mm median), and the plate is ahead (+Y)."""
@@ -181,6 +181,7 @@ def test_a_survey_sets_model_loads_in_the_z_up_world(addon, tmp_path):
     assert np.isfinite(sigma_mm).mean() > 0.8 and 0.005 < np.nanmedian(sigma_mm) < 0.3
     obj = bpy.data.objects[names_.survey_model("specimens")]
     assert obj.parent is None and [c.name for c in obj.users_collection] == [names_.SURVEY_MODELS]
+    assert obj["uw_stereo_surface"].endswith("fused_mesh.ply")
     world = np.array([tuple(obj.matrix_world @ v.co) for v in obj.data.vertices])
     assert 500 < len(world) <= 20 * 500
     model = json.loads((tmp_path / "out" / "model" / "specimens" / "model.json").read_text())

@@ -91,7 +91,9 @@ def test_a_model_of_each_set_with_its_surfaces_merged_in_z_up(survey_dir, refere
     survey (the setting is not in the fingerprint). Against the renders' truth: the model's points
     on the plate to 0.06 mm median, and the merged surfaces (fast path, in Z-up world) as close to
     the true plate as each pair's own surface is in its own true frame (0.56 mm median: the merge
-    adds less than 0.05 mm); the world is Z up (the plate ahead along +Y, its up +Z)."""
+    adds less than 0.05 mm), and the fused mesh one surface over the plate (a third of the merged
+    mesh's area, the four pairs' overlaps in one) and closer to it (0.34 mm median); the world is Z
+    up (the plate ahead along +Y, its up +Z)."""
     from uw_stereo_addon.geometry.world import world_from_rig
     from uw_stereo_addon.imaging.specimens import Specimens
     from uw_stereo_addon.io.ply import read_surface
@@ -132,6 +134,16 @@ def test_a_model_of_each_set_with_its_surfaces_merged_in_z_up(survey_dir, refere
     assert np.median(merged.points[:, 1]) > 0.5 and abs(np.median(merged.points[:, 2])) < 0.2  # ahead, level
     mesh = read_surface(out / "model" / "specimens" / "merged_mesh.ply")
     assert len(mesh.faces) > 0 and np.median(np.abs(plate_error(mesh.points @ world_from_rig()[:3, :3], ref))) < 1e-3
+    fused = read_surface(out / "model" / "specimens" / "fused_mesh.ply")
+    e_fused = plate_error(fused.points @ world_from_rig()[:3, :3], ref)
+    def area(m):  # m^2
+        a, b, c = (m.points[m.faces[:, k]] for k in range(3))
+        return np.linalg.norm(np.cross(b - a, c - a), axis=1).sum() / 2
+
+    # one surface where the pairs overlap (the merged mesh has each of the 4 pairs' side by side), over the
+    # whole plate, and closer to it than the pairs' own surfaces (the overlaps averaged)
+    assert 0.9 * 0.4 * 0.3 < area(fused) < 0.5 * area(mesh)
+    assert np.median(np.abs(e_fused)) < 0.75 * np.median(np.abs(e_merged))
     before = outputs(out)
     run_survey(load_survey(folder), out, progress=lambda msg: None)  # a rerun keeps the finished model
     assert outputs(out) == before

@@ -1,9 +1,11 @@
 """Watertight meshes of dense surfaces: screened Poisson reconstruction (pycolmap's, on the CPU) of a
 dense surface's points with its mesh's normals. It fills the holes where the surface continues
 (no texture, a glint) and joins the grid's patches into one surface; low-density parts (where
-Poisson would invent surface far from any point) are trimmed.
+Poisson would invent surface far from any point) are trimmed. :func:`poisson` does the same for
+any oriented points (a survey's pairs fused into one surface: survey.model).
 
-Frames and units: metres, the LEFT camera frame (OpenCV), as the dense surface.
+Frames and units: metres, the LEFT camera frame (OpenCV), as the dense surface (:func:`poisson`:
+the points' own frame).
 """
 
 from __future__ import annotations
@@ -66,17 +68,24 @@ def watertight(surface: DenseSurface, *, depth: int = 9, trim: float = 5.0) -> t
     ``trim``: drop the parts whose point density is below this level (pycolmap's trim; 0 keeps the
     closed surface Poisson makes around everything; 7 and more also drop the filling of a 40 mm hole
     in a sample surface at 0.85 m, which 5 keeps, within 0.8 mm of the true plate)."""
-    import pycolmap
-
     normals = vertex_normals(surface.points, surface.faces, rings=NORMAL_RINGS)
     keep = np.all(np.isfinite(normals), axis=1)  # points in no triangle have no normal
-    if keep.sum() < 100:
-        raise UWStereoError(f"a watertight mesh needs at least 100 surface points in triangles, got {keep.sum()}")
+    return poisson(surface.points[keep], normals[keep], surface.grey[keep], depth=depth, trim=trim)
+
+
+def poisson(points: np.ndarray, normals: np.ndarray, grey: np.ndarray, *, depth: int, trim: float) -> tuple:
+    """pycolmap's screened Poisson surface of oriented ``points`` (N, 3) m with unit ``normals``
+    (N, 3) (towards the cameras) and ``grey`` (N,) uint8: (points (V, 3) m, faces (F, 3), grey (V,)),
+    in the points' frame; ``depth`` and ``trim`` as for :func:`watertight`."""
+    import pycolmap
+
+    if len(points) < 100:
+        raise UWStereoError(f"a watertight mesh needs at least 100 surface points in triangles, got {len(points)}")
     options = pycolmap.PoissonMeshingOptions()
     options.depth, options.trim = int(depth), float(trim)
     with tempfile.TemporaryDirectory(prefix="uw_stereo_poisson_") as tmp:
         source, mesh = Path(tmp) / "points.ply", Path(tmp) / "mesh.ply"
-        _write_oriented_points(source, surface.points[keep], normals[keep], surface.grey[keep])
+        _write_oriented_points(source, points, normals, grey)
         try:
             pycolmap.poisson_meshing(str(source), str(mesh), options)
         except (RuntimeError, ValueError) as e:

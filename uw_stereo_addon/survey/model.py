@@ -9,7 +9,10 @@ a rerun) holds
 - merged_points.ply: every registered pair's surface points, Z-up world (metres; the world is the
   reference pair's left camera frame turned by geometry.world.world_from_rig);
 - merged_mesh.ply: every registered pair's surface, each decimated to at most MESH_POINTS_PER_PAIR
-  vertices, in one mesh (Z-up world; the pairs' overlaps are kept, not fused);
+  vertices, in one mesh (Z-up world; the pairs' overlaps are kept side by side);
+- fused_mesh.ply: those decimated surfaces fused into one (screened Poisson over their vertices, each
+  with its surface's normal: reconstruction.meshing.poisson; octree cells of about FUSED_CELL_M;
+  where pairs overlap, one surface through them all; Z-up world);
 - model.json: what was registered, what was not and why, the adjustment's RMS, each pair's pose
   1-sigma.
 """
@@ -33,6 +36,11 @@ SEQUENTIAL_FROM = 30
 SEQUENTIAL_OVERLAP = 10
 #: each pair's surface in the merged mesh: at most this many vertices (vertex clustering)
 MESH_POINTS_PER_PAIR = 20000
+#: the fused mesh's Poisson octree: cells of about this size (m), its depth between these
+FUSED_CELL_M = 0.002
+FUSED_DEPTHS = (6, 12)
+#: Poisson's trim of the fused mesh (reconstruction.meshing.watertight)
+FUSED_TRIM = 5.0
 
 
 def model_folder(out, set_name: str) -> Path:
@@ -62,10 +70,18 @@ def set_models(survey: Survey, out, tasks: list[PairTask], progress=print) -> li
     return results
 
 
+def _in_world(points_left: np.ndarray, left_from_reference: np.ndarray) -> np.ndarray:
+    """A pair's left-camera-frame points (N, 3) m in the model's Z-up world (X_left = R X_ref + t)."""
+    R, t = left_from_reference[:3, :3], left_from_reference[:3, 3]
+    return to_world((points_left - t) @ R)
+
+
 def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progress) -> dict:
     from ..imaging.imagesets import StereoSet
     from ..io.ply import read_surface, write_ply
     from ..reconstruction.decimation import decimate
+    from ..reconstruction.meshing import poisson
+    from ..reconstruction.refinement import NORMAL_RINGS, vertex_normals
     from ..reconstruction.sfm import reconstruct_set, write_model
 
     stereo_set = StereoSet(names=tuple(t.pair for t in done), left_paths=tuple(Path(t.left) for t in done),
@@ -77,17 +93,31 @@ def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progr
     offset = 0
     for stem, M in model.left_from_reference.items():
         surface = read_surface(pair_outputs(out, by_stem[stem])[0])
-        X = to_world((surface.points - M[:3, 3]) @ M[:3, :3])  # X_left = R X_ref + t
-        clouds.append(X)
+        clouds.append(_in_world(surface.points, M))
         greys.append(surface.grey)
-        light = decimate(X, surface.faces, MESH_POINTS_PER_PAIR)
-        meshes.append((light.points, light.mean_of(surface.grey.astype(float)), light.faces + offset))
+        light = decimate(surface.points, surface.faces, MESH_POINTS_PER_PAIR)  # in the pair's frame: the normals
+        normals = vertex_normals(light.points, light.faces, rings=NORMAL_RINGS)  # face its camera there
+        meshes.append((_in_world(light.points, M), light.mean_of(surface.grey.astype(float)), light.faces + offset,
+                       to_world(normals @ M[:3, :3])))
         offset += len(light.points)
+    vertices = np.concatenate([m[0] for m in meshes])
+    grey = np.clip(np.round(np.concatenate([m[1] for m in meshes])), 0, 255).astype(np.uint8)
+    normals = np.concatenate([m[3] for m in meshes])
+    oriented = np.all(np.isfinite(normals), axis=1)
+    extent = float(np.max(np.ptp(vertices[oriented], axis=0))) if oriented.any() else 0.0
+    depth = int(np.clip(np.ceil(np.log2(max(extent, FUSED_CELL_M) / FUSED_CELL_M)), *FUSED_DEPTHS))
+    try:
+        fused = poisson(vertices[oriented], normals[oriented], grey[oriented], depth=depth, trim=FUSED_TRIM)
+        fused_summary = {"vertices": len(fused[0]), "faces": len(fused[1]), "poisson_depth": depth,
+                         "cell_mm": extent / 2**depth * 1e3}
+    except UWStereoError as e:  # too few points to fuse: the model and the merged files stand without it
+        fused, fused_summary = None, {"error": str(e)}
     frame = "Z-up world (the reference pair's left camera frame turned by world_from_rig)"
     summary = {"set": name, "reference_pair": model.reference, "pairs": len(done),
                "registered": sorted(by_stem[s].pair for s in model.left_from_reference),
                "not_registered": sorted(t.pair for t in done if t.stem not in model.left_from_reference),
                "model_points": len(model.points), "merged_points": int(sum(len(c) for c in clouds)),
+               "fused_mesh": fused_summary,
                "adjusted_rms_px": model.adjusted_rms_px, "matching": "sequential" if overlap else "exhaustive",
                "pose_sigma_mm": {by_stem[s].pair: float(np.linalg.norm(v[3:]) * 1e3)
                                  for s, v in model.pose_sigma.items()}}
@@ -95,9 +125,9 @@ def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progr
     with folder_transaction(model_folder(out, name), job="survey-model") as work:
         write_model(model, work)
         write_ply(work / "merged_points.ply", np.concatenate(clouds), np.concatenate(greys), frame=frame)
-        write_ply(work / "merged_mesh.ply", np.concatenate([m[0] for m in meshes]),
-                  np.clip(np.round(np.concatenate([m[1] for m in meshes])), 0, 255).astype(np.uint8),
-                  np.concatenate([m[2] for m in meshes]), frame=frame)
+        write_ply(work / "merged_mesh.ply", vertices, grey, np.concatenate([m[2] for m in meshes]), frame=frame)
+        if fused is not None:
+            write_ply(work / "fused_mesh.ply", fused[0], fused[2], fused[1], frame=frame)
         atomic_write_text(work / "model.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
     progress(f"set {name}: {len(model.left_from_reference)} of {len(done)} pairs in one model, "
              f"{summary['merged_points']} surface points merged (RMS {model.adjusted_rms_px:.3f} px)")
