@@ -149,6 +149,40 @@ def test_a_model_of_each_set_with_its_surfaces_merged_in_z_up(survey_dir, refere
     assert outputs(out) == before
 
 
+def test_one_joined_model_of_all_the_sets(survey_dir, reference, tmp_path):
+    """survey.json's "model": "joined": the pairs of every set in one model (model/all_sets/), named
+    <set>/<pair> (both sets name theirs 0000.png...): the specimen set's 4 pairs registered, the bar
+    set's 6 (which overlap nothing) listed as not registered, and the model's points on the plate as
+    the set's own model puts them (under 0.06 mm median); a set named all_sets is refused."""
+    from uw_stereo_addon.imaging.specimens import Specimens
+    from uw_stereo_addon.io.ply import read_surface
+
+    folder, out = tmp_path / "s", tmp_path / "out"
+    shutil.copytree(survey_dir, folder, symlinks=True)
+    d = json.loads((folder / "survey.json").read_text())
+    (folder / "survey.json").write_text(json.dumps(dict(d, model="joined")))
+    for name, data in reference.items():
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_bytes(data)
+    result = run_survey(load_survey(folder), out, progress=lambda msg: None)
+    [model] = result["models"]
+    assert model["set"] == "all_sets" and model["reference_pair"] == "specimens/0000.png"
+    assert model["registered"] == [f"specimens/000{k}.png" for k in range(4)]
+    assert model["not_registered"] == [f"bar/000{k}.png" for k in range(6)]
+    assert "model of all sets: 4 of 10 pairs registered" in (out / "summary.md").read_text()
+    gt = json.loads((SAMPLE / "specimens" / "ground_truth.json").read_text())
+    ref = next(i for i in gt["images"] if i["name"] == "0000.png")
+    R, t = np.array(ref["left_from_target"]["R"]), np.array(ref["left_from_target"]["t_m"])
+    P = (read_surface(out / "model" / "all_sets" / "points.ply").points - t) @ R
+    on = (P[:, 0] > 0.01) & (P[:, 0] < 0.39) & (P[:, 1] > 0.01) & (P[:, 1] < 0.29)
+    assert on.mean() > 0.5 and np.median(np.abs(P[on, 2] - Specimens().height(P[on, 0], P[on, 1]))) < 0.06e-3
+    assert (out / "model" / "all_sets" / "fused_mesh.ply").is_file()
+    (folder / "all_sets").symlink_to(SAMPLE / "bar")
+    (folder / "survey.json").write_text(json.dumps(dict(d, model="joined", sets=["bar", "all_sets"])))
+    with pytest.raises(UWStereoError, match="a set is named all_sets"):
+        load_survey(folder)
+
+
 def test_detections_are_measured_as_the_measure_command_does(survey_dir, reference, tmp_path):
     (tmp_path / "m.csv").write_bytes(reference["measurements.csv"])
     survey = {r.pair: r.value_mm for r in read_dataset(tmp_path / "m.csv")}
@@ -181,6 +215,7 @@ def test_an_output_folder_of_another_survey_is_refused(survey_dir, tmp_path):
     ({"sets": ["bar", "missing"]}, "missing"),
     ({"kind": "uw_stereo.project"}, "not a uw-stereo survey"),
     ({"colour": "red"}, "unknown setting"),
+    ({"model": "yes"}, "model must be true"),
 ])
 def test_bad_survey_folders_are_refused_before_any_work(survey_dir, tmp_path, change, message):
     folder = tmp_path / "s"

@@ -29,6 +29,10 @@ class SurveyError(UWStereoError, ValueError):
     """A survey folder, or its survey.json, that cannot be used as it is."""
 
 
+#: the name (and model/ folder) of the one model of all sets (survey.json "model": "joined"); no set may be named so
+JOINED = "all_sets"
+
+
 @dataclass(frozen=True)
 class PairTask:
     """One pair's work: its images, where its outputs go (``out``/pairs/<set>/<stem>.*), the rig (as
@@ -81,8 +85,8 @@ class Survey:
     quality: QualityRules = field(default_factory=QualityRules)
     videos: tuple = ()  # VideoSource values
     refine_surfaces: bool = False  # refine every dense point photometrically (several times the pair's time)
-    model: bool = False  # one model of each set once its pairs are done (survey.model); not in the fingerprint:
-    # the pairs do not depend on it, and a model is made from them alone
+    model: bool | str = False  # one model of each set once its pairs are done, or "joined": one of all the sets
+    # (survey.model); not in the fingerprint: the pairs do not depend on it, and a model is made from them alone
 
     def tasks(self, frames: dict | None = None) -> list[PairTask]:
         """Every pair of every set, then of every video's frames (``frames`` {video name: its
@@ -160,9 +164,13 @@ def load_survey(folder) -> Survey:
     if isinstance(step, bool) or not isinstance(step, int) or not 1 <= step <= 64:
         raise SurveyError(f"{path}: step_px must be a whole number of pixels from 1 to 64, got {step!r}")
     refine_surfaces, model = d.get("refine_surfaces", False), d.get("model", False)
-    for key, value in (("refine_surfaces", refine_surfaces), ("model", model)):
-        if not isinstance(value, bool):
-            raise SurveyError(f"{path}: {key} must be true or false, got {value!r}")
+    if not isinstance(refine_surfaces, bool):
+        raise SurveyError(f"{path}: refine_surfaces must be true or false, got {refine_surfaces!r}")
+    if not isinstance(model, bool) and model != "joined":
+        raise SurveyError(f"{path}: model must be true (one model of each set), \"joined\" (one of all the sets "
+                          f"together) or false, got {model!r}")
+    if model == "joined" and JOINED in sets + [v.name for v in videos]:
+        raise SurveyError(f"{path}: a set is named {JOINED}, the name of the joined model: rename it")
     det = d.get("detections")
     det_file, refine, sigma = None, "match", 1.0
     if det is not None:

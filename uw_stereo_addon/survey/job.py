@@ -226,10 +226,11 @@ def _tables(survey: Survey, out: Path, summaries: list[dict], models: list[dict]
              f"({sum(bool(survey.quality.failures(r)) for r in measured)} fail the quality rules)"]
     lines += [f"- failed: {s['set']}/{s['pair']}: {s['error']}" for s in failed]
     for m in models:
+        what = "model of all sets" if survey.model == "joined" else f"model of set {m['set']}"
         if "error" in m:
-            lines.append(f"- model of set {m['set']}: none ({m['error']})")
+            lines.append(f"- {what}: none ({m['error']})")
         else:
-            lines.append(f"- model of set {m['set']}: {len(m['registered'])} of {m['pairs']} pairs registered "
+            lines.append(f"- {what}: {len(m['registered'])} of {m['pairs']} pairs registered "
                          f"(reference {m['reference_pair']}), {m['merged_points']} surface points merged, RMS "
                          f"{m['adjusted_rms_px']:.3f} px: model/{m['set']}/")
             lines += [f"  - not registered: {p}" for p in m["not_registered"]]

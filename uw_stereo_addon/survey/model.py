@@ -1,7 +1,9 @@
 """One model of each set of a survey, once its pairs are done: the pairs registered together (COLMAP
 on the rectified views, then the exact adjustment of every pair's pose and every point against the
 original pixels, refined on the images: reconstruction.sfm), and every pair's dense surface moved
-into that model, in Blender's Z-up world.
+into that model, in Blender's Z-up world. With survey.json's ``"model": "joined"``, one model of
+all the sets' pairs together instead (sets that continue or overlap each other: a transect's
+video chapters, two passes over one site), named JOINED.
 
 ``out``/model/<set>/ (written as one step: a set whose folder is there is finished and skipped on
 a rerun) holds
@@ -14,7 +16,7 @@ a rerun) holds
   with its surface's normal: reconstruction.meshing.poisson; octree cells of about FUSED_CELL_M;
   where pairs overlap, one surface through them all; Z-up world);
 - model.json: what was registered, what was not and why, the adjustment's RMS, each pair's pose
-  1-sigma.
+  1-sigma (a joined model names its pairs <set>/<pair>).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from ..errors import UWStereoError
 from ..geometry.world import to_world
 from ..io.files import MANIFEST as FINISHED
 from ..io.files import atomic_write_text, folder_transaction, prepare_output_folder
-from .folder import PairTask, Survey
+from .folder import JOINED, PairTask, Survey
 from .pairs import is_done, pair_outputs
 
 #: from this many pairs on, COLMAP matches each pair with its SEQUENTIAL_OVERLAP successors only
@@ -48,22 +50,26 @@ def model_folder(out, set_name: str) -> Path:
 
 
 def set_models(survey: Survey, out, tasks: list[PairTask], progress=print) -> list[dict]:
-    """The model of every set of ``tasks`` (each set's model.json contents, with its ``set``); a set
-    with fewer than two finished pairs, or one COLMAP cannot register, gets an ``error`` instead."""
+    """The model of every set of ``tasks``, or (``survey.model`` "joined") the one model of them all
+    named JOINED (each model's model.json contents, with its ``set``); a set with fewer than two
+    finished pairs, or one COLMAP cannot register, gets an ``error`` instead."""
     out = Path(out)
+    joined = survey.model == "joined"
+    groups = {JOINED: tasks} if joined else {name: [t for t in tasks if t.set == name]
+                                             for name in dict.fromkeys(t.set for t in tasks)}
     results = []
-    for name in dict.fromkeys(t.set for t in tasks):
+    for name, members in groups.items():
         folder = model_folder(out, name)
         if (folder / FINISHED).is_file():
             results.append(json.loads((folder / "model.json").read_text(encoding="utf-8")))
             continue
-        done = [t for t in tasks if t.set == name and is_done(out, t)]
+        done = [t for t in members if is_done(out, t)]
         if len(done) < 2:
             results.append({"set": name, "error": f"{len(done)} finished pair(s): a model needs at least 2"})
             continue
         progress(f"set {name}: one model of its {len(done)} pairs")
         try:
-            results.append(_set_model(survey, out, name, done, progress))
+            results.append(_set_model(survey, out, name, done, progress, joined))
         except UWStereoError as e:
             results.append({"set": name, "error": str(e)})
             progress(f"set {name}: no model ({e})")
@@ -76,7 +82,7 @@ def _in_world(points_left: np.ndarray, left_from_reference: np.ndarray) -> np.nd
     return to_world((points_left - t) @ R)
 
 
-def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progress) -> dict:
+def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progress, joined: bool = False) -> dict:
     from ..imaging.imagesets import StereoSet
     from ..io.ply import read_surface, write_ply
     from ..reconstruction.decimation import decimate
@@ -84,11 +90,15 @@ def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progr
     from ..reconstruction.refinement import NORMAL_RINGS, vertex_normals
     from ..reconstruction.sfm import reconstruct_set, write_model
 
-    stereo_set = StereoSet(names=tuple(t.pair for t in done), left_paths=tuple(Path(t.left) for t in done),
-                           right_paths=tuple(Path(t.right) for t in done), image_size=tuple(survey.rig.left.image_size))
+    # each pair's image name in the model (a joined model's sets may name their pairs alike) and in model.json
+    key = (lambda t: f"{t.set}_{t.stem}") if joined else (lambda t: t.stem)  # noqa: E731
+    label = (lambda t: f"{t.set}/{t.pair}") if joined else (lambda t: t.pair)  # noqa: E731
+    stereo_set = StereoSet(names=tuple(key(t) + Path(t.pair).suffix for t in done),
+                           left_paths=tuple(Path(t.left) for t in done), right_paths=tuple(Path(t.right) for t in done),
+                           image_size=tuple(survey.rig.left.image_size))
     overlap = SEQUENTIAL_OVERLAP if len(done) >= SEQUENTIAL_FROM else None
     model = reconstruct_set(survey.rig, stereo_set, survey.range_m, progress=progress, sequential_overlap=overlap)
-    by_stem = {t.stem: t for t in done}
+    by_stem = {key(t): t for t in done}
     clouds, greys, meshes = [], [], []
     offset = 0
     for stem, M in model.left_from_reference.items():
@@ -113,13 +123,13 @@ def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progr
     except UWStereoError as e:  # too few points to fuse: the model and the merged files stand without it
         fused, fused_summary = None, {"error": str(e)}
     frame = "Z-up world (the reference pair's left camera frame turned by world_from_rig)"
-    summary = {"set": name, "reference_pair": model.reference, "pairs": len(done),
-               "registered": sorted(by_stem[s].pair for s in model.left_from_reference),
-               "not_registered": sorted(t.pair for t in done if t.stem not in model.left_from_reference),
+    summary = {"set": name, "reference_pair": label(by_stem[model.reference]), "pairs": len(done),
+               "registered": sorted(label(by_stem[s]) for s in model.left_from_reference),
+               "not_registered": sorted(label(t) for t in done if key(t) not in model.left_from_reference),
                "model_points": len(model.points), "merged_points": int(sum(len(c) for c in clouds)),
                "fused_mesh": fused_summary,
                "adjusted_rms_px": model.adjusted_rms_px, "matching": "sequential" if overlap else "exhaustive",
-               "pose_sigma_mm": {by_stem[s].pair: float(np.linalg.norm(v[3:]) * 1e3)
+               "pose_sigma_mm": {label(by_stem[s]): float(np.linalg.norm(v[3:]) * 1e3)
                                  for s, v in model.pose_sigma.items()}}
     prepare_output_folder(model_folder(out, name).parent)
     with folder_transaction(model_folder(out, name), job="survey-model") as work:
