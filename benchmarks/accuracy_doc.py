@@ -71,8 +71,9 @@ SECTIONS = {
         ("The thick far port's rig at 800x600 (Cycles, 4 samples) looking at the textured surface from 300 poses at "
          "1.2-2.5 m: one `survey` command with `\"model\": true` on 2 local workers (every pair's fast-path surface, "
          "then the set's model: COLMAP with sequential matching, the exact adjustment on refined pixels, the merged "
-         "surfaces); each pair's pose against the renders' truth (the reference pair held at it, and after the best "
-         "rigid fit of all camera centres) and the points against the true surface.")),
+         "and fused surfaces); each pair's pose against the renders' truth (the reference pair held at it, and after "
+         "the best rigid fit of all camera centres; the translation's error over its 1-sigma) and the points, the "
+         "merged surfaces and the fused mesh against the true surface.")),
     "survey_throughput": (
         "Surveys on Dask: throughput",
         ("A survey of the sample's 10 rendered 800x600 pairs linked under new names (the same work per pair "

@@ -5,10 +5,11 @@ The thick far port's example rig at 800x600 (Cycles, 4 samples) looking at the t
 (surface:500) from 300 poses at 1.2-2.5 m, tilts up to 40 deg (rendered once into --work by
 scripts/render_stereo_set.py: about 35 min on 2 cores; kept there). One `survey` command with
 `"model": true` on a local cluster of 2 workers: every pair's fast-path surface, then the set's
-model (COLMAP with sequential matching, the exact adjustment on refined pixels) and the merged
-surfaces. Reported: the command's time, the pairs registered, each pair's pose against the truth
-(the reference pair held at it, and after the best rigid fit of all camera centres), the model's
-points and the merged surfaces against the true surface.
+model (COLMAP with sequential matching, the exact adjustment on refined pixels), the merged and
+the fused surfaces. Reported: the command's time, the pairs registered, each pair's pose against
+the truth (the reference pair held at it, and after the best rigid fit of all camera centres) and
+its translation's error over its 1-sigma, the model's points, the merged surfaces and the fused
+mesh against the true surface.
 
     python benchmarks/survey_model.py [--work /tmp/uw_survey300]
 
@@ -85,7 +86,7 @@ def main() -> None:
     truth = {i["name"]: (np.array(i["left_from_target"]["R"]), np.array(i["left_from_target"]["t_m"]))
              for i in gt["images"]}
     R0, t0_ = truth[poses["reference_pair"] + ".png"]
-    position, angle, centres, true_centres = [], [], [], []
+    position, angle, centres, true_centres, z = [], [], [], [], []
     for stem, M in poses["left_from_reference"].items():
         M = np.array(M)
         Ro, to = truth[stem + ".png"]
@@ -94,26 +95,37 @@ def main() -> None:
         true_centres.append(-R_true.T @ t_true)
         position.append(float(np.linalg.norm(centres[-1] - true_centres[-1]) * 1e3))
         angle.append(float(np.degrees(np.arccos(np.clip((np.trace(M[:3, :3] @ R_true.T) - 1) / 2, -1, 1)))))
+        sigma_mm = model["pose_sigma_mm"][stem + ".png"]
+        if stem != poses["reference_pair"] and sigma_mm > 0:  # the translation's error over its 1-sigma
+            z.append(float(np.linalg.norm(M[:3, 3] - t_true) * 1e3 / sigma_mm))
     aligned = aligned_errors(np.array(centres), np.array(true_centres)) * 1e3
     surface = Surface(size_m=0.5)
     e_model = surface_error(surface, (read_surface(out / "model" / "transect" / "points.ply").points - t0_) @ R0) * 1e3
     merged = read_surface(out / "model" / "transect" / "merged_points.ply").points @ world_from_rig()[:3, :3]
     e_merged = surface_error(surface, (merged - t0_) @ R0) * 1e3
+    fused = read_surface(out / "model" / "transect" / "fused_mesh.ply").points @ world_from_rig()[:3, :3]
+    e_fused = surface_error(surface, (fused - t0_) @ R0) * 1e3
     result = {"pairs": PAIRS, "seconds": seconds, "pairs_per_s": rate, "registered": len(model["registered"]),
               "matching": model["matching"], "rms_px": model["adjusted_rms_px"], "model_points": model["model_points"],
               "position_mm": position, "angle_deg": angle, "aligned_mm": aligned.tolist(),
               "model_surface_median_mm": float(np.median(np.abs(e_model))),
               "merged_surface_median_mm": float(np.median(np.abs(e_merged))),
-              "merged_surface_p95_mm": float(np.percentile(np.abs(e_merged), 95))}
+              "merged_surface_p95_mm": float(np.percentile(np.abs(e_merged), 95)),
+              "fused_surface_median_mm": float(np.median(np.abs(e_fused))),
+              "fused_surface_p95_mm": float(np.percentile(np.abs(e_fused), 95)),
+              "error_over_sigma_rms": float(np.sqrt(np.mean(np.square(z))))}
     within = f"{int(np.sum(np.array(position) < 1.0))} / {int(np.sum(np.array(angle) < 0.05))}"
     lines = ["| pairs | one command (min) | pairs/s (2 workers) | registered | matching | RMS (px) | "
              "camera centre off the truth, median / 95 % / max (mm) | after a rigid fit, max (mm) | angle, max (deg) | "
-             "pairs within 1 mm / 0.05 deg | model points on the surface, median (mm) | merged surfaces, median / 95 % (mm) |",
-             "|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+             "pairs within 1 mm / 0.05 deg | translation error over its 1-sigma (RMS) | model points on the surface, "
+             "median (mm) | merged surfaces, median / 95 % (mm) | fused mesh, median / 95 % (mm) |",
+             "|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
              f"| {PAIRS} | {seconds / 60:.1f} | {rate:.2f} | {result['registered']} | {result['matching']} | "
              f"{result['rms_px']:.3f} | {np.median(position):.2f} / {np.percentile(position, 95):.2f} / {max(position):.2f} "
-             f"| {aligned.max():.2f} | {max(angle):.3f} | {within} | {result['model_surface_median_mm']:.3f} | "
-             f"{result['merged_surface_median_mm']:.2f} / {result['merged_surface_p95_mm']:.2f} |"]
+             f"| {aligned.max():.2f} | {max(angle):.3f} | {within} | {result['error_over_sigma_rms']:.1f} | "
+             f"{result['model_surface_median_mm']:.3f} | "
+             f"{result['merged_surface_median_mm']:.2f} / {result['merged_surface_p95_mm']:.2f} | "
+             f"{result['fused_surface_median_mm']:.2f} / {result['fused_surface_p95_mm']:.2f} |"]
     text = "\n".join(lines)
     md = text + f"\n\nMeasured by `python benchmarks/survey_model.py --work {args.work}` (renders cached there).\n"
     publish("survey_model", md, result)
