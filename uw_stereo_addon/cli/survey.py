@@ -1,6 +1,7 @@
 """``survey FOLDER``: every pair of a survey (survey.json) on a Dask cluster: dense surfaces and the
 measurements of a detector's seeds per pair, resumable, then the survey's tables (and, with
-survey.json's "model", one model of each set with its surfaces merged)."""
+survey.json's "model", one model of each set, or of all sets joined, with its surfaces merged and
+fused)."""
 
 from __future__ import annotations
 

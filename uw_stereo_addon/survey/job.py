@@ -9,7 +9,8 @@ settings); a pair whose summary JSON exists is finished and skipped on a rerun, 
 any moment loses nothing it finished. ``out`` then holds measurements.csv (every measurement, in
 set and pair order: the field dataset), pairs.csv (a line per pair) and summary.md; with
 survey.json's ``model``, model/<set>/ (survey.model: each set's pairs in one model, their surfaces
-merged in Z-up world), made here once the pairs are done.
+merged and fused in Z-up world; "joined": model/all_sets/, all sets in one), made here once the
+pairs are done.
 """
 
 from __future__ import annotations

@@ -43,6 +43,8 @@ FUSED_CELL_M = 0.002
 FUSED_DEPTHS = (6, 12)
 #: Poisson's trim of the fused mesh (reconstruction.meshing.watertight)
 FUSED_TRIM = 5.0
+#: the fused mesh from at most this many of the merged mesh's vertices (a long survey: every k-th)
+FUSED_POINTS = 5_000_000
 
 
 def model_folder(out, set_name: str) -> Path:
@@ -90,8 +92,11 @@ def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progr
     from ..reconstruction.refinement import NORMAL_RINGS, vertex_normals
     from ..reconstruction.sfm import reconstruct_set, write_model
 
-    # each pair's image name in the model (a joined model's sets may name their pairs alike) and in model.json
-    key = (lambda t: f"{t.set}_{t.stem}") if joined else (lambda t: t.stem)  # noqa: E731
+    # each pair's image name in the model and in model.json. COLMAP's sequential matching takes the images in
+    # the order of their names: a joined model's names start with their set's place in the survey (which also
+    # keeps sets that name their pairs alike apart)
+    place = {name: k for k, name in enumerate(dict.fromkeys(t.set for t in done))}
+    key = (lambda t: f"{place[t.set]:03d}_{t.set}_{t.stem}") if joined else (lambda t: t.stem)  # noqa: E731
     label = (lambda t: f"{t.set}/{t.pair}") if joined else (lambda t: t.pair)  # noqa: E731
     stereo_set = StereoSet(names=tuple(key(t) + Path(t.pair).suffix for t in done),
                            left_paths=tuple(Path(t.left) for t in done), right_paths=tuple(Path(t.right) for t in done),
@@ -113,14 +118,15 @@ def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progr
     vertices = np.concatenate([m[0] for m in meshes])
     grey = np.clip(np.round(np.concatenate([m[1] for m in meshes])), 0, 255).astype(np.uint8)
     normals = np.concatenate([m[3] for m in meshes])
-    oriented = np.all(np.isfinite(normals), axis=1)
-    extent = float(np.max(np.ptp(vertices[oriented], axis=0))) if oriented.any() else 0.0
+    oriented = np.flatnonzero(np.all(np.isfinite(normals), axis=1))
+    oriented = oriented[::max(1, -(-len(oriented) // FUSED_POINTS))]  # at most FUSED_POINTS, evenly over the pairs
+    extent = float(np.max(np.ptp(vertices[oriented], axis=0))) if len(oriented) else 0.0
     depth = int(np.clip(np.ceil(np.log2(max(extent, FUSED_CELL_M) / FUSED_CELL_M)), *FUSED_DEPTHS))
     try:
         fused = poisson(vertices[oriented], normals[oriented], grey[oriented], depth=depth, trim=FUSED_TRIM)
         fused_summary = {"vertices": len(fused[0]), "faces": len(fused[1]), "poisson_depth": depth,
                          "cell_mm": extent / 2**depth * 1e3}
-    except UWStereoError as e:  # too few points to fuse: the model and the merged files stand without it
+    except (UWStereoError, MemoryError, OSError) as e:  # the model and the merged files stand without it
         fused, fused_summary = None, {"error": str(e)}
     frame = "Z-up world (the reference pair's left camera frame turned by world_from_rig)"
     summary = {"set": name, "reference_pair": label(by_stem[model.reference]), "pairs": len(done),
