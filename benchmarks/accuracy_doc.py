@@ -56,7 +56,7 @@ SECTIONS = {
          "photometrically (tracks.py; at 1600x1200 this default only). Each pair's pose against the renders' "
          "truth (relative to the reference pair: the translation of left_from_reference, the camera centre, and "
          "the camera centre after the best rigid fit of all centres to the true ones), its 1-sigma from the "
-         "adjustment (on refined pixels widened by tracks.shared_pixel_factor) and the error over it (1 if the "
+         "adjustment (on refined pixels widened per pair by tracks.shared_pixel_factors) and the error over it (1 if "
          "sigmas are honest), and the points against the known surface.")),
     "adjustment_scaling": (
         "Survey-sized models: the exact adjustment's time and memory",

@@ -125,17 +125,21 @@ def test_refined_observations_whose_patches_overlap_widen_the_pose_sigmas():
     image: on a grid every 5 px a point's patch meets (sum over the 5x5 neighbours within 15 px of
     (1 - |dx|/15)(1 - |dy|/15)) = 9 patches' worth of pixels, so the sigmas widen by sqrt(9) = 3 (a
     little less at the grid's edges); every 7.5 px by 2; 15 px apart, not at all; observations in
-    another image do not count."""
+    another image do not count; each pair has its own factor."""
     from uw_stereo_addon.reconstruction.adjustment import Observations
-    from uw_stereo_addon.reconstruction.tracks import shared_pixel_factor
+    from uw_stereo_addon.reconstruction.tracks import shared_pixel_factors
 
-    def grid(step, images=1):
+    def grid(step, pair=0, images=1):
         g = np.arange(60) * step
         px = np.tile(np.stack(np.meshgrid(g, g), -1).reshape(-1, 2), (images, 1))
         right = np.repeat(np.arange(images) == 1, 3600)
-        return Observations(np.zeros(len(px), int), right, np.tile(np.arange(3600), images), px)
+        return Observations(np.full(len(px), pair), right, np.tile(np.arange(3600), images), px)
 
-    assert 2.93 < shared_pixel_factor(grid(5.0)) < 3.0
-    assert 1.97 < shared_pixel_factor(grid(7.5)) < 2.0
-    assert shared_pixel_factor(grid(15.0)) == 1.0
-    assert shared_pixel_factor(grid(5.0, images=2)) == pytest.approx(shared_pixel_factor(grid(5.0)))
+    def factors(*grids):
+        return shared_pixel_factors(Observations(*(np.concatenate([getattr(g, k) for g in grids])
+                                                   for k in ("pair", "right", "point", "pixels"))), 3)
+
+    f = factors(grid(5.0), grid(7.5, pair=1))
+    assert 2.93 < f[0] < 3.0 and 1.97 < f[1] < 2.0 and f[2] == 1.0  # pair 2 has no observations
+    assert factors(grid(15.0))[0] == 1.0
+    assert factors(grid(5.0, images=2))[0] == pytest.approx(f[0])

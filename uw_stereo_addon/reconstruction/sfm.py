@@ -49,7 +49,7 @@ class SfmModel:
     point's largest reprojection error in the ORIGINAL images through the exact housings, and
     ``adjusted_rms_px`` the exact adjustment's RMS (NaN without it), ``pose_sigma`` {pair: (6,)} the
     1-sigma of each pose from it (rotation rad, translation m; empty without it; on refined pixels
-    widened by tracks.shared_pixel_factor)."""
+    widened by tracks.shared_pixel_factors)."""
 
     points: np.ndarray
     grey: np.ndarray
@@ -248,12 +248,12 @@ def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_fr
     obs = Observations(np.array(pair), right, np.array(point), pixels)
     fit = adjust(rectification.rig, obs, np.array([left_from_reference[s] for s in pairs]), points0,
                  iterations=ITERATIONS if originals is None else BEFORE_REFINEMENT_ITERATIONS)
-    sigma_factor = 1.0
+    sigma_factor = np.ones(len(pairs))
     if originals is not None:
-        from .tracks import shared_pixel_factor
+        from .tracks import shared_pixel_factors
 
         obs, fit = _refined_fit(rectification.rig, obs, fit, pairs, originals)
-        sigma_factor = shared_pixel_factor(obs)  # refined observations of nearby points share pixels
+        sigma_factor = shared_pixel_factors(obs, len(pairs))  # refined observations of nearby points share pixels
     worst = np.zeros(len(tracks))
     np.maximum.at(worst, obs.point, np.nan_to_num(fit.errors_px, nan=np.inf))
     keep = (worst < MAX_ERROR_PX) & (np.bincount(obs.point, minlength=len(tracks)) >= 2)
@@ -263,7 +263,7 @@ def _adjusted_model(rectification, rectified, pairs, left_from_reference, ref_fr
     return SfmModel(points=fit.points[keep], grey=np.array(grey, np.uint8)[keep],
                     left_from_reference={s: fit.poses[k] for k, s in enumerate(pairs)}, reference=pairs[0],
                     colmap_rms_px=colmap_rms, error_px=worst[keep], adjusted_rms_px=fit.rms_px,
-                    pose_sigma={s: fit.pose_sigma[k] * sigma_factor for k, s in enumerate(pairs)})
+                    pose_sigma={s: fit.pose_sigma[k] * sigma_factor[k] for k, s in enumerate(pairs)})
 
 
 def _refined_fit(rig, obs, fit, pairs, originals) -> tuple:

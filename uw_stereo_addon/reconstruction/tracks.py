@@ -98,12 +98,13 @@ def _fit_shifts(image: np.ndarray, gradient, template: np.ndarray, positions: np
     return shift, 1 - cost / (2 * P)
 
 
-def shared_pixel_factor(obs: Observations) -> float:
-    """How much larger the refined observations' errors weigh than independent ones would: patches of
-    nearby observations in an image share pixels (image noise, aliasing, the texture itself), so their
-    errors are correlated. The factor (>= 1) for a pose's 1-sigma is the square root of the mean over
-    the observations of 1 + the sum of their patches' overlaps (fractions of the patch area) with the
-    others in the same image: the variance of a mean of equally correlated errors."""
+def shared_pixel_factors(obs: Observations, pairs: int) -> np.ndarray:
+    """How much larger the refined observations' errors weigh than independent ones would, per pair
+    (``pairs``,): patches of nearby observations in an image share pixels (image noise, aliasing, the
+    texture itself), so their errors are correlated. A pair's factor (>= 1) for its pose's 1-sigma
+    is the square root of the mean over its observations of 1 + the sum of their patches' overlaps
+    (fractions of the patch area) with the others in the same image: the variance of a mean of
+    equally correlated errors (1 for a pair without observations)."""
     from scipy.spatial import cKDTree
 
     width = 2 * HALF_PX + 1
@@ -118,7 +119,9 @@ def shared_pixel_factor(obs: Observations) -> float:
         overlap = (1 - d[:, 0] / width) * (1 - d[:, 1] / width)
         inflation[members] += (np.bincount(near[:, 0], overlap, len(members))
                                + np.bincount(near[:, 1], overlap, len(members)))
-    return float(np.sqrt(inflation.mean())) if len(inflation) else 1.0
+    total = np.bincount(obs.pair, inflation, minlength=pairs)
+    count = np.bincount(obs.pair, minlength=pairs)
+    return np.sqrt(np.where(count > 0, total / np.maximum(count, 1), 1.0))
 
 
 def refine_observations(rig: StereoRig, obs: Observations, poses: np.ndarray, points: np.ndarray, image) -> tuple:
