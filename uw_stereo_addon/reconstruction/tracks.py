@@ -98,6 +98,14 @@ def _fit_shifts(image: np.ndarray, gradient, template: np.ndarray, positions: np
     return shift, 1 - cost / (2 * P)
 
 
+def _by_image(obs: Observations) -> dict:
+    """{(pair, right): the indices of the observations in that image} (in observation order)."""
+    image_of = 2 * obs.pair + obs.right
+    order = np.argsort(image_of, kind="stable")
+    cuts = np.flatnonzero(np.diff(image_of[order])) + 1
+    return {(int(image_of[m[0]]) // 2, bool(image_of[m[0]] % 2)): m for m in np.split(order, cuts) if len(m)}
+
+
 def shared_pixel_factors(obs: Observations, pairs: int) -> np.ndarray:
     """How much larger the refined observations' errors weigh than independent ones would, per pair
     (``pairs``,): patches of nearby observations in an image share pixels (image noise, aliasing, the
@@ -108,10 +116,8 @@ def shared_pixel_factors(obs: Observations, pairs: int) -> np.ndarray:
     from scipy.spatial import cKDTree
 
     width = 2 * HALF_PX + 1
-    image_of = 2 * obs.pair + obs.right
-    inflation = np.ones(len(image_of))
-    for key in np.unique(image_of):
-        members = np.flatnonzero(image_of == key)
+    inflation = np.ones(len(obs.pair))
+    for members in _by_image(obs).values():
         near = cKDTree(obs.pixels[members]).query_pairs(width, p=np.inf, output_type="ndarray")
         if not len(near):
             continue
@@ -149,10 +155,7 @@ def refine_observations(rig: StereoRig, obs: Observations, poses: np.ndarray, po
     template = np.full((N, len(offsets)), np.nan, np.float32)
     pixels = obs.pixels.copy()
     left_out = np.zeros(M, bool)
-    image_of = 2 * obs.pair + obs.right  # observations by image: (pair, side) -> their indices
-    by_image = np.argsort(image_of, kind="stable")
-    cuts = np.flatnonzero(np.diff(image_of[by_image])) + 1
-    groups = {(int(image_of[m[0]]) // 2, bool(image_of[m[0]] % 2)): m for m in np.split(by_image, cuts) if len(m)}
+    groups = _by_image(obs)
     for key, members in groups.items():
         refs = members[is_reference[members]]
         if len(refs):

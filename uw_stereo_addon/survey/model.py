@@ -84,11 +84,28 @@ def _in_world(points_left: np.ndarray, left_from_reference: np.ndarray) -> np.nd
     return to_world((points_left - t) @ R)
 
 
+def _fused(vertices: np.ndarray, normals: np.ndarray, grey: np.ndarray) -> tuple:
+    """The merged mesh's ``vertices`` (N, 3) m with their ``normals`` and ``grey`` fused into one
+    surface (at most FUSED_POINTS of them, evenly over the pairs): ((points, faces, grey) or None,
+    what model.json says of it)."""
+    from ..reconstruction.meshing import poisson
+
+    oriented = np.flatnonzero(np.all(np.isfinite(normals), axis=1))
+    oriented = oriented[::max(1, -(-len(oriented) // FUSED_POINTS))]
+    extent = float(np.max(np.ptp(vertices[oriented], axis=0))) if len(oriented) else 0.0
+    depth = int(np.clip(np.ceil(np.log2(max(extent, FUSED_CELL_M) / FUSED_CELL_M)), *FUSED_DEPTHS))
+    try:
+        fused = poisson(vertices[oriented], normals[oriented], grey[oriented], depth=depth, trim=FUSED_TRIM)
+    except (UWStereoError, MemoryError, OSError) as e:  # the model and the merged files stand without it
+        return None, {"error": str(e)}
+    return fused, {"vertices": len(fused[0]), "faces": len(fused[1]), "poisson_depth": depth,
+                   "cell_mm": extent / 2**depth * 1e3}
+
+
 def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progress, joined: bool = False) -> dict:
     from ..imaging.imagesets import StereoSet
     from ..io.ply import read_surface, write_ply
     from ..reconstruction.decimation import decimate
-    from ..reconstruction.meshing import poisson
     from ..reconstruction.refinement import NORMAL_RINGS, vertex_normals
     from ..reconstruction.sfm import reconstruct_set, write_model
 
@@ -96,8 +113,8 @@ def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progr
     # the order of their names: a joined model's names start with their set's place in the survey (which also
     # keeps sets that name their pairs alike apart)
     place = {name: k for k, name in enumerate(dict.fromkeys(t.set for t in done))}
-    key = (lambda t: f"{place[t.set]:03d}_{t.set}_{t.stem}") if joined else (lambda t: t.stem)  # noqa: E731
-    label = (lambda t: f"{t.set}/{t.pair}") if joined else (lambda t: t.pair)  # noqa: E731
+    key = (lambda t: f"{place[t.set]:03d}_{t.set}_{t.stem}") if joined else (lambda t: t.stem)
+    label = (lambda t: f"{t.set}/{t.pair}") if joined else (lambda t: t.pair)
     stereo_set = StereoSet(names=tuple(key(t) + Path(t.pair).suffix for t in done),
                            left_paths=tuple(Path(t.left) for t in done), right_paths=tuple(Path(t.right) for t in done),
                            image_size=tuple(survey.rig.left.image_size))
@@ -117,17 +134,7 @@ def _set_model(survey: Survey, out: Path, name: str, done: list[PairTask], progr
         offset += len(light.points)
     vertices = np.concatenate([m[0] for m in meshes])
     grey = np.clip(np.round(np.concatenate([m[1] for m in meshes])), 0, 255).astype(np.uint8)
-    normals = np.concatenate([m[3] for m in meshes])
-    oriented = np.flatnonzero(np.all(np.isfinite(normals), axis=1))
-    oriented = oriented[::max(1, -(-len(oriented) // FUSED_POINTS))]  # at most FUSED_POINTS, evenly over the pairs
-    extent = float(np.max(np.ptp(vertices[oriented], axis=0))) if len(oriented) else 0.0
-    depth = int(np.clip(np.ceil(np.log2(max(extent, FUSED_CELL_M) / FUSED_CELL_M)), *FUSED_DEPTHS))
-    try:
-        fused = poisson(vertices[oriented], normals[oriented], grey[oriented], depth=depth, trim=FUSED_TRIM)
-        fused_summary = {"vertices": len(fused[0]), "faces": len(fused[1]), "poisson_depth": depth,
-                         "cell_mm": extent / 2**depth * 1e3}
-    except (UWStereoError, MemoryError, OSError) as e:  # the model and the merged files stand without it
-        fused, fused_summary = None, {"error": str(e)}
+    fused, fused_summary = _fused(vertices, np.concatenate([m[3] for m in meshes]), grey)
     frame = "Z-up world (the reference pair's left camera frame turned by world_from_rig)"
     summary = {"set": name, "reference_pair": label(by_stem[model.reference]), "pairs": len(done),
                "registered": sorted(label(by_stem[s]) for s in model.left_from_reference),
